@@ -1,0 +1,1 @@
+"""The ``sdi`` command: one console script, one module per subcommand."""

@@ -1,0 +1,66 @@
+"""Entry point of ``sdi``: dispatches to one module per subcommand, imported on demand.
+
+A subcommand module defines ``HELP`` (one line), ``add_arguments(parser)`` and
+``run(args) -> int``. ``fake`` and ``probe`` take a DEVICE and hand the rest of the command
+line to that device's own module (same three names), so heavy imports happen only when used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from sdi_hw import __version__
+from sdi_hw.errors import SdiError
+
+COMMANDS: dict[str, str] = {
+    "run": "sdi_hw.cli.run",
+    "plan": "sdi_hw.cli.plan",
+    "map": "sdi_hw.cli.map",
+    "fake": "sdi_hw.cli.device",
+    "probe": "sdi_hw.cli.device",
+}
+
+HELPS: dict[str, str] = {
+    "run": "run the main job: one insertion (for now: print the plan of the scenario)",
+    "plan": "plan an insertion: delta0, theta bounds, theta0 and the (theta, psi) path",
+    "map": "write the grasp map (force-closure regions over theta-psi for each gamma)",
+    "fake": "start one device fake alone (ur, gripper, ft300, webcam)",
+    "probe": "connect to a real or fake device and report (ur, gripper, ft, camera)",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="sdi", description="Shallow-depth insertion cell.")
+    parser.add_argument("--version", action="version", version=f"sdi-hw {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMANDS:
+        sub.add_parser(name, help=HELPS[name], add_help=False)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    if not argv or argv[0] not in COMMANDS:
+        parser.parse_args(argv)  # prints usage / help / version, or an error
+        return 2
+    name, rest = argv[0], argv[1:]
+    module = importlib.import_module(COMMANDS[name])
+    sub = argparse.ArgumentParser(prog=f"sdi {name}", description=HELPS[name])
+    module.add_arguments(sub, name)
+    args = sub.parse_args(rest)
+    try:
+        return int(module.run(args) or 0)
+    except SdiError as exc:
+        print(f"sdi {name}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"sdi {name}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

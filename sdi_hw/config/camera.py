@@ -1,0 +1,53 @@
+"""Webcam source, intrinsics, hand-eye transform and tag layouts."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+import msgspec
+
+
+class Intrinsics(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """Pinhole intrinsics (pixels) and OpenCV distortion (k1, k2, p1, p2, k3)."""
+
+    width: Annotated[int, msgspec.Meta(ge=16, le=8192)] = 1920
+    height: Annotated[int, msgspec.Meta(ge=16, le=8192)] = 1080
+    fx: Annotated[float, msgspec.Meta(gt=0)] = 1400.0
+    fy: Annotated[float, msgspec.Meta(gt=0)] = 1400.0
+    cx: float = 960.0
+    cy: float = 540.0
+    dist: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+class TagLayout(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """A tag on a body: its id, edge length, and the body frame in the tag frame."""
+
+    tag_id: Annotated[int, msgspec.Meta(ge=0, le=586)]
+    size_m: Annotated[float, msgspec.Meta(gt=0, le=1)]
+    #: Pose of the body in the tag's frame [x, y, z, rx, ry, rz] (m, rad).
+    body_in_tag: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+class CameraConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """Where frames come from and how tags are turned into poses."""
+
+    source: str = "/dev/video0"
+    fps: Annotated[float, msgspec.Meta(gt=0, le=120)] = 15.0
+    fourcc: str = "MJPG"
+    intrinsics: Intrinsics = Intrinsics()
+    #: Camera pose in the flange frame [x, y, z, rx, ry, rz] (m, rad), from hand-eye calibration.
+    cam_in_flange: tuple[float, float, float, float, float, float] = (
+        0.0,
+        -0.08,
+        0.05,
+        0.0,
+        0.0,
+        0.0,
+    )
+    family: Literal["tag36h11", "tag25h9", "tag16h5", "tagStandard41h12"] = "tag36h11"
+    decimation: Annotated[float, msgspec.Meta(ge=1, le=8)] = 2.0
+    threads: Annotated[int, msgspec.Meta(ge=1, le=16)] = 1
+    average_frames: Annotated[int, msgspec.Meta(ge=1, le=100)] = 10
+    stall_timeout_s: Annotated[float, msgspec.Meta(gt=0, le=30)] = 2.0
+    part_tag: TagLayout = TagLayout(tag_id=1, size_m=0.02)
+    hole_tag: TagLayout = TagLayout(tag_id=2, size_m=0.03)

@@ -1,0 +1,47 @@
+"""Connection settings and motion limits for the UR arm."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import msgspec
+
+Port = Annotated[int, msgspec.Meta(ge=1, le=65535)]
+
+
+class Workspace(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """An axis-aligned box in the robot base frame (metres) that every TCP target must lie in."""
+
+    x: tuple[float, float] = (-1.3, 1.3)
+    y: tuple[float, float] = (-1.3, 1.3)
+    z: tuple[float, float] = (-0.2, 1.4)
+
+
+class URLimits(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """Bounds checked before any motion command is sent."""
+
+    max_tcp_speed_m_s: Annotated[float, msgspec.Meta(gt=0, le=3.0)] = 0.25
+    max_tcp_accel_m_s2: Annotated[float, msgspec.Meta(gt=0, le=15.0)] = 1.2
+    max_joint_speed_rad_s: Annotated[float, msgspec.Meta(gt=0, le=3.2)] = 1.0
+    max_joint_accel_rad_s2: Annotated[float, msgspec.Meta(gt=0, le=40.0)] = 2.0
+    move_timeout_s: Annotated[float, msgspec.Meta(gt=0, le=600)] = 30.0
+    workspace: Workspace = Workspace()
+
+
+class URConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """Where the controller is, which interfaces to use and how fast to stream."""
+
+    host: str = "127.0.0.1"
+    rtde_port: Port = 30004
+    primary_port: Port = 30001
+    secondary_port: Port = 30002
+    realtime_port: Port = 30003
+    dashboard_port: Port = 29999
+    frequency_hz: Annotated[float, msgspec.Meta(gt=0, le=500)] = 500.0
+    #: The control program's heartbeat watchdog (the arm stops when the PC is quiet this long).
+    watchdog_s: Annotated[float, msgspec.Meta(gt=0, le=1.0)] = 0.1
+    connect_timeout_s: Annotated[float, msgspec.Meta(gt=0, le=60)] = 5.0
+    limits: URLimits = URLimits()
+    #: TCP offset from the flange [x, y, z, rx, ry, rz] (m, rad): the fingertip centre.
+    tcp: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.212, 0.0, 0.0, 0.0)
+    payload_kg: Annotated[float, msgspec.Meta(ge=0, le=12.5)] = 1.2
