@@ -1,4 +1,4 @@
-"""Webcam source, intrinsics, hand-eye transform and tag layouts."""
+"""Webcam source, capture settings, intrinsics, hand-eye transform, tag detection and layouts."""
 
 from __future__ import annotations
 
@@ -31,9 +31,15 @@ class TagLayout(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only
 class CameraConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
     """Where frames come from and how tags are turned into poses."""
 
+    #: ``/dev/videoN``, a ``/dev/v4l/by-id/...`` path, a device index, or an http/https/rtsp URL.
     source: str = "/dev/video0"
     fps: Annotated[float, msgspec.Meta(gt=0, le=120)] = 15.0
     fourcc: str = "MJPG"
+    #: V4L2 only: autofocus off and this focus value (device units) when set.
+    autofocus: bool = False
+    focus: float | None = None
+    #: V4L2 only: manual exposure with this value (device units) when set, else auto exposure.
+    exposure: float | None = None
     intrinsics: Intrinsics = Intrinsics()
     #: Camera pose in the flange frame [x, y, z, rx, ry, rz] (m, rad), from hand-eye calibration.
     cam_in_flange: tuple[float, float, float, float, float, float] = (
@@ -47,7 +53,27 @@ class CameraConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_o
     family: Literal["tag36h11", "tag25h9", "tag16h5", "tagStandard41h12"] = "tag36h11"
     decimation: Annotated[float, msgspec.Meta(ge=1, le=8)] = 2.0
     threads: Annotated[int, msgspec.Meta(ge=1, le=16)] = 1
+    #: pyapriltags quad_sigma: Gaussian blur before quad search (helps on noisy sensors).
+    quad_sigma: Annotated[float, msgspec.Meta(ge=0, le=5)] = 0.8
+    refine_edges: bool = True
+    decode_sharpening: Annotated[float, msgspec.Meta(ge=0, le=5)] = 0.25
+    #: Detections with more corrected bits than this are dropped (0 = exact codes only).
+    max_hamming: Annotated[int, msgspec.Meta(ge=0, le=3)] = 0
+    min_decision_margin: Annotated[float, msgspec.Meta(ge=0)] = 15.0
     average_frames: Annotated[int, msgspec.Meta(ge=1, le=100)] = 10
+    #: A tag seen in fewer of the averaged frames than this is "not seen".
+    min_sightings: Annotated[int, msgspec.Meta(ge=1, le=100)] = 3
+    #: Sightings farther than these from the median pose are rejected as outliers.
+    outlier_mm: Annotated[float, msgspec.Meta(gt=0)] = 3.0
+    outlier_deg: Annotated[float, msgspec.Meta(gt=0)] = 2.0
+    #: No new frame for this long is a stall: the capture is reopened.
     stall_timeout_s: Annotated[float, msgspec.Meta(gt=0, le=30)] = 2.0
+    #: Opening a stream or device (FFmpeg probes the first frames of a URL) may take this long.
+    open_timeout_s: Annotated[float, msgspec.Meta(gt=0, le=60)] = 5.0
+    #: First wait before reopening after a failure; doubles up to reconnect_max_s.
+    reconnect_min_s: Annotated[float, msgspec.Meta(gt=0, le=10)] = 0.2
+    reconnect_max_s: Annotated[float, msgspec.Meta(gt=0, le=60)] = 5.0
+    #: Subtracted from a frame's arrival time to estimate its exposure time (transport delay).
+    latency_offset_s: Annotated[float, msgspec.Meta(ge=0, le=1)] = 0.0
     part_tag: TagLayout = TagLayout(tag_id=1, size_m=0.02)
     hole_tag: TagLayout = TagLayout(tag_id=2, size_m=0.03)

@@ -77,6 +77,15 @@ class Guard(_Strict, kw_only=True):
     threshold_n: Pos
     samples: Annotated[int, msgspec.Meta(ge=1, le=100)] = 3
     hysteresis_n: NonNeg = 0.5
+    #: Direction (task plane: x along the floor into the hole, y out of the floor, z its normal)
+    #: along which the reaction force is measured; None: against the guarded move's motion.
+    direction: tuple[float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if self.hysteresis_n >= self.threshold_n:
+            raise ValueError(f"key 'hysteresis_n' = {self.hysteresis_n}: must be below threshold_n")
+        if self.direction is not None and sum(c * c for c in self.direction) < 1e-12:
+            raise ValueError(f"key 'direction' = {list(self.direction)}: must not be zero")
 
 
 class Thresholds(_Strict, kw_only=True):

@@ -25,6 +25,8 @@ class URLimits(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=
     max_joint_speed_rad_s: Annotated[float, msgspec.Meta(gt=0, le=3.2)] = 1.0
     max_joint_accel_rad_s2: Annotated[float, msgspec.Meta(gt=0, le=40.0)] = 2.0
     move_timeout_s: Annotated[float, msgspec.Meta(gt=0, le=600)] = 30.0
+    #: Longest time limit a single speedl (or guarded move) may run before the program stops it.
+    max_speedl_time_s: Annotated[float, msgspec.Meta(gt=0, le=60)] = 10.0
     workspace: Workspace = Workspace()
 
 
@@ -45,3 +47,14 @@ class URConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=
     #: TCP offset from the flange [x, y, z, rx, ry, rz] (m, rad): the fingertip centre.
     tcp: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.212, 0.0, 0.0, 0.0)
     payload_kg: Annotated[float, msgspec.Meta(ge=0, le=12.5)] = 1.2
+    #: Payload centre of gravity in the flange frame (m).
+    payload_cog_m: tuple[float, float, float] = (0.0, 0.0, 0.08)
+    #: Deceleration of ``stop()`` and of a tripped guarded move (stopl), m/s².
+    stop_accel_m_s2: Annotated[float, msgspec.Meta(gt=0, le=15.0)] = 3.0
+    #: Deceleration the control program uses when its heartbeat watchdog trips (stopj), rad/s².
+    watchdog_decel_rad_s2: Annotated[float, msgspec.Meta(gt=0, le=40.0)] = 3.0
+    #: The controller refuses ``unlock protective stop`` until this long after the stop.
+    unlock_delay_s: Annotated[float, msgspec.Meta(ge=0, le=60)] = 5.0
+    #: servoj look-ahead time (s) and gain used by ``servo_path``.
+    servo_lookahead_s: Annotated[float, msgspec.Meta(ge=0.03, le=0.2)] = 0.1
+    servo_gain: Annotated[float, msgspec.Meta(ge=100, le=2000)] = 300.0

@@ -1,0 +1,35 @@
+"""Wrist webcam: capture thread (OpenCV) → AprilTag poses → base-frame poses of part and hole."""
+
+from drivers.camera.camera import Camera
+from drivers.camera.capture import Frame, FrameGrabber
+from drivers.camera.errors import (
+    BadImage,
+    CameraError,
+    CameraOpenError,
+    CameraSourceError,
+    CameraStalled,
+    PoseUnavailable,
+)
+from drivers.camera.locate import FrameTags, Located, TagLocator
+from drivers.camera.pose_history import PoseHistory
+from drivers.camera.tags import TagDetector, TagPose, TagSighting, estimate_tag_pose
+
+__all__ = [
+    "BadImage",
+    "Camera",
+    "CameraError",
+    "CameraOpenError",
+    "CameraSourceError",
+    "CameraStalled",
+    "Frame",
+    "FrameGrabber",
+    "FrameTags",
+    "Located",
+    "PoseHistory",
+    "PoseUnavailable",
+    "TagDetector",
+    "TagLocator",
+    "TagPose",
+    "TagSighting",
+    "estimate_tag_pose",
+]

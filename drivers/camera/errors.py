@@ -1,0 +1,29 @@
+"""Errors of the camera driver (all :class:`sdi_hw.errors.SdiError`)."""
+
+from __future__ import annotations
+
+from sdi_hw.errors import SdiError
+
+
+class CameraError(SdiError):
+    """Root of the camera driver's errors."""
+
+
+class CameraSourceError(CameraError, ValueError):
+    """The source string is neither a V4L2 device, an index nor a supported stream URL."""
+
+
+class CameraOpenError(CameraError):
+    """The device or stream could not be opened."""
+
+
+class CameraStalled(CameraError, TimeoutError):
+    """No new frame arrived in time (after the capture's own reconnect attempts)."""
+
+
+class BadImage(CameraError, ValueError):
+    """An image handed to the detector is not an 8-bit grey or BGR frame."""
+
+
+class PoseUnavailable(CameraError, LookupError):
+    """No flange pose is known for a frame's timestamp (outside the pose history)."""

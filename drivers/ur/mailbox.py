@@ -1,0 +1,138 @@
+"""The command mailbox shared with ``control.script``: registers, codes, sequence numbers.
+
+PC → robot: one input recipe ``command`` (sequence number, code, nine doubles) sent as a
+single data package, so the program sees a whole command in one controller cycle; and one
+recipe ``heartbeat`` (a counter the PC changes every ``HEARTBEAT`` period, fed to the program's
+watchdog). Robot → PC: the accepted and finished sequence numbers, the result code, an alive
+counter, the watchdog trip count, the session token and the running motion's code.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from drivers.ur.rtde.variables import double_in, int_in, int_out
+
+IN_SEQ = 24
+IN_CODE = 25
+IN_HEARTBEAT = 26
+IN_ARGS = 24  # input_double_register_24 …
+N_ARGS = 9
+
+OUT_ACK = 24
+OUT_DONE = 25
+OUT_RESULT = 26
+OUT_ALIVE = 27
+OUT_TRIPS = 28
+OUT_SESSION = 29
+OUT_ACTIVE = 30
+
+COMMAND_INPUTS: tuple[str, ...] = (
+    int_in(IN_SEQ),
+    int_in(IN_CODE),
+    *(double_in(IN_ARGS + i) for i in range(N_ARGS)),
+)
+HEARTBEAT_INPUTS: tuple[str, ...] = (int_in(IN_HEARTBEAT),)
+MAILBOX_OUTPUTS: tuple[str, ...] = tuple(
+    int_out(n)
+    for n in (OUT_ACK, OUT_DONE, OUT_RESULT, OUT_ALIVE, OUT_TRIPS, OUT_SESSION, OUT_ACTIVE)
+)
+ACK, DONE, RESULT, ALIVE, TRIPS, SESSION, ACTIVE = MAILBOX_OUTPUTS
+INT32_MAX = 2**31 - 1
+
+
+class Code(enum.IntEnum):
+    """Command codes (``input_int_register_25``)."""
+
+    IDLE = 0
+    MOVEL = 1
+    MOVEJ = 2
+    SPEEDL = 3
+    SERVO = 4
+    STOPL = 5
+    STOPJ = 6
+    SET_TCP = 7
+    SET_PAYLOAD = 8
+
+
+class Result(enum.IntEnum):
+    """Result of a finished command (``output_int_register_26``)."""
+
+    OK = 0
+    PREEMPTED = 1  # never written by the script: a later command replaced it
+    WATCHDOG = 2
+    UNKNOWN_CODE = 3
+    REFUSED_TRIPPED = 4
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """One mailbox command: code + up to nine doubles (positions fixed by ``control.script``)."""
+
+    code: Code
+    args: tuple[float, ...] = ()
+
+    def values(self, seq: int) -> list[int | float]:
+        if len(self.args) > N_ARGS:
+            raise ValueError(f"a command has at most {N_ARGS} arguments")
+        padded = list(self.args) + [0.0] * (N_ARGS - len(self.args))
+        return [seq, int(self.code), *map(float, padded)]
+
+
+def _six(v: Sequence[float]) -> tuple[float, ...]:
+    t = tuple(float(x) for x in v)
+    if len(t) != 6:
+        raise ValueError(f"six numbers expected, got {len(t)}")
+    return t
+
+
+def movel(pose: Sequence[float], a: float, v: float) -> Command:
+    return Command(Code.MOVEL, (*_six(pose), a, v))
+
+
+def movej(q: Sequence[float], a: float, v: float) -> Command:
+    return Command(Code.MOVEJ, (*_six(q), a, v))
+
+
+def speedl(twist: Sequence[float], a: float, t: float) -> Command:
+    return Command(Code.SPEEDL, (*_six(twist), a, t))
+
+
+def servo(pose: Sequence[float], t: float, lookahead: float, gain: float) -> Command:
+    return Command(Code.SERVO, (*_six(pose), t, lookahead, gain))
+
+
+def stopl(a: float) -> Command:
+    return Command(Code.STOPL, (0.0,) * 6 + (a,))
+
+
+def stopj(a: float) -> Command:
+    return Command(Code.STOPJ, (0.0,) * 6 + (a,))
+
+
+def set_tcp(pose: Sequence[float]) -> Command:
+    return Command(Code.SET_TCP, _six(pose))
+
+
+def set_payload(mass_kg: float, cog_m: Sequence[float]) -> Command:
+    cog = tuple(float(x) for x in cog_m)
+    if len(cog) != 3:
+        raise ValueError("the centre of gravity has three coordinates")
+    return Command(Code.SET_PAYLOAD, (mass_kg, *cog))
+
+
+def idle() -> Command:
+    return Command(Code.IDLE)
+
+
+class Sequencer:
+    """Sequence numbers 1, 2, … (wrapping before INT32_MAX, never 0 = the start value)."""
+
+    def __init__(self, start: int = 0) -> None:
+        self.last = start
+
+    def next(self) -> int:
+        self.last = 1 if self.last >= INT32_MAX - 1 else self.last + 1
+        return self.last

@@ -1,0 +1,101 @@
+"""``sdi probe ur HOST``: connect to a controller (real or fake) and report one JSON object.
+
+Read-only: it runs the RTDE handshake (outputs only, no inputs, so it never takes registers
+from a running driver), reads the VERSION message on the secondary interface and asks the
+dashboard for robot mode and safety status. Nothing is uploaded and nothing moves.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+from typing import Any
+
+from drivers.ur.arm import (
+    ROBOT_MODE_NAMES,
+    RUNTIME_STATE_NAMES,
+    SAFETY_MODE_NAMES,
+)
+from drivers.ur.dashboard import DashboardClient
+from drivers.ur.errors import URError
+from drivers.ur.primary import PrimaryClient
+from drivers.ur.rtde.client import RTDEClient
+from sdi_hw.cli.output import emit_json, progress
+
+HELP = "connect to a UR controller and print version, modes, TCP pose and joints"
+#: The first state must arrive within this (the stream runs at ≥ 125 Hz once started).
+FIRST_STATE_TIMEOUT_S = 2.0
+PROBE_OUTPUTS = (
+    "timestamp",
+    "actual_q",
+    "actual_TCP_pose",
+    "robot_mode",
+    "safety_mode",
+    "runtime_state",
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("host", help="controller address")
+    parser.add_argument("--rtde-port", type=int, default=30004)
+    parser.add_argument("--primary-port", type=int, default=30001, help="unused; for symmetry")
+    parser.add_argument("--secondary-port", type=int, default=30002)
+    parser.add_argument("--dashboard-port", type=int, default=29999)
+    parser.add_argument("--frequency", type=float, default=125.0, help="RTDE rate (Hz)")
+    parser.add_argument("--timeout", type=float, default=5.0, help="connect timeout (s)")
+    parser.add_argument("--no-dashboard", action="store_true", help="skip the dashboard")
+    parser.add_argument("--json", action="store_true", help="one JSON object on stdout")
+
+
+async def probe(args: argparse.Namespace) -> dict[str, Any]:
+    out: dict[str, Any] = {"host": args.host}
+    rtde = RTDEClient(
+        args.host,
+        args.rtde_port,
+        outputs=PROBE_OUTPUTS,
+        frequency_hz=args.frequency,
+        connect_timeout_s=args.timeout,
+        reconnect=False,
+    )
+    progress(f"RTDE {args.host}:{args.rtde_port} …")
+    async with rtde:
+        state = await rtde.wait_for(lambda s: True, FIRST_STATE_TIMEOUT_S)
+        v = rtde.controller_version
+        out["controller_version"] = str(v)
+        out["rtde_protocol"] = rtde.protocol
+        out["rtde_frequency_hz"] = rtde.frequency_hz
+        out["robot_mode"] = ROBOT_MODE_NAMES.get(int(state["robot_mode"]), "UNKNOWN")  # type: ignore[arg-type]
+        out["safety_mode"] = SAFETY_MODE_NAMES.get(int(state["safety_mode"]), "UNKNOWN")  # type: ignore[arg-type]
+        out["runtime_state"] = RUNTIME_STATE_NAMES.get(int(state["runtime_state"]), "UNKNOWN")  # type: ignore[arg-type]
+        out["tcp_pose"] = list(state["actual_TCP_pose"])  # type: ignore[arg-type]
+        out["joints"] = list(state["actual_q"])  # type: ignore[arg-type]
+    progress(f"secondary {args.host}:{args.secondary_port} …")
+    sec = PrimaryClient(args.host, args.secondary_port, args.timeout)
+    try:
+        ver = await sec.connect()
+        out["urcontrol"] = f"{ver.name} {ver.major}.{ver.minor}.{ver.bugfix}.{ver.build}"
+    except URError as exc:
+        out["urcontrol"] = None
+        progress(f"secondary interface: {exc}")
+    finally:
+        await sec.close()
+    if not args.no_dashboard:
+        progress(f"dashboard {args.host}:{args.dashboard_port} …")
+        try:
+            async with DashboardClient(args.host, args.dashboard_port, args.timeout) as dash:
+                out["dashboard_robot_mode"] = await dash.robot_mode()
+                out["dashboard_safety_status"] = await dash.safety_status()
+                out["program_state"] = " ".join(await dash.program_state()).strip()
+        except URError as exc:
+            progress(f"dashboard: {exc}")
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    result = asyncio.run(probe(args))
+    if args.json:
+        emit_json(result)
+    else:
+        for key, value in result.items():
+            print(f"{key:24s} {value}")
+    return 0

@@ -1,0 +1,435 @@
+"""The insertion as a ``transitions`` asyncio state machine, with abort, fault and retry.
+
+``AsyncMachine(queued=False, auto_transitions=False)``: unqueued so that ``abort`` (a transition
+that passes its guards) cancels the running phase at once; every phase is an ``AsyncTimeout``
+state whose work runs in its ``on_enter`` callback. A small runner loop fires the next trigger
+when a phase returns (no trigger chains inside callbacks). Never wrap a trigger in
+``asyncio.timeout``: transitions 0.9.3 swallows outside cancellation (the trigger returns False,
+see ``tests/test_executive_transitions_lib.py``), so the runner treats a trigger that returned
+without an outcome as an abort.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from transitions.extensions.asyncio import AsyncMachine, AsyncTimeout
+from transitions.extensions.states import add_state_features
+
+from executive.checks import check_run
+from executive.errors import ArmSafetyStop, ExecutiveError, Fault, StepTimeout
+from executive.ports import Devices, PlanLike
+from executive.procedure import PHASES, CellOptions, Procedure
+from executive.telemetry import NullSink, RecordSink, logged, tap_pose, tap_wrench
+from sdi_hw.config.task import Scenario
+
+#: Deadline for the arm to take a stop command during abort/fault handling. The arm must be
+#: decelerating within 50 ms (the issue's figure); the command itself is one mailbox write,
+#: so 0.5 s only fires when the driver's link is gone.
+STOP_DEADLINE_S = 0.5
+#: Deadline for the gripper's hold (a Modbus write) during abort/fault handling.
+HOLD_DEADLINE_S = 1.0
+#: Deadline for the retreat after an abort where it is safe (a 40 mm move).
+RETREAT_DEADLINE_S = 10.0
+#: How long the runner waits for abort/fault handling to finish before it reports anyway.
+SETTLE_DEADLINE_S = STOP_DEADLINE_S + HOLD_DEADLINE_S + RETREAT_DEADLINE_S + 1.0
+
+#: States after which moving straight up is safe: nothing of the part touches anything.
+RETREAT_SAFE = frozenset({"locate_part", "locate_hole", "approach"})
+#: Where a retry resumes after a failure in a state; anything else restarts from the start
+#: (the operator puts the part back in its holder first).
+RESUME_FROM = {
+    "locate_part": "locate_part",
+    "grasp": "locate_part",
+    "locate_hole": "locate_hole",
+    "approach": "approach",
+    "contact_g": "approach",
+}
+
+TERMINAL = ("done", "aborted", "fault")
+
+
+@add_state_features(AsyncTimeout)
+class _Machine(AsyncMachine):
+    pass
+
+
+@dataclass
+class RunSummary:
+    """The outcome of a run, as the CLI prints it (``--json``: ``asdict``)."""
+
+    success: bool
+    state: str
+    stopped_in: str | None
+    fault: dict[str, Any] | None
+    elapsed_s: float
+    cycle_s: float | None
+    regrasp_s: float | None
+    phases_s: dict[str, float] = field(default_factory=dict)
+    attempts: int = 1
+
+
+def default_deadlines(sc: Scenario, opt: CellOptions) -> dict[str, float]:
+    """Per-state deadlines (s): the planned motion time at the scenario's speeds, doubled,
+    plus a fixed allowance for the linear moves and gripper commands around it."""
+    sp, v, p = sc.speeds, sc.variants, sc.plan
+    theta0 = p.theta0_deg if p.theta0_deg is not None else 45.0
+    search = (
+        sc.hole.depth_mm + opt.clearance_mm + opt.approach_offset_mm + 2 * opt.contact_extra_mm
+    ) / sp.search_mm_s
+    return {
+        "locate_part": opt.vision_timeout_s + 5.0,
+        "grasp": 30.0 + 2 * (opt.edge_clearance_mm + opt.edge_search_extra_mm) / sp.search_mm_s,
+        "locate_hole": opt.vision_timeout_s + 5.0,
+        "approach": 30.0 + 2 * v.pre_tilt_deg / sp.tilt_deg_s,
+        "contact_g": 10.0 + 2 * search,
+        "tilt": 10.0 + 2 * 90.0 / sp.tilt_deg_s,
+        "regrasp": 10.0 + 2 * 90.0 / sp.regrasp_deg_s,
+        "tilt2": 10.0 + 2 * (theta0 / sp.tilt_deg_s + v.spring_push_mm / sp.search_mm_s),
+        "tuck": 10.0 + 2 * (90.0 / sp.tuck_deg_s + v.push_slide_mm / sp.search_mm_s),
+        "release": 20.0,
+    }
+
+
+class Executive:
+    """One insertion: the state machine's model, its runner, and the operator's verbs."""
+
+    def __init__(
+        self,
+        devices: Devices,
+        scenario: Scenario,
+        plan: PlanLike | None = None,
+        *,
+        options: CellOptions | None = None,
+        sink: RecordSink | None = None,
+        deadlines_s: dict[str, float] | None = None,
+    ) -> None:
+        opt = options or CellOptions()
+        if plan is None:
+            from sdi_hw.planner import plan as make_plan  # the lead's planner
+
+            plan = make_plan(scenario)
+        check_run(scenario, plan, opt)  # refuse before anything moves
+        self.sink: RecordSink = sink or NullSink()
+        self.raw_devices = devices
+        self.devices = logged(devices, self.sink)
+        self.scenario, self.plan, self.options = scenario, plan, opt
+        self.proc = Procedure(self.devices, scenario, plan, opt, self.sink)
+        deadlines = {**default_deadlines(scenario, opt), **(deadlines_s or {})}
+        states: list[Any] = ["idle", "done", "aborted", "fault", "retry"]
+        for name in PHASES:
+            states.append(
+                {
+                    "name": name,
+                    "timeout": deadlines[name],
+                    "on_timeout": ["_note_timeout", "timed_out"],
+                    "on_enter": "_run_phase",
+                }
+            )
+        trans: list[dict[str, Any]] = [{"trigger": "start", "source": "idle", "dest": PHASES[0]}]
+        for a, b in zip(PHASES, [*PHASES[1:], "done"], strict=True):
+            trans.append({"trigger": "next", "source": a, "dest": b})
+        trans += [
+            {
+                "trigger": "abort",
+                "source": [*PHASES, "retry"],
+                "dest": "aborted",
+                "prepare": "_begin_stop",
+            },
+            {"trigger": "fail", "source": list(PHASES), "dest": "fault", "prepare": "_begin_stop"},
+            {
+                "trigger": "timed_out",
+                "source": list(PHASES),
+                "dest": "fault",
+                "prepare": "_begin_stop",
+            },
+            {
+                "trigger": "retry",
+                "source": ["aborted", "fault"],
+                "dest": "retry",
+                "conditions": "_may_retry",
+            },
+        ]
+        for name in PHASES:
+            trans.append(
+                {
+                    "trigger": "resume",
+                    "source": "retry",
+                    "dest": name,
+                    "conditions": lambda ev, n=name: self._resume_to == n,
+                }
+            )
+        self.machine = _Machine(
+            model=self,
+            states=states,
+            transitions=trans,
+            initial="idle",
+            queued=False,
+            auto_transitions=False,
+            send_event=True,
+            after_state_change="_state_changed",
+        )
+        self.state: str
+        self._outcome: tuple[str, str] | None = None  # (state, "ok" | "error")
+        self._error: BaseException | None = None
+        self._failed_in: str | None = None
+        self._abort_reason = ""
+        self._resume_to = PHASES[0]
+        self._settled = asyncio.Event()
+        self._settled.set()
+        self._entered: list[tuple[str, float]] = []
+        self._t0: float | None = None
+        self.fault: Fault | None = None
+        self.attempts = 0
+        self._taps: list[asyncio.Task[None]] = []
+
+    # --- operator verbs -------------------------------------------------------------------
+
+    async def run(self) -> RunSummary:
+        """Run from the current state until done, aborted or fault; Ctrl-C (a cancellation
+        of the caller) aborts safely and is then re-raised."""
+        inner = asyncio.create_task(self._loop(), name="executive-runner")
+        try:
+            return await asyncio.shield(inner)
+        except asyncio.CancelledError:
+            await self.request_abort("cancelled (Ctrl-C)")
+            await asyncio.gather(inner, return_exceptions=True)
+            raise
+
+    async def request_abort(self, reason: str = "operator") -> bool:
+        """Abort whatever runs now; False when there is nothing to abort."""
+        if self.state not in (*PHASES, "retry"):
+            return False
+        self._abort_reason = reason
+        return bool(await self.abort())
+
+    async def request_retry(self) -> RunSummary:
+        """After an abort or a fault: resume where it is safe, else from the start."""
+        if not await self.retry():
+            raise ExecutiveError(f"cannot retry from {self.state}: {self._retry_refusal}")
+        return await self.run()
+
+    def snapshot(self) -> dict[str, Any]:
+        """For the live progress line: state, θ, ψ, wrist force, elapsed."""
+        now = time.monotonic()
+        theta, psi = self.proc.progress.angles(now)
+        w = self.devices.ft.latest()
+        return {
+            "state": self.state,
+            "theta_deg": theta,
+            "psi_deg": psi,
+            "force_n": None if w is None else w.force_norm_n,
+            "elapsed_s": 0.0 if self._t0 is None else now - self._t0,
+        }
+
+    async def close(self) -> None:
+        """Stop the record taps (idempotent)."""
+        for t in self._taps:
+            t.cancel()
+        await asyncio.gather(*self._taps, return_exceptions=True)
+        self._taps.clear()
+
+    # --- runner ---------------------------------------------------------------------------
+
+    async def _loop(self) -> RunSummary:
+        if not self._taps:
+            self._taps = [
+                asyncio.create_task(tap_wrench(self.raw_devices.ft, self.sink)),
+                asyncio.create_task(tap_pose(self.raw_devices.arm, self.sink)),
+            ]
+        if self._t0 is None:
+            self._t0 = time.monotonic()
+        self.attempts += 1
+        if self.state == "idle":
+            await self.start()
+        while True:
+            st = self.state
+            if st in PHASES:
+                if self._outcome == (st, "ok"):
+                    await self.next()
+                elif self._outcome == (st, "error"):
+                    await self.fail()
+                elif self._settled.is_set():
+                    # The trigger came back with no outcome and nobody is stopping the arm:
+                    # the cancellation was swallowed (outside cancel). Treat it as an abort.
+                    self._abort_reason = "the runner was cancelled"
+                    await self.abort()
+                else:
+                    await self._wait_settled()
+            elif st == "retry":
+                await self.resume()
+            else:
+                if st in ("aborted", "fault"):
+                    await self._wait_settled()
+                return self.summary()
+
+    async def _wait_settled(self) -> None:
+        try:
+            async with asyncio.timeout(SETTLE_DEADLINE_S):
+                await self._settled.wait()
+        except TimeoutError:
+            self.sink.write("/log", {"level": "error", "message": "abort handling overran"})
+
+    # --- callbacks (called by the machine) ------------------------------------------------
+
+    async def _run_phase(self, event: Any) -> None:
+        phase = self.state
+        self._outcome = None
+        try:
+            await getattr(self.proc, phase)()
+        except Exception as exc:  # a failed step: the runner fires `fail`
+            self._error = exc
+            self._outcome = (phase, "error")
+        else:
+            self._outcome = (phase, "ok")
+
+    def _note_timeout(self, event: Any) -> None:
+        self._error = StepTimeout(
+            f"state {self.state} exceeded its deadline of {event.state.timeout:.1f} s"
+        )
+
+    def _begin_stop(self, event: Any) -> None:
+        self._settled.clear()
+        self._failed_in = event.state.name
+
+    def _may_retry(self, event: Any) -> bool:
+        fault = self.raw_devices.arm.safety_fault()
+        if fault is not None:
+            self._retry_refusal = f"the arm reports {fault}; clear it first"
+            return False
+        self._retry_refusal = ""
+        return True
+
+    _retry_refusal = ""
+
+    async def on_enter_aborted(self, event: Any) -> None:
+        try:
+            await self._stop_safely(self._failed_in or "?", retreat=True)
+            self.sink.write(
+                "/log",
+                {
+                    "level": "warning",
+                    "message": f"aborted in {self._failed_in}: {self._abort_reason}",
+                },
+            )
+        finally:
+            self._settled.set()
+
+    async def on_enter_fault(self, event: Any) -> None:
+        try:
+            err = self._error or ExecutiveError("unknown failure")
+            state = self._failed_in or "?"
+            self.fault = Fault(
+                state=state, error=str(err), kind=type(err).__name__, readings=self._readings()
+            )
+            self.sink.write(
+                "/log",
+                {
+                    "level": "error",
+                    "message": self.fault.describe(),
+                    "readings": self.fault.readings,
+                },
+            )
+            await self._stop_safely(state, retreat=False)
+        finally:
+            self._settled.set()
+
+    async def on_enter_retry(self, event: Any) -> None:
+        failed = self._failed_in or PHASES[0]
+        self._resume_to = RESUME_FROM.get(failed, PHASES[0])
+        self._error = None
+        self.fault = None
+        self._outcome = None
+        self.sink.write(
+            "/log", {"level": "info", "message": f"retry after {failed}: from {self._resume_to}"}
+        )
+
+    def _state_changed(self, event: Any) -> None:
+        now = time.monotonic()
+        self._entered.append((self.state, now))
+        self.sink.write(
+            "/executive/state",
+            {
+                "from": event.transition.source,
+                "to": self.state,
+                "trigger": event.event.name,
+                "t_s": now,
+            },
+        )
+
+    # --- abort and fault handling ---------------------------------------------------------
+
+    async def _stop_safely(self, state: str, *, retreat: bool) -> None:
+        """Stop the arm (own deadline), hold the gripper (never open), retreat if safe."""
+        arm, grip = self.devices.arm, self.devices.gripper
+        try:
+            async with asyncio.timeout(STOP_DEADLINE_S):
+                await arm.stop(decel_m_s2=self._stop_decel())
+        except Exception as exc:
+            self._log_error(f"arm stop failed: {exc!r}")
+        try:
+            async with asyncio.timeout(HOLD_DEADLINE_S):
+                await grip.stop()
+        except Exception as exc:
+            self._log_error(f"gripper hold failed: {exc!r}")
+        if retreat and state in RETREAT_SAFE and arm.safety_fault() is None:
+            try:
+                async with asyncio.timeout(RETREAT_DEADLINE_S):
+                    await self.proc.retreat_up()
+            except Exception as exc:
+                self._log_error(f"retreat failed: {exc!r}")
+
+    def _stop_decel(self) -> float:
+        # Stop as firmly as the controller allows for tool motion (UR default max 2.5 m/s²,
+        # and at least the scenario's own acceleration).
+        return max(2.5, self.proc.accel_m_s2)
+
+    def _log_error(self, msg: str) -> None:
+        self.sink.write("/log", {"level": "error", "message": msg})
+
+    def _readings(self) -> dict[str, Any]:
+        snap = self.snapshot()
+        w = self.raw_devices.ft.latest()
+        out: dict[str, Any] = {
+            "theta_deg": snap["theta_deg"],
+            "psi_deg": snap["psi_deg"],
+            "tcp_pose": [float(v) for v in self.raw_devices.arm.tcp_pose()],
+            "arm_safety": self.raw_devices.arm.safety_fault(),
+        }
+        if w is not None:
+            out["force_n"] = list(w.force_n)
+            out["torque_nm"] = list(w.torque_nm)
+        if isinstance(self._error, ArmSafetyStop):
+            out["cause"] = "arm"
+        trips = self.proc.learned.trips
+        if trips:
+            out["guards"] = {k: round(v.value_n, 3) for k, v in trips.items()}
+        return out
+
+    # --- summary --------------------------------------------------------------------------
+
+    def summary(self) -> RunSummary:
+        now = time.monotonic()
+        phases: dict[str, float] = {}
+        for (st, t), nxt in zip(self._entered, [*self._entered[1:], (None, now)], strict=True):
+            if st in PHASES:
+                phases[st] = phases.get(st, 0.0) + (nxt[1] - t)
+        enter = {st: t for st, t in self._entered}
+        released = self.proc.learned.released_at
+        cycle = None
+        if self.state == "done" and released is not None and "contact_g" in enter:
+            cycle = released - enter["contact_g"]
+        return RunSummary(
+            success=self.state == "done",
+            state=self.state,
+            stopped_in=self._failed_in if self.state in ("aborted", "fault") else None,
+            fault=None if self.fault is None else asdict(self.fault),
+            elapsed_s=0.0 if self._t0 is None else now - self._t0,
+            cycle_s=cycle,
+            regrasp_s=phases.get("regrasp") if self.state == "done" else None,
+            phases_s=phases,
+            attempts=self.attempts,
+        )

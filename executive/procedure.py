@@ -1,0 +1,558 @@
+"""The work of each phase of the insertion (Section V-C, steps 1–7, and the paper's variants).
+
+Each public coroutine is one state's work; the state machine (``executive.machine``) runs it
+in the state's ``on_enter`` so an abort or the state's deadline cancels it between awaits. The
+procedure keeps what earlier phases learned (the part's top edge, the hole's frame corrected at
+contact G) so later phases — and a retry — can use it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Awaitable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from executive.errors import (
+    ArmSafetyStop,
+    ExecutiveError,
+    ForceLimitExceeded,
+    NoObjectInGripper,
+    NotSeen,
+)
+from executive.guarded import GuardTrip, guarded_move, subscription
+from executive.guards import require_object, require_sighting
+from executive.ports import Devices, PlanLike, WaypointLike
+from executive.telemetry import NullSink, RecordSink
+from executive.trajectory import (
+    SERVO_DT_S,
+    plane_vector,
+    resample,
+    shift_in_plane,
+    to_matrix,
+    to_ur,
+)
+from sdi_hw.config.task import Guard, Scenario
+from sdi_hw.geometry import TaskFrame, se3
+
+
+@dataclass(frozen=True)
+class CellOptions:
+    """Cell-side distances and limits that are not part of a scenario (mm, s, N)."""
+
+    #: Height of the fingertips above the part's top edge before the edge search.
+    edge_clearance_mm: float = 15.0
+    #: How far past the expected top edge the search may go before it gives up.
+    edge_search_extra_mm: float = 15.0
+    #: Lift after the edge search, before opening the gripper around the part.
+    edge_retract_mm: float = 5.0
+    #: Opening beyond the part's thickness while the fingers go down around it.
+    grasp_open_margin_mm: float = 15.0
+    grasp_force_n: float = 40.0
+    grip_speed_mm_s: float = 50.0
+    #: Lift out of the holder after grasping.
+    lift_mm: float = 60.0
+    #: Extra height (base +z) of the transit pose above the approach pose.
+    transit_mm: float = 50.0
+    #: Height of the part's lower tip above the hole's rim at the approach pose.
+    clearance_mm: float = 10.0
+    #: Distance of the lower tip from G along the floor at the approach (capped at half the floor).
+    approach_offset_mm: float = 10.0
+    #: How far past the expected contact a contact search may go.
+    contact_extra_mm: float = 10.0
+    #: Gripper force while the fingers slide over the part in regrasp.
+    regrasp_force_n: float = 10.0
+    #: Opening beyond the last planned opening at release.
+    release_margin_mm: float = 10.0
+    retreat_mm: float = 40.0
+    #: Downward press during the lego push-slide.
+    push_press_mm: float = 1.0
+    #: A regrasp chunk lasts at least this long, so the gripper (Modbus, ~10 ms a request)
+    #: gets a new opening at a pace it can follow while the arm streams the chunk.
+    regrasp_chunk_s: float = 0.25
+    vision_timeout_s: float = 2.0
+    vision_max_age_s: float = 1.0
+    #: Rotation of the sensor frame in the tool frame (rotation vector, rad).
+    sensor_in_tool_rotvec: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+#: Time a motion command may take beyond its planned duration before it counts as stuck:
+#: covers the controller's blend and settle at the end of a stream or a linear move.
+MOTION_MARGIN_S = 2.0
+
+
+@dataclass
+class Progress:
+    """What the live progress line shows; updated by the phases as they go."""
+
+    theta_deg: float = 90.0
+    psi_deg: float = 0.0
+    # The current streamed segment: start time (monotonic), knot times and angles.
+    seg_t0: float = 0.0
+    seg_t: Sequence[float] = ()
+    seg_theta: Sequence[float] = ()
+    seg_psi: Sequence[float] = ()
+
+    def angles(self, now: float) -> tuple[float, float]:
+        if len(self.seg_t) >= 2 and now >= self.seg_t0:
+            dt = now - self.seg_t0
+            return (
+                float(np.interp(dt, self.seg_t, self.seg_theta)),
+                float(np.interp(dt, self.seg_t, self.seg_psi)),
+            )
+        return self.theta_deg, self.psi_deg
+
+
+@dataclass
+class Learned:
+    """What earlier phases found out, for later phases and retries."""
+
+    part_pose: np.ndarray | None = None
+    top_edge_tcp: list[float] | None = None
+    grasp_tcp: list[float] | None = None
+    holding: bool = False
+    frame: TaskFrame | None = None
+    contact_frame: TaskFrame | None = None
+    trips: dict[str, GuardTrip] = field(default_factory=dict)
+    released_at: float | None = None
+
+
+def _first_exception(eg: BaseExceptionGroup[Any]) -> BaseException:
+    exc: BaseException = eg
+    while isinstance(exc, BaseExceptionGroup):
+        exc = exc.exceptions[0]
+    return exc
+
+
+async def together(*aws: Awaitable[Any]) -> list[Any]:
+    """Run awaitables concurrently; on the first failure cancel the rest and raise it."""
+    try:
+        async with asyncio.TaskGroup() as tg:
+            tasks = [tg.create_task(_as_coro(a)) for a in aws]
+    except BaseExceptionGroup as eg:
+        raise _first_exception(eg) from None
+    return [t.result() for t in tasks]
+
+
+async def _as_coro(a: Awaitable[Any]) -> Any:
+    return await a
+
+
+class Procedure:
+    """The insertion's phases against the device ports, for one scenario and plan."""
+
+    def __init__(
+        self,
+        devices: Devices,
+        scenario: Scenario,
+        plan: PlanLike,
+        options: CellOptions | None = None,
+        sink: RecordSink | None = None,
+    ) -> None:
+        self.dev = devices
+        self.sc = scenario
+        self.plan = plan
+        self.opt = options or CellOptions()
+        self.sink = sink or NullSink()
+        self.learned = Learned()
+        self.progress = Progress()
+        sp = scenario.speeds
+        self.accel_m_s2 = sp.accel_mm_s2 / 1e3 * (2.0 if scenario.variants.expedited else 1.0)
+        from scipy.spatial.transform import Rotation
+
+        self.r_tool_sensor = Rotation.from_rotvec(self.opt.sensor_in_tool_rotvec).as_matrix()
+
+    # --- helpers --------------------------------------------------------------------------
+
+    def log(self, message: str, **extra: Any) -> None:
+        self.sink.write("/log", {"level": "info", "message": message, **extra})
+
+    def _check_safety(self) -> None:
+        fault = self.dev.arm.safety_fault()
+        if fault is not None:
+            raise ArmSafetyStop(f"arm reports {fault}")
+
+    async def _move_l(self, t: np.ndarray, speed_mm_s: float) -> None:
+        self._check_safety()
+        here = np.asarray(self.dev.arm.tcp_pose()[:3], float)
+        dist_mm = float(np.linalg.norm(t[:3, 3] - here)) * 1e3
+        budget = dist_mm / speed_mm_s + 2 * speed_mm_s / 1e3 / self.accel_m_s2 + MOTION_MARGIN_S
+        async with asyncio.timeout(budget):
+            await self.dev.arm.move_l(to_ur(t), speed_mm_s / 1e3, self.accel_m_s2)
+
+    def _shifted_here(self, d_base_mm: Sequence[float]) -> np.ndarray:
+        t = to_matrix(self.dev.arm.tcp_pose())
+        t[:3, 3] += np.asarray(d_base_mm, float) / 1e3
+        return t
+
+    async def _watch_force(self) -> None:
+        """Raise once the wrist force exceeds the scenario's limit or the arm stops itself."""
+        limit = self.sc.thresholds.max_force_n
+        async with subscription(self.dev.ft) as stream:
+            async for s in stream:
+                if s.force_norm_n > limit:
+                    raise ForceLimitExceeded(
+                        f"wrist force {s.force_norm_n:.1f} N exceeds max_force_n {limit:.1f} N"
+                    )
+                self._check_safety()
+        raise ExecutiveError("the wrench stream ended during a motion")
+
+    async def watched(self, work: Awaitable[Any]) -> Any:
+        """Run ``work`` while watching the force limit and the arm's safety status."""
+        watch = asyncio.ensure_future(self._watch_force())
+        job = asyncio.ensure_future(work)
+        try:
+            done, _ = await asyncio.wait({watch, job}, return_when=asyncio.FIRST_COMPLETED)
+            if job in done:
+                return job.result()
+            watch.result()
+            raise ExecutiveError("force watch ended")
+        finally:
+            for t in (watch, job):
+                t.cancel()
+            await asyncio.gather(watch, job, return_exceptions=True)
+
+    async def _guarded(
+        self,
+        name: str,
+        guard: Guard,
+        move_plane: Sequence[float],
+        travel_mm: float,
+        speed_mm_s: float,
+        frame: TaskFrame | None,
+    ) -> GuardTrip:
+        """A guarded move along a task-plane direction (or a base one when frame is None)."""
+        self._check_safety()
+        if frame is not None:
+            move = plane_vector(frame, move_plane)
+            measure = None if guard.direction is None else plane_vector(frame, guard.direction)
+        else:
+            move = np.asarray(move_plane, float)
+            measure = None if guard.direction is None else np.asarray(guard.direction, float)
+        trip = await guarded_move(
+            self.dev.arm,
+            self.dev.ft,
+            name=name,
+            guard=guard,
+            move_dir_base=move,
+            measure_dir_base=measure,
+            speed_mm_s=speed_mm_s,
+            max_travel_mm=travel_mm,
+            accel_m_s2=self.accel_m_s2,
+            r_tool_sensor=self.r_tool_sensor,
+        )
+        self.learned.trips[name] = trip
+        self.log(f"guard {name} tripped", value_n=trip.value_n, travelled_mm=trip.travelled_mm)
+        return trip
+
+    def _waypoints(self, primitive: str) -> list[WaypointLike]:
+        return [w for w in self.plan.path if w.primitive == primitive]
+
+    def _frame(self) -> TaskFrame:
+        f = self.learned.contact_frame or self.learned.frame
+        if f is None:
+            raise ExecutiveError("the hole has not been located")
+        return f
+
+    @property
+    def contact_theta_deg(self) -> float:
+        return 90.0 - self.sc.variants.pre_tilt_deg
+
+    def _nearest(self, primitive: str, theta_deg: float) -> WaypointLike:
+        ws = self._waypoints(primitive)
+        return min(ws, key=lambda w: abs(w.theta_deg - theta_deg))
+
+    async def _stream(
+        self,
+        primitive: str,
+        ws: Sequence[WaypointLike],
+        progress: str,
+        rate_deg_s: float,
+        frame: TaskFrame,
+        offset_mm: tuple[float, float] = (0.0, 0.0),
+    ) -> None:
+        """Stream the arm along waypoints, timed by θ or ψ at ``rate_deg_s``, force-watched."""
+        if len(ws) < 2:
+            return
+        mats = [shift_in_plane(self.plan.tcp_pose(w, frame), frame, *offset_mm) for w in ws]
+        prog = [w.theta_deg if progress == "theta" else w.psi_deg for w in ws]
+        ts, poses = resample(mats, prog, rate_deg_s, SERVO_DT_S)
+        if not poses:
+            return
+        knots = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(prog)) / rate_deg_s)])
+        thetas = [w.theta_deg for w in ws]
+        psis = [w.psi_deg for w in ws]
+        self._segment(primitive, knots, thetas, psis)
+        self._check_safety()
+        async with asyncio.timeout(float(ts[-1]) + MOTION_MARGIN_S):
+            await self.watched(self.dev.arm.servo_path(poses, SERVO_DT_S))
+        self.progress.theta_deg, self.progress.psi_deg = thetas[-1], psis[-1]
+        self.progress.seg_t = ()
+
+    def _segment(
+        self,
+        primitive: str,
+        knots: Sequence[float],
+        thetas: Sequence[float],
+        psis: Sequence[float],
+    ) -> None:
+        p = self.progress
+        p.seg_t0, p.seg_t = time.monotonic(), list(map(float, knots))
+        p.seg_theta, p.seg_psi = list(map(float, thetas)), list(map(float, psis))
+        self.sink.write(
+            "/executive/segment",
+            {
+                "primitive": primitive,
+                "t_s": list(p.seg_t),
+                "theta_deg": list(p.seg_theta),
+                "psi_deg": list(p.seg_psi),
+            },
+        )
+
+    # --- phases ---------------------------------------------------------------------------
+
+    async def locate_part(self) -> None:
+        """Step 1: the part's pose from the camera (it stands in its holder)."""
+        s = await self.dev.vision.locate("part", self.opt.vision_timeout_s)
+        s = require_sighting(s, "part", time.monotonic(), self.opt.vision_max_age_s)
+        if abs(float(s.pose[2, 2])) < 0.9:
+            raise NotSeen("the part does not stand upright in its holder (tag z not vertical)")
+        self.learned.part_pose = np.asarray(s.pose, float)
+        self.learned.holding = False
+
+    def _grasp_rotation(self) -> np.ndarray:
+        """Tool pointing down the part, x from finger #1 (upper face) to finger #2."""
+        part = self.learned.part_pose
+        assert part is not None
+        z = -part[:3, 2]
+        x = -part[:3, 0]
+        x = x - (x @ z) * z
+        x /= np.linalg.norm(x)
+        return np.column_stack([x, np.cross(z, x), z])
+
+    async def grasp(self) -> None:
+        """Step 2: find the top edge by a force-guarded descent, then grasp at δ0."""
+        opt, sp = self.opt, self.sc.speeds
+        part = self.learned.part_pose
+        if part is None:
+            raise ExecutiveError("grasp before the part was located")
+        up = part[:3, 2]
+        rot = self._grasp_rotation()
+        above = se3(rot, part[:3, 3] + up * opt.edge_clearance_mm / 1e3)
+        await self._move_l(above, sp.travel_mm_s)
+        # Closed fingers make a flat pad for the edge search.
+        await self.dev.gripper.move(0.0, opt.grip_speed_mm_s, opt.grasp_force_n)
+        trip = await self._guarded(
+            "edge_search",
+            self.sc.thresholds.edge_search,
+            -up,
+            opt.edge_clearance_mm + opt.edge_search_extra_mm,
+            sp.search_mm_s,
+            frame=None,
+        )
+        top = np.asarray(trip.tcp_pose[:3], float)
+        self.learned.top_edge_tcp = trip.tcp_pose
+        await self._move_l(se3(rot, top + up * opt.edge_retract_mm / 1e3), sp.approach_mm_s)
+        width = min(
+            self.sc.part.thickness_mm + opt.grasp_open_margin_mm, self.sc.gripper.max_opening_mm
+        )
+        await self.dev.gripper.move(width, opt.grip_speed_mm_s, opt.grasp_force_n)
+        grasp_at = se3(rot, top - up * self.plan.delta0_mm / 1e3)
+        await self._move_l(grasp_at, sp.approach_mm_s)
+        out = await self.dev.gripper.move(0.0, opt.grip_speed_mm_s, opt.grasp_force_n)
+        require_object(out, "grasp")
+        self.learned.holding = True
+        self.learned.grasp_tcp = [float(v) for v in self.dev.arm.tcp_pose()]
+        await self._move_l(self._shifted_here(up * opt.lift_mm), sp.approach_mm_s)
+
+    async def locate_hole(self) -> None:
+        """Step 3: the hole's pose from the camera → the task plane (G at its origin)."""
+        s = await self.dev.vision.locate("hole", self.opt.vision_timeout_s)
+        s = require_sighting(s, "hole", time.monotonic(), self.opt.vision_max_age_s)
+        frame = TaskFrame.from_hole_pose(s.pose)
+        up = abs(float(frame.wall_dir[2]))
+        want = self.sc.hole.orientation
+        if (want == "level" and up < 0.9) or (want == "vertical" and up > 0.3):
+            raise NotSeen(
+                f"the hole seen is not {want}: its floor normal makes "
+                f"{np.degrees(np.arccos(min(1.0, up))):.0f} deg with vertical"
+            )
+        self.learned.frame = frame
+        self.learned.contact_frame = None
+
+    def _approach_offset(self) -> tuple[float, float]:
+        h = self.sc.hole
+        return (
+            min(self.opt.approach_offset_mm, h.floor_mm / 2),
+            h.depth_mm + self.opt.clearance_mm,
+        )
+
+    async def approach(self) -> None:
+        """Step 4: above the hole, the part perpendicular to it, not touching (pre-tilt: tilted)."""
+        if not self.learned.holding:
+            raise NoObjectInGripper("approach without the part in the gripper")
+        frame = self.learned.frame
+        if frame is None:
+            raise ExecutiveError("approach before the hole was located")
+        sp = self.sc.speeds
+        off = self._approach_offset()
+        w90 = self._nearest("tilt", 90.0)
+        vertical = shift_in_plane(self.plan.tcp_pose(w90, frame), frame, *off)
+        # Leave any contact first (a retry may start here), then go over the transit pose.
+        here = to_matrix(self.dev.arm.tcp_pose())
+        lift = max(0.0, (vertical[2, 3] - here[2, 3]) * 1e3) + self.opt.transit_mm
+        await self._move_l(self._shifted_here((0.0, 0.0, lift)), sp.travel_mm_s)
+        transit = vertical.copy()
+        transit[2, 3] += self.opt.transit_mm / 1e3
+        await self._move_l(transit, sp.travel_mm_s)
+        await self._move_l(vertical, sp.approach_mm_s)
+        self.progress.theta_deg, self.progress.psi_deg = 90.0, 0.0
+        theta_c = self.contact_theta_deg
+        if theta_c < 90.0:
+            ws = [w for w in self._waypoints("tilt") if w.theta_deg >= theta_c - 1e-9]
+            ws.sort(key=lambda w: -w.theta_deg)
+            self.log("pre-tilt before contact", theta_deg=theta_c)
+            await self._stream("pre_tilt", ws, "theta", sp.tilt_deg_s, frame, off)
+
+    async def contact_g(self) -> None:
+        """Step 5: down until the vertical threshold, then along the floor until the side one."""
+        frame = self.learned.frame
+        if frame is None:
+            raise ExecutiveError("contact before the hole was located")
+        th, sp, opt = self.sc.thresholds, self.sc.speeds, self.opt
+        off_x, off_y = self._approach_offset()
+        await self._guarded(
+            "contact_down",
+            th.contact_down,
+            (0.0, -1.0, 0.0),
+            off_y + opt.contact_extra_mm,
+            sp.search_mm_s,
+            frame,
+        )
+        trip = await self._guarded(
+            "contact_side",
+            th.contact_side,
+            (-1.0, 0.0, 0.0),
+            off_x + opt.contact_extra_mm,
+            sp.search_mm_s,
+            frame,
+        )
+        # Where G really is: the planned contact pose put where the arm now is, in the plane.
+        w = self._nearest("tilt", self.contact_theta_deg)
+        planned = self.plan.tcp_pose(w, frame)[:3, 3]
+        d = np.asarray(trip.tcp_pose[:3], float) - planned
+        shift = (d @ frame.floor_dir) * np.asarray(frame.floor_dir) + (
+            d @ frame.wall_dir
+        ) * np.asarray(frame.wall_dir)
+        self.learned.contact_frame = TaskFrame(
+            origin=np.asarray(frame.origin) + shift,
+            floor_dir=np.asarray(frame.floor_dir),
+            wall_dir=np.asarray(frame.wall_dir),
+        )
+        self.log("contact G", correction_mm=[float(v) * 1e3 for v in shift])
+        self.progress.theta_deg, self.progress.psi_deg = self.contact_theta_deg, 0.0
+
+    async def tilt(self) -> None:
+        """Step 6: tilt about G, θ → θ0."""
+        theta_c = self.contact_theta_deg
+        ws = [w for w in self._waypoints("tilt") if w.theta_deg <= theta_c + 1e-9]
+        ws.sort(key=lambda w: -w.theta_deg)
+        await self._stream("tilt", ws, "theta", self.sc.speeds.tilt_deg_s, self._frame())
+
+    async def regrasp(self) -> None:
+        """Step 7a: ψ → 90° − ε1 about A, the arm's stream and the opening coordinated.
+
+        The path is cut into chunks of at least ``regrasp_chunk_s``; in each chunk the arm
+        streams its poses while the gripper opens to the chunk's last planned opening, and both
+        must finish before the next chunk starts, so they never drift further apart than one
+        chunk.
+        """
+        ws = sorted(self._waypoints("regrasp"), key=lambda w: w.psi_deg)
+        if len(ws) < 2:
+            return
+        frame, rate, opt = self._frame(), self.sc.speeds.regrasp_deg_s, self.opt
+        chunk_deg = max(rate * opt.regrasp_chunk_s, 1e-6)
+        chunks: list[list[WaypointLike]] = [[ws[0]]]
+        for w in ws[1:]:
+            chunks[-1].append(w)
+            if w.psi_deg - chunks[-1][0].psi_deg >= chunk_deg - 1e-9:
+                chunks.append([w])
+        chunks = [c for c in chunks if len(c) >= 2]
+        for chunk in chunks:
+            dt = (chunk[-1].psi_deg - chunk[0].psi_deg) / rate
+            d_open = abs(chunk[-1].opening_mm - chunk[0].opening_mm)
+            speed = max(d_open / max(dt, 1e-3), 1.0)
+            grip = self.dev.gripper.move(chunk[-1].opening_mm, speed, opt.regrasp_force_n)
+            _, out = await together(self._stream("regrasp", chunk, "psi", rate, frame), grip)
+            if out.end == "stopped":
+                raise ExecutiveError(
+                    f"regrasp: the gripper stopped at {out.width_mm:.1f} mm "
+                    f"(planned {chunk[-1].opening_mm:.1f} mm)"
+                )
+
+    async def tilt2(self) -> None:
+        """Step 7b: tilt again, θ → ε2 (the dry cell's spring push comes after it)."""
+        ws = sorted(self._waypoints("tilt2"), key=lambda w: -w.theta_deg)
+        await self._stream("tilt2", ws, "theta", self.sc.speeds.tilt_deg_s, self._frame())
+        push = self.sc.variants.spring_push_mm
+        if push > 0:
+            # Push along the floor towards G to compress the spring; G moves with the part.
+            frame = self._frame()
+            self.log("spring push", push_mm=push)
+            await self.watched(
+                self._move_l(
+                    self._shifted_here(-push * np.asarray(frame.floor_dir)),
+                    self.sc.speeds.search_mm_s,
+                )
+            )
+            self.learned.contact_frame = TaskFrame(
+                origin=np.asarray(frame.origin) - push / 1e3 * np.asarray(frame.floor_dir),
+                floor_dir=np.asarray(frame.floor_dir),
+                wall_dir=np.asarray(frame.wall_dir),
+            )
+
+    async def tuck(self) -> None:
+        """Step 7c: rotate about finger #2's tip until θ = 0 (lego: then the push-slide)."""
+        ws = sorted(self._waypoints("tuck"), key=lambda w: -w.theta_deg)
+        frame = self._frame()
+        await self._stream("tuck", ws, "theta", self.sc.speeds.tuck_deg_s, frame)
+        slide = self.sc.variants.push_slide_mm
+        if slide > 0:
+            self.log("push-slide", slide_mm=slide)
+            d = slide * np.asarray(frame.floor_dir) - self.opt.push_press_mm * np.asarray(
+                frame.wall_dir
+            )
+            await self.watched(self._move_l(self._shifted_here(d), self.sc.speeds.search_mm_s))
+
+    async def release(self) -> None:
+        """Open the fingers, then retreat out of the hole."""
+        last = self.plan.path[-1].opening_mm if self.plan.path else 0.0
+        width = min(last + self.opt.release_margin_mm, self.sc.gripper.max_opening_mm)
+        await self.dev.gripper.move(width, self.opt.grip_speed_mm_s, self.opt.grasp_force_n)
+        self.learned.holding = False
+        self.learned.released_at = time.monotonic()
+        up = np.asarray(self._frame().wall_dir) * self.opt.retreat_mm
+        await self._move_l(self._shifted_here(up), self.sc.speeds.approach_mm_s)
+
+    async def retreat_up(self) -> None:
+        """After an abort where it is safe: straight up (base +z), nothing else."""
+        await self._move_l(
+            self._shifted_here((0.0, 0.0, self.opt.retreat_mm)), self.sc.speeds.approach_mm_s
+        )
+
+
+PHASES: tuple[str, ...] = (
+    "locate_part",
+    "grasp",
+    "locate_hole",
+    "approach",
+    "contact_g",
+    "tilt",
+    "regrasp",
+    "tilt2",
+    "tuck",
+    "release",
+)

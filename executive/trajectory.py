@@ -1,0 +1,88 @@
+"""Pose arithmetic for the procedure: shifting planned poses in the task plane, timing paths.
+
+Planned poses are 4×4 base-frame transforms (the planner's ``tcp_pose``); the arm takes UR poses.
+A path of waypoints is timed by its progress angle (θ for tilts and tuck, ψ for regrasp) at the
+scenario's angular speed and resampled at the servo period with linear position and spherical
+rotation interpolation, so the arm sees a smooth stream whatever the planner's resolution.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation, Slerp
+
+from sdi_hw.geometry import TaskFrame, matrix_to_pose, pose_to_matrix
+
+Matrix = NDArray[np.float64]
+
+#: Servo stream period: 20 ms (50 Hz) is smooth for the arm's interpolator at the paper's
+#: speeds and light enough for the RTDE mailbox on CB3 and e-Series alike.
+SERVO_DT_S = 0.02
+
+
+def to_ur(t: Matrix) -> list[float]:
+    """4×4 → UR pose as plain floats (for drivers and JSON records)."""
+    return [float(v) for v in matrix_to_pose(t)]
+
+
+def to_matrix(pose: Sequence[float]) -> Matrix:
+    return pose_to_matrix(np.asarray(pose, float))
+
+
+def shift_in_plane(t: Matrix, frame: TaskFrame, dx_mm: float, dy_mm: float) -> Matrix:
+    """``t`` moved by (dx, dy) mm along the task plane's floor and wall directions."""
+    out = np.array(t, float)
+    out[:3, 3] += (dx_mm * np.asarray(frame.floor_dir) + dy_mm * np.asarray(frame.wall_dir)) / 1e3
+    return out
+
+
+def plane_vector(frame: TaskFrame, v_xyz: Sequence[float]) -> Matrix:
+    """A task-plane vector (x floor, y wall, z normal) in the base frame."""
+    x, y, z = (float(c) for c in v_xyz)
+    return (
+        x * np.asarray(frame.floor_dir)
+        + y * np.asarray(frame.wall_dir)
+        + z * np.asarray(frame.normal)
+    )
+
+
+def knot_times(progress_deg: Sequence[float], rate_deg_s: float) -> NDArray[np.float64]:
+    """Time (s) at which each waypoint is reached when progress runs at ``rate_deg_s``."""
+    prog = np.abs(np.diff(np.asarray(progress_deg, float)))
+    return np.concatenate([[0.0], np.cumsum(prog / rate_deg_s)])
+
+
+def resample(
+    poses: Sequence[Matrix], progress_deg: Sequence[float], rate_deg_s: float, dt_s: float
+) -> tuple[NDArray[np.float64], list[list[float]]]:
+    """Times and UR poses along a path timed at ``rate_deg_s`` of progress, one every ``dt_s``.
+
+    The first pose is left out (the arm is there already); the last one is always included.
+    Waypoints that add no progress are dropped.
+    """
+    if len(poses) != len(progress_deg):
+        raise ValueError("one progress value per pose")
+    t_all = knot_times(progress_deg, rate_deg_s)
+    keep = np.concatenate([[True], np.diff(t_all) > 1e-9])
+    t_knots = t_all[keep]
+    mats = [np.asarray(p, float) for p, k in zip(poses, keep, strict=True) if k]
+    if len(mats) < 2:
+        return np.zeros(0), []
+    total = float(t_knots[-1])
+    n = max(1, int(np.ceil(total / dt_s)))
+    ts = np.linspace(0.0, total, n + 1)[1:]
+    slerp = Slerp(t_knots, Rotation.from_matrix(np.stack([m[:3, :3] for m in mats])))
+    pos = np.stack([m[:3, 3] for m in mats])
+    out: list[list[float]] = []
+    for t, r in zip(ts, slerp(ts), strict=True):
+        p = [float(np.interp(t, t_knots, pos[:, k])) for k in range(3)]
+        out.append([*p, *(float(v) for v in r.as_rotvec())])
+    return ts, out
+
+
+def duration_s(progress_deg: Sequence[float], rate_deg_s: float) -> float:
+    """How long a path of this progress takes at ``rate_deg_s``."""
+    return float(np.sum(np.abs(np.diff(np.asarray(progress_deg, float))))) / rate_deg_s

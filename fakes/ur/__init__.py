@@ -1,0 +1,1 @@
+"""A protocol-level fake UR controller: RTDE, primary/secondary/real-time, dashboard, URScript."""

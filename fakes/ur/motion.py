@@ -1,0 +1,225 @@
+"""The arm's motion generator: one active motion at a time, stepped once per controller cycle.
+
+Perfect tracking (actual = target). Trajectories are time-scaled by the speed slider, so a
+slider at 50 % makes every move take twice as long, as the real controller's speed scaling does.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from fakes.ur import kinematics
+from fakes.ur.kinematics import QD_MAX, Array
+
+
+class MotionError(ValueError):
+    """A motion that cannot be executed (unreachable pose, joint limit)."""
+
+
+@dataclass
+class Trapezoid:
+    """A 1-D trapezoidal (or triangular) profile over ``distance`` with limits ``v`` and ``a``."""
+
+    distance: float
+    v: float
+    a: float
+    t_acc: float = field(init=False)
+    t_flat: float = field(init=False)
+    duration: float = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.v = max(abs(self.v), 1e-9)
+        self.a = max(abs(self.a), 1e-9)
+        d = abs(self.distance)
+        if self.v * self.v / self.a > d:  # triangular: never reaches v
+            self.v = math.sqrt(d * self.a)
+        self.t_acc = self.v / self.a
+        self.t_flat = (d - self.v * self.t_acc) / self.v if self.v > 1e-12 else 0.0
+        self.duration = 2 * self.t_acc + max(self.t_flat, 0.0)
+
+    def at(self, t: float) -> tuple[float, float]:
+        """(position, speed) at time ``t``."""
+        d = abs(self.distance)
+        if t <= 0:
+            return 0.0, 0.0
+        if t >= self.duration:
+            return d, 0.0
+        if t < self.t_acc:
+            return 0.5 * self.a * t * t, self.a * t
+        if t < self.t_acc + self.t_flat:
+            return 0.5 * self.a * self.t_acc**2 + self.v * (t - self.t_acc), self.v
+        rem = self.duration - t
+        return d - 0.5 * self.a * rem * rem, self.a * rem
+
+
+def _profile(distance: float, v: float, a: float, t: float) -> Trapezoid:
+    if t > 0:  # the move takes t seconds: one third accelerating, one third cruising
+        v = 1.5 * distance / t
+        a = v / (t / 3)
+    return Trapezoid(distance, v, a)
+
+
+class Motion:
+    """Base: ``step(q, dt)`` returns the next joint target; ``done`` when finished."""
+
+    kind = "idle"
+    done = False
+
+    def step(self, q: Array, qd: Array, dt: float) -> Array:  # pragma: no cover - interface
+        return q
+
+
+class JointMove(Motion):
+    kind = "movej"
+
+    def __init__(self, q0: Array, q1: Array, a: float, v: float, t: float = 0.0) -> None:
+        self.q0, self.q1 = q0.copy(), q1.copy()
+        self.dq = q1 - q0
+        self.length = float(np.max(np.abs(self.dq)))
+        self.prof = _profile(self.length, v, a, t)
+        self.t = 0.0
+
+    def step(self, q: Array, qd: Array, dt: float) -> Array:
+        self.t += dt
+        if self.length < 1e-12:
+            self.done = True
+            return self.q1.copy()
+        s, _ = self.prof.at(self.t)
+        if self.t >= self.prof.duration:
+            self.done = True
+            return self.q1.copy()
+        return self.q0 + self.dq * (s / self.length)
+
+
+class LinearMove(Motion):
+    kind = "movel"
+
+    def __init__(self, t0: Array, t1: Array, q0: Array, a: float, v: float, t: float = 0.0):
+        self.p0, self.p1 = t0[:3, 3].copy(), t1[:3, 3].copy()
+        self.t1 = t1
+        rots = Rotation.from_matrix(np.stack([t0[:3, :3], t1[:3, :3]]))
+        self.slerp = Slerp([0.0, 1.0], rots)
+        self.angle = float((rots[0].inv() * rots[1]).magnitude())
+        self.length = float(np.linalg.norm(self.p1 - self.p0))
+        # The rotation rides along; a pure rotation uses a and v as rad/s² and rad/s.
+        dist = self.length if self.length > 1e-6 else self.angle
+        self.dist = dist
+        self.prof = _profile(dist, v, a, t)
+        self.t = 0.0
+        self.q1 = kinematics.inverse(t1, q0)  # raises IKError when unreachable
+
+    def step(self, q: Array, qd: Array, dt: float) -> Array:
+        self.t += dt
+        if self.dist < 1e-9 or self.t >= self.prof.duration:
+            self.done = True
+            return kinematics.inverse(self.t1, q)
+        s, _ = self.prof.at(self.t)
+        u = s / self.dist
+        pose = np.eye(4)
+        pose[:3, :3] = self.slerp([u]).as_matrix()[0]
+        pose[:3, 3] = self.p0 + (self.p1 - self.p0) * u
+        return kinematics.inverse(pose, q)
+
+
+def _ramp(cur: Array, target: Array, step: float) -> Array:
+    """Move vector ``cur`` towards ``target`` by at most ``step`` (norm), keeping direction."""
+    diff = target - cur
+    n = float(np.linalg.norm(diff))
+    if n <= step or n < 1e-12:
+        return target.copy()
+    return cur + diff * (step / n)
+
+
+class SpeedJ(Motion):
+    kind = "speedj"
+
+    def __init__(self, qd_now: Array, qd_target: Array, a: float) -> None:
+        self.vel = qd_now.copy()
+        self.target = qd_target.copy()
+        self.a = max(a, 1e-9)
+
+    @property
+    def reached(self) -> bool:
+        return bool(np.allclose(self.vel, self.target, atol=1e-9))
+
+    def step(self, q: Array, qd: Array, dt: float) -> Array:
+        self.vel = _ramp(self.vel, self.target, self.a * dt)
+        return q + self.vel * dt
+
+
+class SpeedL(Motion):
+    kind = "speedl"
+
+    def __init__(self, flange: Array, tcp: Array, twist_now: Array, twist: Array, a: float):
+        self.tcp = tcp  # 4×4 TCP in flange
+        self.pose = flange @ tcp  # TCP in base, integrated
+        self.vel = twist_now.copy()
+        self.target = twist.copy()
+        self.a = max(a, 1e-9)
+
+    @property
+    def reached(self) -> bool:
+        return bool(np.allclose(self.vel, self.target, atol=1e-9))
+
+    def step(self, q: Array, qd: Array, dt: float) -> Array:
+        self.vel = _ramp(self.vel, self.target, self.a * dt)
+        nxt = self.pose.copy()
+        nxt[:3, 3] += self.vel[:3] * dt
+        w = self.vel[3:] * dt
+        if np.linalg.norm(w) > 0:
+            nxt[:3, :3] = Rotation.from_rotvec(w).as_matrix() @ nxt[:3, :3]
+        qn = kinematics.inverse(nxt @ np.linalg.inv(self.tcp), q)
+        self.pose = nxt
+        return qn
+
+
+class Servo(Motion):
+    kind = "servoj"
+
+    def __init__(self, target: Array, t: float) -> None:
+        self.set_target(target, t)
+
+    def set_target(self, target: Array, t: float) -> None:
+        self.target = target.copy()
+        self.remaining = max(t, 1e-6)
+
+    def step(self, q: Array, qd: Array, dt: float) -> Array:
+        frac = min(1.0, dt / self.remaining)
+        self.remaining = max(self.remaining - dt, dt)
+        delta = np.clip((self.target - q) * frac, -QD_MAX * dt, QD_MAX * dt)
+        return q + delta
+
+
+class Stop(Motion):
+    """Linear deceleration to rest in ``T = speed / a`` (joint or tool space measure)."""
+
+    kind = "stop"
+
+    def __init__(self, qd: Array, a: float, speed: float, cause: str) -> None:
+        self.qd0 = qd.copy()
+        self.cause = cause
+        a = max(a, 1e-9)
+        self.duration = speed / a if speed > 1e-12 else 0.0
+        self.t = 0.0
+
+    def step(self, q: Array, qd: Array, dt: float) -> Array:
+        self.t += dt
+        if self.t >= self.duration:
+            self.done = True
+            # area under the remaining ramp inside this cycle
+            rem = max(self.duration - (self.t - dt), 0.0)
+            frac = rem / self.duration if self.duration > 0 else 0.0
+            return q + self.qd0 * frac * rem * 0.5
+        scale = 1.0 - self.t / self.duration
+        return q + self.qd0 * scale * dt
+
+
+class Idle(Motion):
+    kind = "idle"
+
+    def step(self, q: Array, qd: Array, dt: float) -> Array:
+        return q

@@ -1,0 +1,148 @@
+"""Primary (30001), secondary (30002) and real-time (30003) listeners.
+
+All three accept URScript. Primary and secondary send the VERSION robot message first, then
+ROBOT_STATE at 10 Hz and the robot messages the controller broadcasts (program started/stopped,
+compile and runtime errors, ``textmsg``). Real-time sends nothing (it is deprecated for data
+and clients such as ur_rtde never read it).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import re
+import time
+from typing import TYPE_CHECKING
+
+from fakes.ur import primary_codec as pc
+
+if TYPE_CHECKING:
+    from fakes.ur.controller import FakeURController
+
+#: ROBOT_STATE period on primary/secondary (10 Hz, spec §3.2).
+STATE_PERIOD_S = 0.1
+#: Script text buffered per connection before the fake gives up on a block that never ends.
+MAX_SCRIPT_BYTES = 4 << 20
+
+_OPEN = re.compile(r"^\s*(def|sec|thread|if|while)\b.*:\s*(#.*)?$")
+_END = re.compile(r"^\s*end\s*(#.*)?$")
+
+
+class ScriptSplitter:
+    """Cuts a text stream into scripts: whole top-level blocks, or runs of bare statements."""
+
+    def __init__(self) -> None:
+        self.buf = ""
+        self.depth = 0
+        self.block: list[str] = []
+        self.bare: list[str] = []
+
+    def feed(self, text: str) -> list[str]:
+        self.buf += text
+        out: list[str] = []
+        *lines, self.buf = self.buf.split("\n")
+        for line in lines:
+            code = line.split("#", 1)[0].strip() if '"' not in line else line.strip()
+            if self.depth == 0 and not _OPEN.match(line):
+                if code:
+                    self.bare.append(line)
+                continue
+            if self.depth == 0 and self.bare:
+                out.append("\n".join(self.bare) + "\n")
+                self.bare = []
+            self.block.append(line)
+            if _OPEN.match(line):
+                self.depth += 1
+            elif _END.match(line):
+                self.depth -= 1
+            if self.depth == 0:
+                out.append("\n".join(self.block) + "\n")
+                self.block = []
+        if self.depth == 0 and self.bare:
+            out.append("\n".join(self.bare) + "\n")
+            self.bare = []
+        return out
+
+
+class ScriptPort:
+    """One of 30001/30002/30003."""
+
+    def __init__(self, ctrl: FakeURController, name: str, streams_state: bool) -> None:
+        self.ctrl = ctrl
+        self.name = name
+        self.streams_state = streams_state
+        self.server: asyncio.Server | None = None
+        self.writers: set[asyncio.StreamWriter] = set()
+        self.tasks: set[asyncio.Task[None]] = set()
+        self.stalled_until = 0.0
+        self.corrupt = False
+
+    async def start(self, host: str, port: int) -> int:
+        self.server = await asyncio.start_server(self._client, host, port)
+        return self.server.sockets[0].getsockname()[1]
+
+    async def stop(self) -> None:
+        if self.server is not None:
+            self.server.close()
+        self.drop()
+        for t in list(self.tasks):
+            t.cancel()
+        await asyncio.gather(*self.tasks, return_exceptions=True)
+        if self.server is not None:
+            await self.server.wait_closed()
+
+    def drop(self) -> None:
+        for w in list(self.writers):
+            w.transport.abort()
+
+    def broadcast(self, data: bytes) -> None:
+        if not self.streams_state:
+            return
+        if self.stalled_until and time.monotonic() < self.stalled_until:
+            return
+        if self.corrupt:
+            self.corrupt = False
+            data = b"\x00\x00\x00\x02\x14"  # message size 2: smaller than the 5-byte header
+        for w in list(self.writers):
+            if not w.transport.is_closing():
+                w.write(data)
+
+    async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        task = asyncio.current_task()
+        assert task is not None
+        self.tasks.add(task)
+        self.writers.add(writer)
+        sender: asyncio.Task[None] | None = None
+        try:
+            if self.streams_state:
+                writer.write(self.ctrl.version_message())
+                sender = asyncio.create_task(self._send_state(writer))
+            splitter = ScriptSplitter()
+            while True:
+                data = await reader.read(65536)
+                if not data:
+                    break
+                for script in splitter.feed(data.decode("utf-8", "replace")):
+                    self.ctrl.submit_script(script, self.name)
+                if len(splitter.buf) + sum(map(len, splitter.block)) > MAX_SCRIPT_BYTES:
+                    break
+        except (ConnectionError, asyncio.CancelledError):
+            pass
+        finally:
+            if sender is not None:
+                sender.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await sender
+            self.writers.discard(writer)
+            writer.close()
+            self.tasks.discard(task)
+
+    async def _send_state(self, writer: asyncio.StreamWriter) -> None:
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        k = 0
+        while not writer.transport.is_closing():
+            if not (self.stalled_until and time.monotonic() < self.stalled_until):
+                writer.write(self.ctrl.robot_state_message())
+            k += 1
+            await asyncio.sleep(max(0.0, t0 + k * STATE_PERIOD_S - loop.time()))

@@ -1,0 +1,1 @@
+"""A wrist webcam fake: renders the cell's AprilTags from the world and serves MJPEG over HTTP."""

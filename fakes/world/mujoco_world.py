@@ -1,0 +1,459 @@
+"""The cell's physics: a MuJoCo world behind every fake (implements ``CellWorld``).
+
+The UR fake's commanded flange pose drives a mocap body; a soft weld pulls the gripper after it
+(the tool is never teleported). The 2F fake's opening drives a position servo on the two finger
+pads, with the 2F-85's force limit and speed. The FT 300 fake reads the wrench that the physics
+transmits through the sensor site between the flange and the tool. Contacts between pads, part,
+holder and hole are MuJoCo's, with the scenario's friction per surface.
+
+Two ways to run:
+
+- real time: :meth:`MujocoWorld.start` steps in its own thread on absolute deadlines
+  (one step per ``timestep_s``), handing the latest state over under a lock; every
+  ``CellWorld`` call only copies under that lock, so the event loop never waits on physics;
+- manual: :meth:`MujocoWorld.step_for` advances the world in the caller's thread as fast as
+  it can (tests drive the world directly this way).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+from typing import Self
+
+import mujoco
+import numpy as np
+
+from fakes.world.base import Array, TaggedBody, WorldSnapshot
+from fakes.world.contact import ContactParams, load_contact_params
+from fakes.world.scene import CellLayout, Scene, build_scene
+from sdi_hw.config import Scenario, load_scenario
+from sdi_hw.errors import SdiError
+from sdi_hw.geometry import invert
+
+#: If the stepping thread falls this far behind its deadlines (a busy machine), it stops trying
+#: to catch up and re-anchors: world time then lags wall time instead of bursting steps.
+MAX_LAG_S = 0.05
+#: How long :meth:`MujocoWorld.stop` waits for the stepping thread (a step is < 1 ms).
+STOP_TIMEOUT_S = 2.0
+#: A part is "inserted" when its box lies inside the pocket within this tolerance (m) ...
+INSERTED_TOL_M = 0.001
+#: ... and its length is within this angle of the floor (rad).
+INSERTED_TILT_RAD = np.radians(5.0)
+#: The part still "stands in its holder" within these of its home pose (m, rad).
+HOME_TOL_M = 0.005
+HOME_TILT_RAD = np.radians(10.0)
+#: A grasp counts as lost after this long without both pads on the part (s): contacts flicker
+#: for a step or two while a pad slides, which is not a drop.
+GRASP_LOST_S = 0.05
+#: Opening the hand more than this beyond its last grasping opening is a release, not a slip (m).
+RELEASE_MARGIN_M = 0.003
+#: A commanded flange pose whose rotation is this far from orthonormal is rejected.
+ROTATION_TOL = 1e-6
+
+
+class WorldError(SdiError):
+    """The physics world was asked something it cannot do (bad input, wrong mode)."""
+
+
+class WorldInputError(WorldError, ValueError):
+    """A commanded pose or opening is malformed (wrong shape, not finite, not a rotation)."""
+
+
+class WorldUnstable(WorldError):
+    """MuJoCo reported a numerical blow-up (bad accelerations) and reset the simulation."""
+
+
+@dataclass(frozen=True)
+class StepStats:
+    """Counters of the stepping, for the bench and the run report."""
+
+    steps: int
+    overruns: int
+    mean_step_s: float
+    max_step_s: float
+    realtime: bool
+
+
+def _check_pose(t: Array) -> Array:
+    a = np.asarray(t, dtype=float)
+    if a.shape != (4, 4):
+        raise WorldInputError(f"flange pose must be a 4x4 matrix, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise WorldInputError("flange pose has non-finite entries")
+    r = a[:3, :3]
+    if (
+        np.abs(r.T @ r - np.eye(3)).max() > ROTATION_TOL
+        or np.linalg.det(r) < 0
+        or np.abs(a[3] - (0, 0, 0, 1)).max() > 0
+    ):
+        raise WorldInputError("flange pose is not a rigid transform (rotation not orthonormal)")
+    return a.copy()
+
+
+def _mat_quat(r: Array) -> Array:
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(r).reshape(9))
+    return q
+
+
+class MujocoWorld:
+    """The simulated cell's physics; thread-safe, implements :class:`fakes.world.base.CellWorld`."""
+
+    def __init__(
+        self,
+        scenario: Scenario | str = "card",
+        *,
+        layout: CellLayout | None = None,
+        params: ContactParams | None = None,
+    ) -> None:
+        sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+        self.scene: Scene = build_scene(sc, params or load_contact_params(), layout)
+        self.model = mujoco.MjModel.from_xml_string(self.scene.xml)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self._dt = float(m.opt.timestep)
+        name = mujoco.mj_name2id
+        self._b_flange = name(m, mujoco.mjtObj.mjOBJ_BODY, "flange")
+        self._b_tool = name(m, mujoco.mjtObj.mjOBJ_BODY, "tool")
+        self._b_part = name(m, mujoco.mjtObj.mjOBJ_BODY, "part")
+        self._mocap = int(m.body_mocapid[name(m, mujoco.mjtObj.mjOBJ_BODY, "flange_mocap")])
+        self._g_pad1 = name(m, mujoco.mjtObj.mjOBJ_GEOM, "pad1")
+        self._g_pad2 = name(m, mujoco.mjtObj.mjOBJ_GEOM, "pad2")
+        self._g_part = name(m, mujoco.mjtObj.mjOBJ_GEOM, "part")
+        self._q_pad1 = int(m.jnt_qposadr[name(m, mujoco.mjtObj.mjOBJ_JOINT, "pad1")])
+        self._q_pad2 = int(m.jnt_qposadr[name(m, mujoco.mjtObj.mjOBJ_JOINT, "pad2")])
+        self._s_force = int(m.sensor_adr[name(m, mujoco.mjtObj.mjOBJ_SENSOR, "ft_force")])
+        self._s_torque = int(m.sensor_adr[name(m, mujoco.mjtObj.mjOBJ_SENSOR, "ft_torque")])
+        self._geom_names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, i) for i in range(m.ngeom)]
+        fingers = self.scene.params.fingers
+        self._max_open = self.scene.scenario.gripper.max_opening_mm / 1000
+        self._min_speed, self._max_speed = fingers.min_speed_m_s, fingers.max_speed_m_s
+        self._max_force = fingers.max_force_n
+
+        # Inputs (written by any thread under the lock, applied by the stepping thread).
+        self._lock = threading.Lock()
+        self._stepped = threading.Condition(self._lock)
+        self._cmd_flange = self.scene.t_base_flange_home.copy()
+        self._cmd_opening = self._max_open
+        self._cmd_speed = fingers.default_speed_m_s
+        self._cmd_force = fingers.max_force_n
+        self._setpoint = self._max_open  # the servo's ramped set-point (stepping thread only)
+
+        d = self.data
+        d.qpos[self._q_pad1] = d.qpos[self._q_pad2] = self._max_open / 2
+        d.ctrl[0] = self._max_open
+        mujoco.mj_forward(m, d)
+
+        # Published state (written after each step under the lock).
+        self._grasped_now = False
+        self._ungrasped_steps = 0
+        self._held_opening = 0.0
+        self._slipped = False
+        self._steps = 0
+        self._overruns = 0
+        self._step_time_sum = 0.0
+        self._step_time_max = 0.0
+        self._publish()
+
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._error: BaseException | None = None
+
+    # --- CellWorld: inputs -------------------------------------------------------------------
+    def set_flange_pose(self, t_base_flange: Array) -> None:
+        t = _check_pose(t_base_flange)
+        with self._lock:
+            self._cmd_flange = t
+
+    def flange_pose(self) -> Array:
+        with self._lock:
+            return self._cmd_flange.copy()
+
+    def set_finger_target(self, opening_m: float) -> None:
+        o = float(opening_m)
+        if not np.isfinite(o):
+            raise WorldInputError(f"finger opening must be finite, got {opening_m!r}")
+        with self._lock:
+            self._cmd_opening = float(np.clip(o, 0.0, self._max_open))
+
+    def finger_opening(self) -> float:
+        with self._lock:
+            return self._pub_opening
+
+    # --- CellWorld: outputs ------------------------------------------------------------------
+    def wrist_wrench(self) -> Array:
+        with self._lock:
+            return self._pub_wrench.copy()
+
+    def camera_pose(self) -> Array:
+        with self._lock:
+            return self._pub_tool @ self.scene.layout.cam_in_flange
+
+    def tagged_bodies(self) -> list[TaggedBody]:
+        lay = self.scene.layout
+        with self._lock:
+            part_tag = self._pub_part @ self.scene.t_part_tag
+        hole_tag = self.scene.t_base_hole @ self.scene.t_hole_tag
+        return [
+            TaggedBody("part", lay.part_tag_id, lay.part_tag_size_m, part_tag),
+            TaggedBody("hole", lay.hole_tag_id, lay.hole_tag_size_m, hole_tag),
+        ]
+
+    def snapshot(self) -> WorldSnapshot:
+        with self._lock:
+            part = self._pub_part.copy()
+            pairs = self._pub_pairs.copy()
+            snap = dict(
+                time_s=self._pub_time,
+                t_base_flange=self._cmd_flange.copy(),
+                finger_opening_m=self._pub_opening,
+                wrench_sensor=self._pub_wrench.copy(),
+                t_base_part=part,
+            )
+            grasped, slipped = self._pub_grasped, self._pub_slipped
+        in_pocket = not grasped and self._in_pocket(part)
+        inserted = in_pocket and not slipped
+        dropped = not grasped and not inserted and (slipped or not self._at_home(part))
+        return WorldSnapshot(
+            **snap,
+            part_grasped=grasped,
+            part_inserted=inserted,
+            part_dropped=dropped,
+            contacts=self._pair_names(pairs),
+        )
+
+    # --- extras beyond CellWorld (the 2F fake and fault hooks may use them) -------------------
+    def set_finger_speed(self, speed_m_s: float) -> None:
+        """The 2F's closing speed (clamped to its 20–150 mm/s)."""
+        with self._lock:
+            self._cmd_speed = float(np.clip(speed_m_s, self._min_speed, self._max_speed))
+
+    def set_finger_force(self, force_n: float) -> None:
+        """The 2F's grip force limit (clamped to 0–235 N)."""
+        with self._lock:
+            self._cmd_force = float(np.clip(force_n, 0.0, self._max_force))
+
+    def set_pad_friction(self, mu_a: float | None = None, mu_b: float | None = None) -> None:
+        """Change a pad's friction (a fault hook: an oily finger makes the part slip)."""
+        with self._lock:
+            if mu_a is not None:
+                self.model.geom_friction[self._g_pad1, 0] = max(float(mu_a), 1e-6)
+            if mu_b is not None:
+                self.model.geom_friction[self._g_pad2, 0] = max(float(mu_b), 1e-6)
+
+    def part_pose(self) -> Array:
+        """Ground truth: the part frame (lower tip centre, z along the length) in base."""
+        with self._lock:
+            return self._pub_part.copy()
+
+    def tool_pose(self) -> Array:
+        """Ground truth: where the physics has the flange (it lags the command slightly)."""
+        with self._lock:
+            return self._pub_tool.copy()
+
+    def hole_pose(self) -> Array:
+        """The hole frame: origin at G, x along the floor, z out of the hole."""
+        return self.scene.t_base_hole.copy()
+
+    def contact_forces(self) -> dict[str, Array]:
+        """Ground truth: the summed contact force (base frame, N) on the part per other geom."""
+        with self._lock:
+            return {k: v.copy() for k, v in self._pub_part_forces.items()}
+
+    def stats(self) -> StepStats:
+        with self._lock:
+            n = max(self._steps, 1)
+            return StepStats(
+                steps=self._steps,
+                overruns=self._overruns,
+                mean_step_s=self._step_time_sum / n,
+                max_step_s=self._step_time_max,
+                realtime=self._thread is not None,
+            )
+
+    # --- running -------------------------------------------------------------------------------
+    @property
+    def timestep_s(self) -> float:
+        return self._dt
+
+    def step_for(self, seconds: float) -> None:
+        """Manual mode: advance the world by ``seconds`` of simulated time, as fast as it goes."""
+        if self._thread is not None:
+            raise WorldError("step_for() is for manual mode; the world is stepping in real time")
+        for _ in range(max(1, round(seconds / self._dt))):
+            self._step_once()
+
+    def start(self) -> None:
+        """Real-time mode: step in a daemon thread on absolute deadlines until :meth:`stop`."""
+        if self._thread is not None:
+            raise WorldError("the world is already stepping")
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="mujoco-world", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the stepping thread (idempotent); re-raise what killed it, if anything."""
+        t, self._thread = self._thread, None
+        if t is not None:
+            self._stop.set()
+            t.join(STOP_TIMEOUT_S)
+            if t.is_alive():
+                raise WorldError(f"stepping thread did not stop within {STOP_TIMEOUT_S} s")
+        if self._error is not None:
+            err, self._error = self._error, None
+            raise err
+
+    def wait_steps(self, n: int, timeout_s: float) -> bool:
+        """Block (a thread, not the loop) until ``n`` more steps ran; False on timeout."""
+        with self._stepped:
+            goal = self._steps + n
+            return self._stepped.wait_for(lambda: self._steps >= goal, timeout_s)
+
+    def __enter__(self) -> Self:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # --- internals -----------------------------------------------------------------------------
+    def _run(self) -> None:
+        deadline = time.perf_counter()
+        try:
+            while not self._stop.is_set():
+                self._step_once()
+                deadline += self._dt
+                now = time.perf_counter()
+                if now < deadline:
+                    time.sleep(deadline - now)
+                elif now - deadline > MAX_LAG_S:
+                    with self._lock:
+                        self._overruns += 1
+                    deadline = now
+        except BaseException as exc:  # handed to stop(), which the owner calls
+            self._error = exc
+
+    def _step_once(self) -> None:
+        m, d = self.model, self.data
+        with self._lock:
+            cmd = self._cmd_flange
+            target, speed, force = self._cmd_opening, self._cmd_speed, self._cmd_force
+        d.mocap_pos[self._mocap] = cmd[:3, 3]
+        d.mocap_quat[self._mocap] = _mat_quat(cmd[:3, :3])
+        step = speed * self._dt
+        self._setpoint += float(np.clip(target - self._setpoint, -step, step))
+        d.ctrl[0] = self._setpoint
+        m.actuator_forcerange[0] = (-force, force)
+        before = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number
+        t0 = time.perf_counter()
+        mujoco.mj_step(m, d)
+        elapsed = time.perf_counter() - t0
+        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number != before:
+            raise WorldUnstable(f"MuJoCo reset the simulation at t={d.time:.3f} s (bad qacc)")
+        self._publish(elapsed)
+
+    def _publish(self, elapsed: float | None = None) -> None:
+        """Copy what the fakes read out of ``data`` into the hand-over slots."""
+        d = self.data
+        wrench = -np.concatenate(
+            [d.sensordata[self._s_force : self._s_force + 3], d.sensordata[self._s_torque : self._s_torque + 3]]
+        )
+        tool = np.eye(4)
+        tool[:3, :3] = d.xmat[self._b_tool].reshape(3, 3)
+        tool[:3, 3] = d.xpos[self._b_tool]
+        part = np.eye(4)
+        part[:3, :3] = d.xmat[self._b_part].reshape(3, 3)
+        part[:3, 3] = d.xpos[self._b_part]
+        opening = float(d.qpos[self._q_pad1] + d.qpos[self._q_pad2])
+        ncon = d.ncon
+        pairs = np.array(d.contact.geom[:ncon], dtype=int).reshape(-1, 2)
+        dist = np.array(d.contact.dist[:ncon])
+        pairs = pairs[dist <= 0.0]
+        self._track_grasp(pairs, opening)
+        with self._stepped:
+            self._pub_wrench = wrench
+            self._pub_tool = tool
+            self._pub_part = part
+            self._pub_opening = opening
+            self._pub_pairs = pairs
+            self._pub_grasped = self._grasped_now
+            self._pub_slipped = self._slipped
+            self._pub_time = float(d.time)
+            self._pub_part_forces = self._part_forces_locked()
+            if elapsed is not None:
+                self._steps += 1
+                self._step_time_sum += elapsed
+                self._step_time_max = max(self._step_time_max, elapsed)
+                self._stepped.notify_all()
+
+    def _part_forces_locked(self) -> dict[str, Array]:
+        m, d = self.model, self.data
+        out: dict[str, Array] = {}
+        f6 = np.zeros(6)
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if c.dist > 0 or self._g_part not in (c.geom1, c.geom2):
+                continue
+            mujoco.mj_contactForce(m, d, i, f6)
+            # Contact frame rows: normal first; the force acts on geom2 along +normal... the
+            # force on geom1 is the opposite. We report the force on the part.
+            f = c.frame.reshape(3, 3).T @ f6[:3]
+            other = c.geom2 if c.geom1 == self._g_part else c.geom1
+            sign = -1.0 if c.geom1 == self._g_part else 1.0
+            key = self._geom_names[other] or str(other)
+            out[key] = out.get(key, np.zeros(3)) + sign * f
+        return out
+
+    def _pair_names(self, pairs: Array) -> list[str]:
+        names = set()
+        for g1, g2 in pairs:
+            a, b = sorted((self._geom_names[g1] or str(g1), self._geom_names[g2] or str(g2)))
+            names.add(f"{a}-{b}")
+        return sorted(names)
+
+    def _track_grasp(self, pairs: Array, opening: float) -> None:
+        """Update grasped / slipped (stepping thread): a grasp lost while the hand was not
+        opened past its holding opening is a slip, latched until the next grasp."""
+        on_part = pairs[(pairs == self._g_part).any(axis=1)]
+        both = (on_part == self._g_pad1).any() and (on_part == self._g_pad2).any()
+        if both:
+            self._grasped_now, self._slipped = True, False
+            self._ungrasped_steps = 0
+            self._held_opening = opening
+            return
+        if not self._grasped_now:
+            return
+        self._ungrasped_steps += 1
+        if self._ungrasped_steps * self._dt < GRASP_LOST_S:
+            return
+        self._grasped_now = False
+        released = self._setpoint > self._held_opening + RELEASE_MARGIN_M
+        self._slipped = not released
+
+    def _corners_in_hole(self, t_base_part: Array) -> Array:
+        t, w, length = self.scene.part_dims_m
+        xs = np.array([[sx * t / 2, sy * w / 2, z] for sx in (-1, 1) for sy in (-1, 1) for z in (0, length)])
+        local = invert(self.scene.t_base_hole) @ t_base_part
+        return xs @ local[:3, :3].T + local[:3, 3]
+
+    def _in_pocket(self, t_base_part: Array) -> bool:
+        floor, width, depth = self.scene.hole_dims_m
+        c = self._corners_in_hole(t_base_part)
+        tol = INSERTED_TOL_M
+        inside = (
+            (c[:, 0] >= -tol).all()
+            and (c[:, 0] <= floor + tol).all()
+            and (np.abs(c[:, 1]) <= width / 2 + tol).all()
+            and (c[:, 2] >= -tol).all()
+            and (c[:, 2] <= depth + tol).all()
+        )
+        axis_out = float(self.scene.t_base_hole[:3, 2] @ t_base_part[:3, 2])
+        return bool(inside and abs(axis_out) < np.sin(INSERTED_TILT_RAD))
+
+    def _at_home(self, t_base_part: Array) -> bool:
+        home = self.scene.t_base_part_home
+        near = np.linalg.norm(t_base_part[:3, 3] - home[:3, 3]) < HOME_TOL_M
+        upright = float(t_base_part[:3, 2] @ home[:3, 2]) > np.cos(HOME_TILT_RAD)
+        return bool(near and upright)

@@ -1,0 +1,306 @@
+"""The MJCF of the simulated cell, built from a scenario (part, gripper, hole, friction).
+
+What is in it, in the robot base frame (z up):
+
+- a table plane ``TABLE_DROP_M`` below the working surface, to catch a dropped part;
+- the part holder: a pedestal whose top is the working surface and two jaws that keep the part
+  standing (the paper's procedure starts with the part upright in a holder);
+- the part: a box (thickness × width × length) on a free joint; its frame has its origin at the
+  lower tip centre, x across the thickness, y across the width, z along the length;
+- the hole fixture, built in the hole frame (origin at the corner G, x along the floor into the
+  hole, z out of the hole): a floor plate, four walls whose tops are the rims, in a level
+  surface or in a vertical wall (``TaskFrame.level`` / ``TaskFrame.vertical``);
+- the tool: a mocap body (the commanded flange), a free ``flange`` body welded to it softly,
+  and under it the ``tool`` body (sensor site ``ft`` at the flange origin, palm, two finger pads
+  on slide joints along the tool x axis: finger #1 at −x, finger #2 at +x, fingertips
+  ``flange_to_fingertip`` along the tool z axis);
+- AprilTags as thin visual-only plates on the part and beside the hole.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from fakes.world.base import Array
+from fakes.world.contact import ContactParams
+from sdi_hw.config import Scenario
+from sdi_hw.geometry import TaskFrame, hole_pose_matrix, se3
+
+#: The table plane lies this far below the working surface: it only catches a dropped part.
+TABLE_DROP_M = 0.05
+#: Gap between the part and each holder jaw (m): a loose fit, so the grasp lifts it freely.
+HOLDER_CLEARANCE_M = 0.0008
+HOLDER_JAW_HEIGHT_M = 0.015
+HOLDER_JAW_THICKNESS_M = 0.01
+#: Rim / wall width around the hole (m) and the floor plate's thickness.
+HOLE_RIM_M = 0.06
+HOLE_PLATE_M = 0.01
+#: The palm's underside sits this far above the fingertips (2F-85: fingers hang from linkages,
+#: the palm is well behind the pads).
+PALM_ABOVE_TIPS_M = 0.06
+PALM_HALF_Y_M = 0.03
+#: Where the tool's mass sits along the tool axis (m from the flange): the 2F-85's centre of
+#: mass is about a third of the way from its base to its fingertips.
+TOOL_COM_Z_M = 0.075
+#: Mass of the flange side of the sensor (not measured by it).
+FLANGE_MASS_KG = 0.3
+#: Tag plates are this thick (m) and stand this far off the face they are on.
+TAG_THICKNESS_M = 0.0002
+
+
+def _tool_down(x: float, y: float, z: float) -> Array:
+    """A flange pose with the tool pointing straight down (flange z along base −z)."""
+    return se3(np.diag([1.0, -1.0, -1.0]), (x, y, z))
+
+
+def _quat(r: Array) -> str:
+    """MJCF ``quat`` (w x y z) of a 3×3 rotation."""
+    x, y, z, w = Rotation.from_matrix(r).as_quat()
+    return f"{w:.9g} {x:.9g} {y:.9g} {z:.9g}"
+
+
+def _v(*xs: float) -> str:
+    return " ".join(f"{x:.9g}" for x in xs)
+
+
+@dataclass(frozen=True)
+class CellLayout:
+    """Where things stand in the base frame (m, rad); the defaults match ``KinematicWorld``."""
+
+    #: Lower tip centre of the part standing in its holder (z is the working surface).
+    part_home: tuple[float, float, float] = (0.45, -0.25, 0.0)
+    #: Heading about +z of the part's thickness axis (its x axis) in the holder.
+    part_heading_rad: float = 0.0
+    #: Level hole: G's (x, y); its z is the working surface minus the hole depth.
+    hole_corner_xy: tuple[float, float] = (0.45, 0.15)
+    hole_heading_rad: float = 0.0
+    #: Vertical hole: G (the hole's lower corner) and the wall face's outward normal.
+    wall_corner: tuple[float, float, float] = (0.75, 0.0, 0.20)
+    wall_out: tuple[float, float, float] = (-1.0, 0.0, 0.0)
+    #: The flange's start pose: tool down above the part.
+    flange_home_z: float = 0.5
+    #: Camera optical frame in the flange frame (looks along the tool axis, beside the tool).
+    cam_in_flange: Array = field(default_factory=lambda: se3(None, (0.0, -0.08, 0.05)))
+    part_tag_id: int = 1
+    part_tag_size_m: float = 0.02
+    hole_tag_id: int = 2
+    hole_tag_size_m: float = 0.03
+
+
+@dataclass(frozen=True)
+class Scene:
+    """The MJCF text and the frames the world needs to interpret it."""
+
+    xml: str
+    scenario: Scenario
+    layout: CellLayout
+    params: ContactParams
+    t_base_hole: Array
+    task_frame: TaskFrame
+    t_base_part_home: Array
+    t_base_flange_home: Array
+    #: Fingertip centre (the TCP) in the flange frame.
+    t_flange_tcp: Array
+    #: Tag poses in their body's frame (part frame; hole frame).
+    t_part_tag: Array
+    t_hole_tag: Array
+    part_dims_m: tuple[float, float, float]  # thickness, width, length
+    hole_dims_m: tuple[float, float, float]  # floor, width, depth
+    tool_mass_kg: float
+
+
+def task_frame_of(scenario: Scenario, layout: CellLayout) -> TaskFrame:
+    """The task plane of the scenario's hole, placed where the layout puts it."""
+    if scenario.hole.orientation == "vertical":
+        return TaskFrame.vertical(layout.wall_corner, layout.wall_out)
+    depth = scenario.hole.depth_mm / 1000
+    corner = (*layout.hole_corner_xy, layout.part_home[2] - depth)
+    return TaskFrame.level(corner, layout.hole_heading_rad)
+
+
+def _tag_on_face(center: Array, outward: Array, right: Array) -> Array:
+    """A tag frame on a face: x right, y down, z into the face (the AprilTag convention)."""
+    z = -np.asarray(outward, float)
+    x = np.asarray(right, float)
+    y = np.cross(z, x)
+    return se3(np.column_stack([x, y, z]), np.asarray(center, float) - z * TAG_THICKNESS_M)
+
+
+def _box(name: str, lo: Array, hi: Array, extra: str = "") -> str:
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    c, h = (lo + hi) / 2, (hi - lo) / 2
+    return f'<geom name="{name}" type="box" pos="{_v(*c)}" size="{_v(*h)}" {extra}/>'
+
+
+def _tag_geom(name: str, t_body_tag: Array, size: float) -> str:
+    c = t_body_tag[:3, 3] + t_body_tag[:3, 2] * (TAG_THICKNESS_M / 2)
+    return (
+        f'<geom name="{name}" type="box" pos="{_v(*c)}" quat="{_quat(t_body_tag[:3, :3])}" '
+        f'size="{_v(size / 2, size / 2, TAG_THICKNESS_M / 2)}" contype="0" conaffinity="0" '
+        f'group="2" rgba="0.1 0.1 0.1 1" mass="0"/>'
+    )
+
+
+def build_scene(scenario: Scenario, params: ContactParams, layout: CellLayout | None = None) -> Scene:
+    """The MJCF of the cell for ``scenario``, with frames for the world to read it by."""
+    lay = layout or CellLayout()
+    part, grip, hole, fr = scenario.part, scenario.gripper, scenario.hole, scenario.friction
+    t_p, w_p, l_p = part.thickness_mm / 1000, part.width_mm / 1000, part.length_mm / 1000
+    floor, w_h, depth = hole.floor_mm / 1000, hole.width_mm / 1000, hole.depth_mm / 1000
+    f_len, f_th = grip.finger_length_mm / 1000, grip.finger_thickness_mm / 1000
+    f_w, tip_z = grip.finger_width_mm / 1000, grip.flange_to_fingertip_mm / 1000
+    max_open = grip.max_opening_mm / 1000
+    op, ct, wd, fg, fx = params.option, params.contact, params.weld, params.fingers, params.friction
+    surface = lay.part_home[2]
+
+    frame = task_frame_of(scenario, lay)
+    t_base_hole = hole_pose_matrix(frame)
+    c, s = np.cos(lay.part_heading_rad), np.sin(lay.part_heading_rad)
+    t_base_part = se3([[c, -s, 0], [s, c, 0], [0, 0, 1]], lay.part_home)
+    t_flange_home = _tool_down(lay.part_home[0], lay.part_home[1], lay.flange_home_z)
+    t_flange_tcp = se3(None, (0.0, 0.0, tip_z))
+
+    def fric(mu: float) -> str:
+        return f'friction="{_v(max(mu, 1e-6), fx.torsional, fx.rolling)}"'
+
+    # The hole's surfaces have priority so mu_g is the friction of any contact with them.
+    hole_attr = f'{fric(fr.mu_g)} priority="1" rgba="0.55 0.6 0.7 1"'
+    if fr.mu_g == 0.0:
+        hole_attr += ' condim="1"'
+    r_ = HOLE_RIM_M
+    hole_geoms = [
+        _box("hole_floor", (-r_, -w_h / 2 - r_, -HOLE_PLATE_M), (floor + r_, w_h / 2 + r_, 0), hole_attr),
+        _box("hole_wall_corner", (-r_, -w_h / 2 - r_, 0), (0, w_h / 2 + r_, depth), hole_attr),
+        _box("hole_wall_far", (floor, -w_h / 2 - r_, 0), (floor + r_, w_h / 2 + r_, depth), hole_attr),
+        _box("hole_wall_left", (0, w_h / 2, 0), (floor, w_h / 2 + r_, depth), hole_attr),
+        _box("hole_wall_right", (0, -w_h / 2 - r_, 0), (floor, -w_h / 2, depth), hole_attr),
+    ]
+    # Hole tag on the rim beside the hole, facing out of the hole; part tag on its +x face.
+    t_hole_tag = _tag_on_face(
+        np.array([floor / 2, -(w_h / 2 + r_ / 2), depth]), np.array([0, 0, 1.0]), np.array([1.0, 0, 0])
+    )
+    t_part_tag = _tag_on_face(
+        np.array([t_p / 2, 0.0, 0.7 * l_p]), np.array([1.0, 0, 0]), np.array([0, 1.0, 0])
+    )
+    hole_geoms.append(_tag_geom("tag_hole", t_hole_tag, lay.hole_tag_size_m))
+
+    jaw_x = t_p / 2 + HOLDER_CLEARANCE_M
+    hy = w_p / 2 + 0.005
+    holder_attr = f'{fric(fx.holder)} rgba="0.4 0.4 0.4 1"'
+    holder_geoms = [
+        _box("holder_base", (-0.04, -hy - 0.01, -TABLE_DROP_M), (0.04, hy + 0.01, 0.0), holder_attr),
+        _box(
+            "holder_jaw1",
+            (-jaw_x - HOLDER_JAW_THICKNESS_M, -hy, 0),
+            (-jaw_x, hy, HOLDER_JAW_HEIGHT_M),
+            holder_attr,
+        ),
+        _box(
+            "holder_jaw2",
+            (jaw_x, -hy, 0),
+            (jaw_x + HOLDER_JAW_THICKNESS_M, hy, HOLDER_JAW_HEIGHT_M),
+            holder_attr,
+        ),
+    ]
+
+    pad_z = tip_z - f_len / 2
+    palm_lo, palm_hi = 0.04, tip_z - PALM_ABOVE_TIPS_M
+    palm_half_x = max_open / 2 + f_th
+    m_palm = grip.mass_kg - 2 * fg.pad_mass_kg
+    tool_mass = grip.mass_kg
+
+    tf = t_flange_home
+    part_q = _quat(t_base_part[:3, :3])
+    xml = f"""
+<mujoco model="sdi_cell_{scenario.name}">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="{op.timestep_s}" integrator="{op.integrator}" cone="{op.cone}"
+          impratio="{op.impratio}" solver="{op.solver}" iterations="{op.iterations}"
+          tolerance="{op.tolerance}" noslip_iterations="{op.noslip_iterations}" gravity="0 0 -9.81"/>
+  <default>
+    <geom solref="{_v(*ct.solref)}" solimp="{_v(*ct.solimp)}" margin="{ct.margin_m}"
+          condim="3" {fric(fx.part)}/>
+  </default>
+  <worldbody>
+    <geom name="table" type="plane" pos="0 0 {surface - TABLE_DROP_M}" size="2 2 0.1"
+          {fric(fx.table)} rgba="0.8 0.8 0.75 1"/>
+    <body name="holder" pos="{_v(*t_base_part[:3, 3])}" quat="{part_q}">
+      {"".join(holder_geoms)}
+    </body>
+    <body name="hole" pos="{_v(*t_base_hole[:3, 3])}" quat="{_quat(t_base_hole[:3, :3])}">
+      {"".join(hole_geoms)}
+    </body>
+    <body name="part" pos="{_v(*t_base_part[:3, 3])}" quat="{part_q}">
+      <freejoint name="part_free"/>
+      <geom name="part" type="box" pos="0 0 {l_p / 2}" size="{_v(t_p / 2, w_p / 2, l_p / 2)}"
+            mass="{part.mass_kg}" {fric(fx.part)} rgba="0.9 0.5 0.2 1"/>
+      {_tag_geom("tag_part", t_part_tag, lay.part_tag_size_m)}
+    </body>
+    <body name="flange_mocap" mocap="true" pos="{_v(*tf[:3, 3])}" quat="{_quat(tf[:3, :3])}"/>
+    <body name="flange" pos="{_v(*tf[:3, 3])}" quat="{_quat(tf[:3, :3])}">
+      <freejoint name="flange_free"/>
+      <inertial pos="0 0 0.01" mass="{FLANGE_MASS_KG}" diaginertia="3e-4 3e-4 3e-4"/>
+      <body name="tool">
+        <site name="ft" pos="0 0 0" size="0.005"/>
+        <inertial pos="0 0 {TOOL_COM_Z_M}" mass="{m_palm}" diaginertia="2e-3 2e-3 1e-3"/>
+        {_box("palm", (-palm_half_x, -PALM_HALF_Y_M, palm_lo),
+              (palm_half_x, PALM_HALF_Y_M, palm_hi),
+              f'{fric(fx.palm)} mass="0" rgba="0.2 0.2 0.2 1"')}
+        <body name="pad1" pos="0 0 {pad_z}">
+          <joint name="pad1" type="slide" axis="-1 0 0" range="0 {max_open / 2}"
+                 armature="{fg.armature_kg}"/>
+          <geom name="pad1" type="box" pos="{-f_th / 2} 0 0" size="{_v(f_th / 2, f_w / 2, f_len / 2)}"
+                mass="{fg.pad_mass_kg}" {fric(fr.mu_a)} priority="2" rgba="0.1 0.1 0.1 1"/>
+        </body>
+        <body name="pad2" pos="0 0 {pad_z}">
+          <joint name="pad2" type="slide" axis="1 0 0" range="0 {max_open / 2}"
+                 armature="{fg.armature_kg}"/>
+          <geom name="pad2" type="box" pos="{f_th / 2} 0 0" size="{_v(f_th / 2, f_w / 2, f_len / 2)}"
+                mass="{fg.pad_mass_kg}" {fric(fr.mu_b)} priority="2" rgba="0.85 0.85 0.9 1"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <contact>
+    <exclude body1="flange" body2="tool"/>
+    <exclude body1="tool" body2="pad1"/>
+    <exclude body1="tool" body2="pad2"/>
+    <exclude body1="pad1" body2="pad2"/>
+  </contact>
+  <tendon>
+    <fixed name="opening"><joint joint="pad1" coef="1"/><joint joint="pad2" coef="1"/></fixed>
+  </tendon>
+  <equality>
+    <weld name="flange_weld" body1="flange_mocap" body2="flange" relpose="0 0 0 1 0 0 0"
+          solref="{_v(*wd.solref)}" solimp="{_v(*wd.solimp)}"/>
+    <joint name="pads_coupled" joint1="pad1" joint2="pad2"/>
+  </equality>
+  <actuator>
+    <position name="opening" tendon="opening" kp="{fg.kp_n_m}" kv="{fg.kv_n_s_m}"
+              ctrlrange="0 {max_open}" forcerange="{-fg.max_force_n} {fg.max_force_n}"/>
+  </actuator>
+  <sensor>
+    <force name="ft_force" site="ft"/>
+    <torque name="ft_torque" site="ft"/>
+  </sensor>
+</mujoco>
+"""
+    return Scene(
+        xml=xml,
+        scenario=scenario,
+        layout=lay,
+        params=params,
+        t_base_hole=t_base_hole,
+        task_frame=frame,
+        t_base_part_home=t_base_part,
+        t_base_flange_home=t_flange_home,
+        t_flange_tcp=t_flange_tcp,
+        t_part_tag=t_part_tag,
+        t_hole_tag=t_hole_tag,
+        part_dims_m=(t_p, w_p, l_p),
+        hole_dims_m=(floor, w_h, depth),
+        tool_mass_kg=tool_mass,
+    )

@@ -1,0 +1,97 @@
+"""The planner: Table I presets, refusals with reasons, chosen parameters, base-frame poses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sdi_hw.config import load_scenario, scenario_names
+from sdi_hw.geometry import TaskFrame
+from sdi_hw.planner import plan
+
+
+@pytest.mark.parametrize("name", scenario_names())
+def test_every_table_i_preset_is_feasible_with_the_papers_values(name: str) -> None:
+    s = load_scenario(name)
+    p = plan(s)
+    assert p.feasible, p.reason
+    assert p.delta0_mm == s.plan.delta0_mm and p.theta0_deg == s.plan.theta0_deg
+    assert p.theta_l_deg < p.theta0_deg < p.theta_u_deg
+    prims = [w.primitive for w in p.path]
+    assert prims[0] == "tilt" and prims[-1] == "tuck"
+    assert [k for k in dict.fromkeys(prims)] == ["tilt", "regrasp", "tilt2", "tuck"]
+    first, last = p.path[0], p.path[-1]
+    assert (first.theta_deg, first.psi_deg) == (90.0, 0.0)
+    assert last.theta_deg == pytest.approx(0.0, abs=1e-6)
+    regrasp = [w for w in p.path if w.primitive == "regrasp"]
+    assert regrasp[-1].psi_deg == pytest.approx(90.0 - s.plan.eps1_deg)
+    assert all(w.equilibrium for w in p.path if w.primitive != "tuck")
+
+
+def test_planner_chooses_delta0_and_theta0_inside_the_window() -> None:
+    s = load_scenario("card", {"plan": {"delta0_mm": None, "theta0_deg": None}})
+    p = plan(s)
+    assert p.feasible, p.reason
+    m = s.plan.margin_deg
+    assert p.theta_l_deg + m <= p.theta0_deg + 1e-9 <= p.theta_u_deg - m + 1e-9
+    assert np.hypot(p.delta0_mm, s.part.thickness_mm) <= s.gripper.max_opening_mm
+
+
+def test_theta0_outside_the_window_is_refused_with_the_bounds() -> None:
+    p = plan(load_scenario("card", {"plan": {"theta0_deg": 80}}))
+    assert not p.feasible and not p.path
+    assert "θ0 = 80.0° is outside (θ_ℓ, θ_u) = (13.6°, 50.2°)" in p.reason
+
+
+def test_no_window_says_why_and_which_delta0_would_work() -> None:
+    p = plan(
+        load_scenario("card", {"friction": {"mu_a": 0.05, "mu_b": 0.05}, "plan": {"delta0_mm": 80}})
+    )
+    assert not p.feasible
+    assert "θ_u = 3.2° ≤ θ_ℓ = 13.6°" in p.reason
+    assert p.suggested_delta0_mm is not None and p.suggested_delta0_mm < 80
+    assert f"δ0 = {p.suggested_delta0_mm:.1f} mm would give a window" in p.reason
+    # and the suggestion really does give a window
+    q = plan(
+        load_scenario(
+            "card",
+            {
+                "friction": {"mu_a": 0.05, "mu_b": 0.05},
+                "plan": {"delta0_mm": p.suggested_delta0_mm, "theta0_deg": None},
+            },
+        )
+    )
+    assert q.theta_u_deg > q.theta_l_deg
+
+
+def test_fingers_that_cannot_open_to_d_ab_are_refused() -> None:
+    p = plan(load_scenario("drycell", {"gripper": {"max_opening_mm": 22}}))
+    assert not p.feasible and "exceeds the gripper's maximum opening 22.0 mm" in p.reason
+
+
+def test_unreachable_regrasp_target_is_refused() -> None:
+    # dry cell: t = 14 mm, δ0 = 20 mm → ψ ≤ atan(20/14) = 55°; ε1 = 10° asks for 80°
+    p = plan(load_scenario("drycell", {"plan": {"eps1_deg": 10}}))
+    assert not p.feasible and "largest attainable ψ is 55.0°" in p.reason
+
+
+@pytest.mark.parametrize(
+    "frame",
+    [
+        TaskFrame.level([0.5, 0.1, 0.02], 0.4),
+        TaskFrame.vertical([0.3, 0.6, 0.4], [0.0, -1.0, 0.0]),
+    ],
+)
+def test_tcp_poses_in_the_base_frame(frame: TaskFrame) -> None:
+    p = plan(load_scenario("card"))
+    tilt = [w for w in p.path if w.primitive == "tilt"]
+    poses = np.array([p.tcp_pose(w, frame) for w in tilt])
+    for t in poses:
+        assert np.allclose(t[:3, :3] @ t[:3, :3].T, np.eye(3), atol=1e-9)
+        assert np.linalg.det(t[:3, :3]) == pytest.approx(1.0)
+        # the tool's y axis is the plane normal: motion stays in the task plane
+        assert abs(abs(t[:3, 1] @ frame.normal) - 1) < 1e-9
+    radii = np.linalg.norm(poses[:, :3, 3] - frame.origin, axis=1)
+    assert np.allclose(radii, radii[0])  # tilt turns about G in the base frame too
+    # at θ = 90°, ψ = 0 the fingers point straight down the corner wall, towards the floor
+    assert np.allclose(poses[0][:3, 2], -frame.wall_dir, atol=1e-9)
