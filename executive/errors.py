@@ -1,4 +1,4 @@
-"""The executive's errors: each names what failed, and a fault keeps where and with what readings."""
+"""The executive's errors: each names what failed; a fault keeps where, and the last readings."""
 
 from __future__ import annotations
 
@@ -28,6 +28,10 @@ class GuardTimeout(ExecutiveError):
             f"guard {guard!r} never tripped: threshold {threshold_n:.2f} N, "
             f"largest reading {max_seen_n:.2f} N in {after_s:.2f} s"
         )
+
+
+class GuardNotTripped(ExecutiveError):
+    """A guarded move covered its whole distance (or its samples ended) without tripping."""
 
 
 class ForceLimitExceeded(ExecutiveError):

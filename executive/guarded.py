@@ -1,9 +1,10 @@
-"""Force-guarded linear moves: start a Cartesian velocity, watch the wrench, stop on a trip.
+"""Force-guarded linear moves: the arm's ``move_until`` fed by our force guard.
 
 The sensor is tared first (the move is linear, so the gravity load on the sensor stays what it
-was at the tare), the guard measures along a direction in the sensor frame, and the move has a
-time budget from its distance budget; running out of it raises ``GuardTimeout`` naming the
-guard, its threshold and the largest reading seen.
+was at the tare); the guard measures along a direction in the sensor frame; the arm stops in
+the same loop step as the tripping sample. A guard that never trips (distance used up, or the
+move outran its time budget) raises ``GuardTimeout`` naming the guard, its threshold and the
+largest reading seen.
 """
 
 from __future__ import annotations
@@ -11,22 +12,24 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import time
-from collections.abc import AsyncIterator, Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from executive.errors import ExecutiveError, GuardTimeout
+from executive.errors import GuardNotTripped, GuardTimeout
 from executive.guards import ForceGuard, unit
-from executive.ports import ArmPort, ForceSensorPort, WrenchSample
+from executive.ports import ArmPort, ForceSensorPort, SubscriptionLike, WrenchLike
 from executive.trajectory import to_matrix
 from sdi_hw.config.task import Guard
 
-#: Extra time a guarded move may run beyond distance/speed plus its ramp: covers the
-#: controller's start latency and one late sample, and costs at most speed × 0.25 s of travel.
-GUARD_SLACK_S = 0.25
+#: Extra time a guarded move may run beyond distance/speed plus its ramp before the executive
+#: stops it itself (a backstop behind the arm's own distance limit): controller start latency
+#: and one late sample.
+GUARD_SLACK_S = 0.5
 
-#: Deceleration for stops at the end of a guarded move (m/s²): firm but within the UR's
+#: Deceleration for the stop after a backstop timeout (m/s²): firm but within the UR's
 #: default tool acceleration limits.
 GUARD_STOP_DECEL_M_S2 = 2.0
 
@@ -36,23 +39,21 @@ class GuardTrip:
     """Where and when a guarded move stopped."""
 
     guard: str
-    sample: WrenchSample
+    sample: Any
     value_n: float
     tcp_pose: list[float]
     travelled_mm: float
     elapsed_s: float
 
 
-@contextlib.asynccontextmanager
-async def subscription(ft: ForceSensorPort) -> AsyncIterator[AsyncIterator[WrenchSample]]:
+@contextlib.contextmanager
+def subscription(ft: ForceSensorPort) -> Iterator[SubscriptionLike]:
     """A wrench subscription that is closed however the block ends."""
-    stream = ft.samples()
+    sub = ft.subscribe()
     try:
-        yield stream
+        yield sub
     finally:
-        aclose = getattr(stream, "aclose", None)
-        if aclose is not None:
-            await aclose()
+        sub.close()
 
 
 def sensor_direction(
@@ -75,47 +76,56 @@ async def guarded_move(
     max_travel_mm: float,
     accel_m_s2: float,
     r_tool_sensor: np.ndarray,
-    on_sample: Callable[[WrenchSample], None] | None = None,
+    on_sample: Callable[[WrenchLike], None] | None = None,
+    tare: bool = True,
 ) -> GuardTrip:
-    """Move along ``move_dir_base`` until ``guard`` trips; stop the arm; return the trip.
+    """Move along ``move_dir_base`` until ``guard`` trips; return the trip.
 
     ``measure_dir_base`` is the reaction the guard expects (None: against the motion).
+    ``tare=False`` keeps the last zero (a second linear move at the same orientation).
     """
     move = unit(move_dir_base)
     measure = -move if measure_dir_base is None else unit(measure_dir_base)
     start_pose = [float(v) for v in arm.tcp_pose()]
     fg = ForceGuard.from_config(name, guard, sensor_direction(start_pose, measure, r_tool_sensor))
-    await ft.tare()
+    if tare:
+        await ft.tare()
     speed = speed_mm_s / 1e3
     budget_s = max_travel_mm / speed_mm_s + speed / accel_m_s2 + GUARD_SLACK_S
+
+    def condition(s: WrenchLike) -> bool:
+        if on_sample is not None:
+            on_sample(s)
+        return fg.update(s)
+
     t0 = time.monotonic()
-    async with subscription(ft) as stream:
-        await arm.speed_l([*(move * speed), 0.0, 0.0, 0.0], accel_m_s2)
+
+    def not_tripped() -> GuardTimeout:
+        return GuardTimeout(name, guard.threshold_n, max(fg.max_seen_n, 0.0), time.monotonic() - t0)
+
+    with subscription(ft) as sub:
         try:
             async with asyncio.timeout(budget_s):
-                async for s in stream:
-                    if on_sample is not None:
-                        on_sample(s)
-                    if fg.update(s):
-                        break
-                else:
-                    raise ExecutiveError(f"guard {name!r}: the wrench stream ended")
+                res = await arm.move_until(
+                    move,
+                    speed,
+                    sub,
+                    condition,
+                    max_distance_m=max_travel_mm / 1e3,
+                    accel_m_s2=accel_m_s2,
+                )
+        except GuardNotTripped:
+            raise not_tripped() from None
         except TimeoutError:
             await arm.stop(GUARD_STOP_DECEL_M_S2)
-            raise GuardTimeout(
-                name, guard.threshold_n, max(fg.max_seen_n, 0.0), time.monotonic() - t0
-            ) from None
-        except ExecutiveError:
-            await arm.stop(GUARD_STOP_DECEL_M_S2)
-            raise
-    await arm.stop(GUARD_STOP_DECEL_M_S2)
-    end_pose = [float(v) for v in arm.tcp_pose()]
+            raise not_tripped() from None
+    end_pose = [float(v) for v in np.asarray(res.final_pose, float)]
     travelled = float(np.linalg.norm(np.subtract(end_pose[:3], start_pose[:3]))) * 1e3
-    assert fg.tripped_at is not None
+    tripped = fg.tripped_at if fg.tripped_at is not None else res.sample
     return GuardTrip(
         guard=name,
-        sample=fg.tripped_at,
-        value_n=fg.value(fg.tripped_at),
+        sample=tripped,
+        value_n=fg.value(tripped),
         tcp_pose=end_pose,
         travelled_mm=travelled,
         elapsed_s=time.monotonic() - t0,

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from executive.errors import NoObjectInGripper, NotSeen
-from executive.ports import GripOutcome, Sighting, WrenchSample
+from executive.ports import GripOutcomeLike, LocatedLike, WrenchLike, force_norm_n
 from sdi_hw.config.task import Guard
 
 
@@ -39,8 +39,8 @@ class ForceGuard:
     hysteresis_n: float = 0.5
     count: int = 0
     max_seen_n: float = field(default=float("-inf"))
-    last: WrenchSample | None = None
-    tripped_at: WrenchSample | None = None
+    last: WrenchLike | None = None
+    tripped_at: WrenchLike | None = None
 
     def __post_init__(self) -> None:
         if (
@@ -65,13 +65,13 @@ class ForceGuard:
             hysteresis_n=cfg.hysteresis_n,
         )
 
-    def value(self, s: WrenchSample) -> float:
+    def value(self, s: WrenchLike) -> float:
         """The reading this guard compares: force along the direction, or the force's norm."""
         if self.direction is None:
-            return s.force_norm_n
-        return float(np.dot(self.direction, s.force_n))
+            return force_norm_n(s)
+        return float(np.dot(self.direction, s.force))
 
-    def update(self, s: WrenchSample) -> bool:
+    def update(self, s: WrenchLike) -> bool:
         """Feed one sample; True once the guard has tripped (and it stays tripped)."""
         if self.tripped_at is not None:
             return True
@@ -94,29 +94,30 @@ class ForceGuard:
         self.tripped_at = None
 
 
-def require_object(outcome: GripOutcome, during: str) -> GripOutcome:
+def require_object(outcome: GripOutcomeLike, during: str) -> GripOutcomeLike:
     """The gripper must have stopped on the part; else ``NoObjectInGripper``."""
     if not outcome.object_detected:
         raise NoObjectInGripper(
-            f"{during}: gripper ended '{outcome.end}' at {outcome.width_mm:.1f} mm "
+            f"{during}: gripper ended '{outcome.outcome}' at {outcome.width_mm:.1f} mm "
             "without detecting the part"
         )
     return outcome
 
 
 def require_sighting(
-    sighting: Sighting | None, target: str, now_s: float, max_age_s: float
-) -> Sighting:
-    """The camera must have seen ``target`` recently, with a finite rigid pose."""
-    if sighting is None:
-        raise NotSeen(f"camera did not see the {target}")
-    age = now_s - sighting.t_s
+    located: LocatedLike | None, target: str, now_s: float, max_age_s: float
+) -> np.ndarray:
+    """The camera must have seen ``target`` recently, with a finite rigid pose; returns it."""
+    if located is None or not located.seen or located.t_base_body is None:
+        why = "" if located is None or not located.reason else f" ({located.reason})"
+        raise NotSeen(f"camera did not see the {target}{why}")
+    age = now_s - located.stamp
     if age > max_age_s:
         raise NotSeen(f"the {target}'s sighting is {age:.2f} s old (limit {max_age_s:.2f} s)")
-    pose = np.asarray(sighting.pose, float)
+    pose = np.asarray(located.t_base_body, float)
     if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
         raise NotSeen(f"the {target}'s pose is not a finite 4x4 transform")
     r = pose[:3, :3]
     if not np.allclose(r.T @ r, np.eye(3), atol=1e-3):
         raise NotSeen(f"the {target}'s pose has no proper rotation")
-    return sighting
+    return pose

@@ -20,8 +20,8 @@ from transitions.extensions.asyncio import AsyncMachine, AsyncTimeout
 from transitions.extensions.states import add_state_features
 
 from executive.checks import check_run
-from executive.errors import ArmSafetyStop, ExecutiveError, Fault, StepTimeout
-from executive.ports import Devices, PlanLike
+from executive.errors import ArmSafetyStop, ExecutiveError, Fault, ScenarioRefused, StepTimeout
+from executive.ports import Devices, PlanLike, force_norm_n
 from executive.procedure import PHASES, CellOptions, Procedure
 from executive.telemetry import NullSink, RecordSink, logged, tap_pose, tap_wrench
 from sdi_hw.config.task import Scenario
@@ -94,6 +94,70 @@ def default_deadlines(sc: Scenario, opt: CellOptions) -> dict[str, float]:
     }
 
 
+def machine_definition(
+    deadlines: dict[str, float],
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The states and transitions (shared by the executive and the diagram)."""
+    states: list[dict[str, Any]] = [
+        {"name": n, "on_enter": "_state_changed"}
+        for n in ("idle", "done", "aborted", "fault", "retry")
+    ]
+    for name in PHASES:
+        states.append(
+            {
+                "name": name,
+                "timeout": deadlines[name],
+                "on_timeout": ["_note_timeout", "timed_out"],
+                "on_enter": ["_state_changed", "_run_phase"],
+            }
+        )
+    trans: list[dict[str, Any]] = [{"trigger": "start", "source": "idle", "dest": PHASES[0]}]
+    for a, b in zip(PHASES, [*PHASES[1:], "done"], strict=True):
+        trans.append({"trigger": "next", "source": a, "dest": b})
+    stop = "_begin_stop"
+    trans += [
+        {"trigger": "abort", "source": [*PHASES, "retry"], "dest": "aborted", "prepare": stop},
+        {"trigger": "fail", "source": list(PHASES), "dest": "fault", "prepare": stop},
+        {"trigger": "timed_out", "source": list(PHASES), "dest": "fault", "prepare": stop},
+        {
+            "trigger": "retry",
+            "source": ["aborted", "fault"],
+            "dest": "retry",
+            "conditions": "_may_retry",
+        },
+    ]
+    for name in PHASES:
+        trans.append(
+            {
+                "trigger": "resume",
+                "source": "retry",
+                "dest": name,
+                "conditions": lambda ev, n=name: ev.model._resume_to == n,
+            }
+        )
+    return states, trans
+
+
+def mermaid_diagram() -> str:
+    """The state machine as a Mermaid ``stateDiagram-v2`` (checked into docs/executive.md)."""
+    from transitions.extensions import AsyncGraphMachine
+
+    states, trans = machine_definition({p: 1.0 for p in PHASES})
+    plain = [{"name": st["name"]} for st in states]
+    edges = [{k: v for k, v in t.items() if k in ("trigger", "source", "dest")} for t in trans]
+    model = type("ExecutiveDiagram", (), {})()
+    m = AsyncGraphMachine(
+        model=model,
+        states=plain,
+        transitions=edges,
+        initial="idle",
+        auto_transitions=False,
+        graph_engine="mermaid",
+        title="executive",
+    )
+    return str(m.get_graph().draw(None)) if m.models else ""
+
+
 class Executive:
     """One insertion: the state machine's model, its runner, and the operator's verbs."""
 
@@ -111,7 +175,12 @@ class Executive:
         if plan is None:
             from sdi_hw.planner import plan as make_plan  # the lead's planner
 
-            plan = make_plan(scenario)
+            try:
+                plan = make_plan(scenario)
+            except (ValueError, ArithmeticError) as exc:
+                raise ScenarioRefused(
+                    f"scenario {scenario.name}: the planner failed: {exc}"
+                ) from exc
         check_run(scenario, plan, opt)  # refuse before anything moves
         self.sink: RecordSink = sink or NullSink()
         self.raw_devices = devices
@@ -119,49 +188,7 @@ class Executive:
         self.scenario, self.plan, self.options = scenario, plan, opt
         self.proc = Procedure(self.devices, scenario, plan, opt, self.sink)
         deadlines = {**default_deadlines(scenario, opt), **(deadlines_s or {})}
-        states: list[Any] = ["idle", "done", "aborted", "fault", "retry"]
-        for name in PHASES:
-            states.append(
-                {
-                    "name": name,
-                    "timeout": deadlines[name],
-                    "on_timeout": ["_note_timeout", "timed_out"],
-                    "on_enter": "_run_phase",
-                }
-            )
-        trans: list[dict[str, Any]] = [{"trigger": "start", "source": "idle", "dest": PHASES[0]}]
-        for a, b in zip(PHASES, [*PHASES[1:], "done"], strict=True):
-            trans.append({"trigger": "next", "source": a, "dest": b})
-        trans += [
-            {
-                "trigger": "abort",
-                "source": [*PHASES, "retry"],
-                "dest": "aborted",
-                "prepare": "_begin_stop",
-            },
-            {"trigger": "fail", "source": list(PHASES), "dest": "fault", "prepare": "_begin_stop"},
-            {
-                "trigger": "timed_out",
-                "source": list(PHASES),
-                "dest": "fault",
-                "prepare": "_begin_stop",
-            },
-            {
-                "trigger": "retry",
-                "source": ["aborted", "fault"],
-                "dest": "retry",
-                "conditions": "_may_retry",
-            },
-        ]
-        for name in PHASES:
-            trans.append(
-                {
-                    "trigger": "resume",
-                    "source": "retry",
-                    "dest": name,
-                    "conditions": lambda ev, n=name: self._resume_to == n,
-                }
-            )
+        states, trans = machine_definition(deadlines)
         self.machine = _Machine(
             model=self,
             states=states,
@@ -170,7 +197,6 @@ class Executive:
             queued=False,
             auto_transitions=False,
             send_event=True,
-            after_state_change="_state_changed",
         )
         self.state: str
         self._outcome: tuple[str, str] | None = None  # (state, "ok" | "error")
@@ -208,6 +234,8 @@ class Executive:
 
     async def request_retry(self) -> RunSummary:
         """After an abort or a fault: resume where it is safe, else from the start."""
+        if self.state not in ("aborted", "fault"):
+            raise ExecutiveError(f"cannot retry from {self.state}: only after an abort or a fault")
         if not await self.retry():
             raise ExecutiveError(f"cannot retry from {self.state}: {self._retry_refusal}")
         return await self.run()
@@ -216,12 +244,12 @@ class Executive:
         """For the live progress line: state, θ, ψ, wrist force, elapsed."""
         now = time.monotonic()
         theta, psi = self.proc.progress.angles(now)
-        w = self.devices.ft.latest()
+        w = self.devices.ft.latest
         return {
             "state": self.state,
             "theta_deg": theta,
             "psi_deg": psi,
-            "force_n": None if w is None else w.force_norm_n,
+            "force_n": None if w is None else force_norm_n(w),
             "elapsed_s": 0.0 if self._t0 is None else now - self._t0,
         }
 
@@ -242,6 +270,7 @@ class Executive:
             ]
         if self._t0 is None:
             self._t0 = time.monotonic()
+            self._record_plan()
         self.attempts += 1
         if self.state == "idle":
             await self.start()
@@ -264,7 +293,9 @@ class Executive:
             else:
                 if st in ("aborted", "fault"):
                     await self._wait_settled()
-                return self.summary()
+                summary = self.summary()
+                self.sink.write("/executive/summary", asdict(summary))
+                return summary
 
     async def _wait_settled(self) -> None:
         try:
@@ -375,8 +406,10 @@ class Executive:
                 await grip.stop()
         except Exception as exc:
             self._log_error(f"gripper hold failed: {exc!r}")
-        if retreat and state in RETREAT_SAFE and arm.safety_fault() is None:
+        if retreat and state in RETREAT_SAFE:
             try:
+                if arm.safety_fault() is not None:
+                    return
                 async with asyncio.timeout(RETREAT_DEADLINE_S):
                     await self.proc.retreat_up()
             except Exception as exc:
@@ -391,23 +424,45 @@ class Executive:
         self.sink.write("/log", {"level": "error", "message": msg})
 
     def _readings(self) -> dict[str, Any]:
+        """The last readings, each on its own: a dead link must not hide the fault itself."""
         snap = self.snapshot()
-        w = self.raw_devices.ft.latest()
-        out: dict[str, Any] = {
-            "theta_deg": snap["theta_deg"],
-            "psi_deg": snap["psi_deg"],
-            "tcp_pose": [float(v) for v in self.raw_devices.arm.tcp_pose()],
-            "arm_safety": self.raw_devices.arm.safety_fault(),
-        }
+        w = self.raw_devices.ft.latest
+        arm = self.raw_devices.arm
+        out: dict[str, Any] = {"theta_deg": snap["theta_deg"], "psi_deg": snap["psi_deg"]}
+        try:
+            out["tcp_pose"] = [float(v) for v in arm.tcp_pose()]
+        except Exception as exc:
+            out["tcp_pose_error"] = repr(exc)
+        try:
+            out["arm_safety"] = arm.safety_fault()
+        except Exception as exc:
+            out["arm_safety_error"] = repr(exc)
         if w is not None:
-            out["force_n"] = list(w.force_n)
-            out["torque_nm"] = list(w.torque_nm)
+            out["force_n"] = [float(v) for v in w.force]
+            out["torque_nm"] = [float(v) for v in w.torque]
         if isinstance(self._error, ArmSafetyStop):
             out["cause"] = "arm"
         trips = self.proc.learned.trips
         if trips:
             out["guards"] = {k: round(v.value_n, 3) for k, v in trips.items()}
         return out
+
+    def _record_plan(self) -> None:
+        p, sc = self.plan, self.scenario
+        self.sink.write(
+            "/executive/plan",
+            {
+                "scenario": sc.name,
+                "delta0_mm": float(p.delta0_mm),
+                "theta0_deg": float(p.theta0_deg),
+                "eps1_deg": float(p.eps1_deg),
+                "eps2_deg": float(p.eps2_deg),
+                "primitive": [w.primitive for w in p.path],
+                "theta_deg": [float(w.theta_deg) for w in p.path],
+                "psi_deg": [float(w.psi_deg) for w in p.path],
+                "opening_mm": [float(w.opening_mm) for w in p.path],
+            },
+        )
 
     # --- summary --------------------------------------------------------------------------
 

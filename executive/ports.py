@@ -3,15 +3,15 @@
 The executive is written against these, not against ``drivers/``: the real drivers, the simulated
 cell and the tests' in-process doubles all fit them. Units are in the names (``_m``, ``_mm``,
 ``_s``, ``_n``, ``_deg``); poses are UR poses ``[x, y, z, rx, ry, rz]`` (metres, rotation vector
-in radians) in the robot base frame, with the arm's TCP at the midpoint of the fingertips and
-the tool frame of the planner (z from palm to fingertips, x from finger #1 to finger #2).
+in radians) in the robot base frame, with the arm's TCP at the midpoint of the fingertips; the
+tool orientation follows the planner's ``tcp_pose`` (z from palm to fingertips).
 """
 
 from __future__ import annotations
 
-from collections.abc import AsyncIterator, Sequence
+from collections.abc import AsyncIterator, Awaitable, Callable, Sequence
 from dataclasses import dataclass
-from typing import Literal, Protocol, runtime_checkable
+from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,36 +24,63 @@ Pose = Sequence[float]
 # --- force-torque sensor ----------------------------------------------------------------------
 
 
-@dataclass(frozen=True, slots=True)
-class WrenchSample:
-    """One wrist wrench in the sensor frame, with the time it was taken (monotonic seconds)."""
-
-    t_s: float
-    force_n: tuple[float, float, float]
-    torque_nm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+class WrenchLike(Protocol):
+    """One wrist wrench in the sensor frame (``drivers.robotiq.ft300.FTSample`` fits)."""
 
     @property
-    def force_norm_n(self) -> float:
-        fx, fy, fz = self.force_n
-        return float((fx * fx + fy * fy + fz * fz) ** 0.5)
+    def t_host(self) -> float:
+        """``time.monotonic()`` when the sample arrived."""
+        ...
+
+    @property
+    def force(self) -> tuple[float, float, float]:
+        """N, tared."""
+        ...
+
+    @property
+    def torque(self) -> tuple[float, float, float]:
+        """N·m, tared."""
+        ...
+
+
+@dataclass(frozen=True, slots=True)
+class WrenchSample:
+    """A plain wrench sample (for doubles and tests)."""
+
+    t_host: float
+    force: tuple[float, float, float]
+    torque: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def force_norm_n(s: WrenchLike) -> float:
+    fx, fy, fz = s.force
+    return float((fx * fx + fy * fy + fz * fz) ** 0.5)
+
+
+class SubscriptionLike(Protocol):
+    """Every sample from now on; raises the driver's stale-data / link-lost errors."""
+
+    def __aiter__(self) -> AsyncIterator[WrenchLike]: ...
+
+    def __anext__(self) -> Awaitable[WrenchLike]: ...
+
+    def close(self) -> None: ...
 
 
 @runtime_checkable
 class ForceSensorPort(Protocol):
-    """The FT 300: a stream of samples, the latest one, and a software zero."""
+    """The FT 300 (``drivers.robotiq.ft300.FT300`` fits as it is)."""
 
-    def latest(self) -> WrenchSample | None:
+    @property
+    def latest(self) -> WrenchLike | None:
         """The newest sample, or None before the first one."""
         ...
 
-    def samples(self) -> AsyncIterator[WrenchSample]:
-        """A fresh subscription: every sample from now on until the iterator is closed.
-
-        It raises (a driver error) when the stream goes stale or the port drops.
-        """
+    def subscribe(self) -> SubscriptionLike:
+        """A fresh subscription; ``close()`` it when done."""
         ...
 
-    async def tare(self) -> None:
+    async def tare(self) -> Any:
         """Zero the sensor at the current load (the executive tares before each guarded move)."""
         ...
 
@@ -61,9 +88,20 @@ class ForceSensorPort(Protocol):
 # --- arm --------------------------------------------------------------------------------------
 
 
+class GuardResultLike(Protocol):
+    """How a guarded move ended (``drivers.ur.arm.GuardResult`` fits)."""
+
+    @property
+    def sample(self) -> Any: ...
+
+    @property
+    def final_pose(self) -> Any: ...
+
+
 @runtime_checkable
 class ArmPort(Protocol):
-    """The UR arm, through its driver's command mailbox."""
+    """The UR arm. ``drivers.ur.arm.Arm`` fits through ``executive.adapters.UrArm``, which adds
+    ``safety_fault`` and ``servo_period_s`` and maps ``GuardNotTripped``."""
 
     def tcp_pose(self) -> Pose:
         """The latest actual TCP pose from the state stream."""
@@ -73,51 +111,78 @@ class ArmPort(Protocol):
         """None while the arm may move; else what stops it ("protective stop", "e-stop", ...)."""
         ...
 
-    async def move_l(self, pose: Pose, speed_m_s: float, accel_m_s2: float) -> None:
+    @property
+    def servo_period_s(self) -> float:
+        """``servo_path`` takes one pose per this period (the RTDE state period)."""
+        ...
+
+    async def move_l(self, pose: Pose, speed_m_s: float, accel_m_s2: float) -> Any:
         """Linear move to ``pose``; returns when the arm has arrived (raises on a fault)."""
         ...
 
-    async def speed_l(self, velocity: Sequence[float], accel_m_s2: float) -> None:
-        """Start a Cartesian velocity (m/s, rad/s) that lasts until ``stop`` or the next command."""
+    async def move_until(
+        self,
+        direction: Sequence[float],
+        speed_m_s: float,
+        samples: AsyncIterator[Any],
+        condition: Callable[[Any], bool],
+        *,
+        max_distance_m: float,
+        accel_m_s2: float,
+    ) -> GuardResultLike:
+        """Guarded move: along ``direction`` until ``condition(sample)``; the arm is stopped
+        at once when it holds. Raises ``executive.errors.GuardNotTripped`` when the distance
+        (or the samples) ran out first, with the arm stopped."""
         ...
 
-    async def servo_path(self, poses: Sequence[Pose], dt_s: float) -> None:
-        """Stream ``poses`` one every ``dt_s``; returns when the last one has been reached."""
+    async def servo_path(self, poses: Sequence[Pose]) -> Any:
+        """Stream ``poses`` one per ``servo_period_s``; returns when the last one is reached."""
         ...
 
-    async def stop(self, decel_m_s2: float) -> None:
+    async def stop(self, decel_m_s2: float) -> Any:
         """Decelerate to rest now (returns when the controller has taken the stop)."""
         ...
 
 
 # --- gripper ----------------------------------------------------------------------------------
 
-GripEnd = Literal["reached", "object", "stopped"]
+GripEnd = Literal["reached", "object_closing", "object_opening", "stopped"]
+
+
+class GripOutcomeLike(Protocol):
+    """How a gripper move ended (``drivers.robotiq.gripper.MoveResult`` fits)."""
+
+    @property
+    def outcome(self) -> str: ...
+
+    @property
+    def width_mm(self) -> float: ...
+
+    @property
+    def object_detected(self) -> bool: ...
 
 
 @dataclass(frozen=True, slots=True)
 class GripOutcome:
-    """How a gripper move ended: at the target, on an object, or stopped; and where."""
+    """A plain gripper outcome (for doubles and tests)."""
 
-    end: GripEnd
+    outcome: GripEnd
     width_mm: float
 
     @property
     def object_detected(self) -> bool:
-        return self.end == "object"
+        return self.outcome in ("object_closing", "object_opening")
 
 
 @runtime_checkable
 class GripperPort(Protocol):
-    """The Robotiq 2F."""
+    """The Robotiq 2F (``drivers.robotiq.gripper.Gripper`` fits as it is)."""
 
-    async def activate(self) -> None: ...
-
-    async def move(self, width_mm: float, speed_mm_s: float, force_n: float) -> GripOutcome:
+    async def move(self, width_mm: float, speed_mm_s: float, force_n: float) -> GripOutcomeLike:
         """Move the fingers to ``width_mm`` apart; returns how the move ended."""
         ...
 
-    async def stop(self) -> None:
+    async def stop(self) -> Any:
         """Hold where the fingers are now (never opens)."""
         ...
 
@@ -125,31 +190,49 @@ class GripperPort(Protocol):
 # --- camera -----------------------------------------------------------------------------------
 
 
+class LocatedLike(Protocol):
+    """A camera result (``drivers.camera.locate.Located`` fits): seen or why not."""
+
+    @property
+    def seen(self) -> bool: ...
+
+    @property
+    def reason(self) -> str: ...
+
+    @property
+    def t_base_body(self) -> NDArray[np.float64] | None: ...
+
+    @property
+    def stamp(self) -> float:
+        """``time.monotonic()`` of the (newest) frame used."""
+        ...
+
+
 @dataclass(frozen=True, slots=True)
 class Sighting:
-    """A located object: its 4×4 pose in the base frame and when the image was taken."""
+    """A plain camera result (for doubles and tests)."""
 
-    pose: NDArray[np.float64]
-    t_s: float
-
-
-VisionTarget = Literal["part", "hole"]
+    seen: bool
+    t_base_body: NDArray[np.float64] | None
+    stamp: float
+    reason: str = ""
 
 
 @runtime_checkable
 class VisionPort(Protocol):
-    """The webcam with AprilTags.
+    """The webcam with AprilTags (``drivers.camera.locate.TagLocator`` fits as it is).
 
-    Frames (base frame, metres): the *part* frame has its origin at the middle of the part's
-    top edge as it stands in the holder, z along the part upwards and x along the normal of the
-    face finger #1 must touch (the part's "upper face" of the planar model). The *hole* frame is
+    Body frames (base frame, metres; set each tag's ``body_in_tag`` in the camera config to
+    match): the *part* frame has its origin at the middle of the part's top edge as it
+    stands in the holder, z along the part upwards and x along the normal of the face
+    finger #1 must touch (the part's "upper face" of the planar model). The *hole* frame is
     ``sdi_hw.geometry.hole_pose_matrix``'s: origin at the corner G, x along the floor into the
     hole, z out of the hole.
     """
 
-    async def locate(self, target: VisionTarget, timeout_s: float) -> Sighting | None:
-        """The target's pose, or None if it was not seen within ``timeout_s``."""
-        ...
+    async def locate_part(self) -> LocatedLike: ...
+
+    async def locate_hole(self) -> LocatedLike: ...
 
 
 # --- plan -------------------------------------------------------------------------------------

@@ -25,18 +25,18 @@ from executive.errors import (
 )
 from executive.guarded import GuardTrip, guarded_move, subscription
 from executive.guards import require_object, require_sighting
-from executive.ports import Devices, PlanLike, WaypointLike
+from executive.ports import Devices, PlanLike, WaypointLike, force_norm_n
 from executive.telemetry import NullSink, RecordSink
 from executive.trajectory import (
-    SERVO_DT_S,
     plane_vector,
     resample,
     shift_in_plane,
     to_matrix,
     to_ur,
 )
+from sdi_hw.config.robotiq import GRIPPER_MODELS
 from sdi_hw.config.task import Guard, Scenario
-from sdi_hw.geometry import TaskFrame, se3
+from sdi_hw.geometry import TaskFrame, invert, se3
 
 
 @dataclass(frozen=True)
@@ -61,10 +61,16 @@ class CellOptions:
     clearance_mm: float = 10.0
     #: Distance of the lower tip from G along the floor at the approach (capped at half the floor).
     approach_offset_mm: float = 10.0
+    #: The expedited profile's shorter approach (less search before contact G).
+    expedited_clearance_mm: float = 3.0
+    expedited_approach_offset_mm: float = 4.0
+    #: ... and fewer arm/gripper sync points in its fast regrasp.
+    expedited_regrasp_chunk_s: float = 0.5
     #: How far past the expected contact a contact search may go.
     contact_extra_mm: float = 10.0
-    #: Gripper force while the fingers slide over the part in regrasp.
-    regrasp_force_n: float = 10.0
+    #: Gripper force while the fingers slide over the part in regrasp (clamped to the model's
+    #: range: 20 N is the 2F-85's least).
+    regrasp_force_n: float = 20.0
     #: Opening beyond the last planned opening at release.
     release_margin_mm: float = 10.0
     retreat_mm: float = 40.0
@@ -73,7 +79,8 @@ class CellOptions:
     #: A regrasp chunk lasts at least this long, so the gripper (Modbus, ~10 ms a request)
     #: gets a new opening at a pace it can follow while the arm streams the chunk.
     regrasp_chunk_s: float = 0.25
-    vision_timeout_s: float = 2.0
+    #: Deadline for one camera result (the locator averages several frames at ~30 fps).
+    vision_timeout_s: float = 5.0
     vision_max_age_s: float = 1.0
     #: Rotation of the sensor frame in the tool frame (rotation vector, rad).
     sensor_in_tool_rotvec: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -170,6 +177,17 @@ class Procedure:
     def log(self, message: str, **extra: Any) -> None:
         self.sink.write("/log", {"level": "info", "message": message, **extra})
 
+    def _grip(self, width_mm: float, speed_mm_s: float, force_n: float) -> Awaitable[Any]:
+        """A gripper move with speed and force clamped to the model's datasheet range (the
+        driver refuses values outside it) and the width to the stroke."""
+        spec = GRIPPER_MODELS[self.sc.gripper.model]
+        lo_v, hi_v = spec.speed_range_mm_s
+        lo_f, hi_f = spec.force_range_n
+        width = min(max(width_mm, 0.0), self.sc.gripper.max_opening_mm)
+        return self.dev.gripper.move(
+            width, min(max(speed_mm_s, lo_v), hi_v), min(max(force_n, lo_f), hi_f)
+        )
+
     def _check_safety(self) -> None:
         fault = self.dev.arm.safety_fault()
         if fault is not None:
@@ -191,11 +209,12 @@ class Procedure:
     async def _watch_force(self) -> None:
         """Raise once the wrist force exceeds the scenario's limit or the arm stops itself."""
         limit = self.sc.thresholds.max_force_n
-        async with subscription(self.dev.ft) as stream:
+        with subscription(self.dev.ft) as stream:
             async for s in stream:
-                if s.force_norm_n > limit:
+                f = force_norm_n(s)
+                if f > limit:
                     raise ForceLimitExceeded(
-                        f"wrist force {s.force_norm_n:.1f} N exceeds max_force_n {limit:.1f} N"
+                        f"wrist force {f:.1f} N exceeds max_force_n {limit:.1f} N"
                     )
                 self._check_safety()
         raise ExecutiveError("the wrench stream ended during a motion")
@@ -223,6 +242,7 @@ class Procedure:
         travel_mm: float,
         speed_mm_s: float,
         frame: TaskFrame | None,
+        tare: bool = True,
     ) -> GuardTrip:
         """A guarded move along a task-plane direction (or a base one when frame is None)."""
         self._check_safety()
@@ -243,6 +263,7 @@ class Procedure:
             max_travel_mm=travel_mm,
             accel_m_s2=self.accel_m_s2,
             r_tool_sensor=self.r_tool_sensor,
+            tare=tare,
         )
         self.learned.trips[name] = trip
         self.log(f"guard {name} tripped", value_n=trip.value_n, travelled_mm=trip.travelled_mm)
@@ -279,7 +300,7 @@ class Procedure:
             return
         mats = [shift_in_plane(self.plan.tcp_pose(w, frame), frame, *offset_mm) for w in ws]
         prog = [w.theta_deg if progress == "theta" else w.psi_deg for w in ws]
-        ts, poses = resample(mats, prog, rate_deg_s, SERVO_DT_S)
+        ts, poses = resample(mats, prog, rate_deg_s, self.dev.arm.servo_period_s)
         if not poses:
             return
         knots = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(prog)) / rate_deg_s)])
@@ -288,7 +309,7 @@ class Procedure:
         self._segment(primitive, knots, thetas, psis)
         self._check_safety()
         async with asyncio.timeout(float(ts[-1]) + MOTION_MARGIN_S):
-            await self.watched(self.dev.arm.servo_path(poses, SERVO_DT_S))
+            await self.watched(self.dev.arm.servo_path(poses))
         self.progress.theta_deg, self.progress.psi_deg = thetas[-1], psis[-1]
         self.progress.seg_t = ()
 
@@ -316,22 +337,32 @@ class Procedure:
 
     async def locate_part(self) -> None:
         """Step 1: the part's pose from the camera (it stands in its holder)."""
-        s = await self.dev.vision.locate("part", self.opt.vision_timeout_s)
-        s = require_sighting(s, "part", time.monotonic(), self.opt.vision_max_age_s)
-        if abs(float(s.pose[2, 2])) < 0.9:
-            raise NotSeen("the part does not stand upright in its holder (tag z not vertical)")
-        self.learned.part_pose = np.asarray(s.pose, float)
+        async with asyncio.timeout(self.opt.vision_timeout_s):
+            s = await self.dev.vision.locate_part()
+        pose = require_sighting(s, "part", time.monotonic(), self.opt.vision_max_age_s)
+        if abs(float(pose[2, 2])) < 0.9:
+            raise NotSeen("the part does not stand upright in its holder (its z is not vertical)")
+        self.learned.part_pose = pose
         self.learned.holding = False
 
-    def _grasp_rotation(self) -> np.ndarray:
-        """Tool pointing down the part, x from finger #1 (upper face) to finger #2."""
-        part = self.learned.part_pose
-        assert part is not None
-        z = -part[:3, 2]
-        x = -part[:3, 0]
-        x = x - (x @ z) * z
-        x /= np.linalg.norm(x)
-        return np.column_stack([x, np.cross(z, x), z])
+    def grasp_in_part(self) -> np.ndarray:
+        """The grasp TCP pose in the part frame, taken from the plan's first waypoint.
+
+        At θ = 90°, ψ = 0 the plan places the tool on the part at δ0 from its top edge; the
+        part frame there is z = u (along the part, up), x = n (the upper face's normal),
+        origin at the middle of the top edge. Using the plan's own pose keeps the grasp and
+        every later planned pose in one tool convention, whatever it is.
+        """
+        ref = TaskFrame.level((0.0, 0.0, 0.0), 0.0)
+        w = self._nearest("tilt", 90.0)
+        tool = self.plan.tcp_pose(w, ref)
+        u = np.asarray(ref.wall_dir, float)
+        n = -np.asarray(ref.floor_dir, float)
+        # At ψ = 0 the TCP is mid-thickness (d = t), δ0 below the top edge's middle along u,
+        # wherever the plan puts G relative to the corner.
+        top = tool[:3, 3] + u * self.plan.delta0_mm / 1e3
+        part_ref = se3(np.column_stack([n, np.cross(u, n), u]), top)
+        return invert(part_ref) @ tool
 
     async def grasp(self) -> None:
         """Step 2: find the top edge by a force-guarded descent, then grasp at δ0."""
@@ -340,11 +371,14 @@ class Procedure:
         if part is None:
             raise ExecutiveError("grasp before the part was located")
         up = part[:3, 2]
-        rot = self._grasp_rotation()
-        above = se3(rot, part[:3, 3] + up * opt.edge_clearance_mm / 1e3)
+        in_part = self.grasp_in_part()
+        # Above the top edge: the grasp pose moved up by δ0 (fingertips at the edge) + clearance.
+        lift_to_edge = self.plan.delta0_mm + opt.edge_clearance_mm
+        above = part @ in_part
+        above[:3, 3] += up * lift_to_edge / 1e3
         await self._move_l(above, sp.travel_mm_s)
         # Closed fingers make a flat pad for the edge search.
-        await self.dev.gripper.move(0.0, opt.grip_speed_mm_s, opt.grasp_force_n)
+        await self._grip(0.0, opt.grip_speed_mm_s, opt.grasp_force_n)
         trip = await self._guarded(
             "edge_search",
             self.sc.thresholds.edge_search,
@@ -353,16 +387,26 @@ class Procedure:
             sp.search_mm_s,
             frame=None,
         )
-        top = np.asarray(trip.tcp_pose[:3], float)
+        # The part's real top edge: where the fingertips stopped, along the part's axis
+        # (nominally clearance below the start).
+        offset_m = float(
+            (np.asarray(trip.tcp_pose[:3], float) - above[:3, 3]) @ up + opt.edge_clearance_mm / 1e3
+        )
+        measured = part.copy()
+        measured[:3, 3] = part[:3, 3] + up * offset_m
         self.learned.top_edge_tcp = trip.tcp_pose
-        await self._move_l(se3(rot, top + up * opt.edge_retract_mm / 1e3), sp.approach_mm_s)
+        self.log("top edge", offset_mm=offset_m * 1e3)
+        self.learned.part_pose = measured
+        grasp_at = measured @ in_part
+        retract = grasp_at.copy()
+        retract[:3, 3] += up * (self.plan.delta0_mm + opt.edge_retract_mm) / 1e3
+        await self._move_l(retract, sp.approach_mm_s)
         width = min(
             self.sc.part.thickness_mm + opt.grasp_open_margin_mm, self.sc.gripper.max_opening_mm
         )
-        await self.dev.gripper.move(width, opt.grip_speed_mm_s, opt.grasp_force_n)
-        grasp_at = se3(rot, top - up * self.plan.delta0_mm / 1e3)
+        await self._grip(width, opt.grip_speed_mm_s, opt.grasp_force_n)
         await self._move_l(grasp_at, sp.approach_mm_s)
-        out = await self.dev.gripper.move(0.0, opt.grip_speed_mm_s, opt.grasp_force_n)
+        out = await self._grip(0.0, opt.grip_speed_mm_s, opt.grasp_force_n)
         require_object(out, "grasp")
         self.learned.holding = True
         self.learned.grasp_tcp = [float(v) for v in self.dev.arm.tcp_pose()]
@@ -370,9 +414,11 @@ class Procedure:
 
     async def locate_hole(self) -> None:
         """Step 3: the hole's pose from the camera → the task plane (G at its origin)."""
-        s = await self.dev.vision.locate("hole", self.opt.vision_timeout_s)
-        s = require_sighting(s, "hole", time.monotonic(), self.opt.vision_max_age_s)
-        frame = TaskFrame.from_hole_pose(s.pose)
+        async with asyncio.timeout(self.opt.vision_timeout_s):
+            s = await self.dev.vision.locate_hole()
+        frame = TaskFrame.from_hole_pose(
+            require_sighting(s, "hole", time.monotonic(), self.opt.vision_max_age_s)
+        )
         up = abs(float(frame.wall_dir[2]))
         want = self.sc.hole.orientation
         if (want == "level" and up < 0.9) or (want == "vertical" and up > 0.3):
@@ -384,10 +430,11 @@ class Procedure:
         self.learned.contact_frame = None
 
     def _approach_offset(self) -> tuple[float, float]:
-        h = self.sc.hole
+        h, o = self.sc.hole, self.opt
+        fast = self.sc.variants.expedited
         return (
-            min(self.opt.approach_offset_mm, h.floor_mm / 2),
-            h.depth_mm + self.opt.clearance_mm,
+            min(o.expedited_approach_offset_mm if fast else o.approach_offset_mm, h.floor_mm / 2),
+            h.depth_mm + (o.expedited_clearance_mm if fast else o.clearance_mm),
         )
 
     async def approach(self) -> None:
@@ -401,7 +448,10 @@ class Procedure:
         off = self._approach_offset()
         w90 = self._nearest("tilt", 90.0)
         vertical = shift_in_plane(self.plan.tcp_pose(w90, frame), frame, *off)
-        # Leave any contact first (a retry may start here), then go over the transit pose.
+        # Leave any contact first (a retry may start here): out of the hole along its normal,
+        # then up to the transit height, then over the transit pose.
+        out_of_hole = np.asarray(frame.wall_dir) * (self.sc.hole.depth_mm + self.opt.clearance_mm)
+        await self._move_l(self._shifted_here(out_of_hole), sp.approach_mm_s)
         here = to_matrix(self.dev.arm.tcp_pose())
         lift = max(0.0, (vertical[2, 3] - here[2, 3]) * 1e3) + self.opt.transit_mm
         await self._move_l(self._shifted_here((0.0, 0.0, lift)), sp.travel_mm_s)
@@ -439,6 +489,9 @@ class Procedure:
             off_x + opt.contact_extra_mm,
             sp.search_mm_s,
             frame,
+            # Same orientation as the descent: its zero still holds, and a second tare would
+            # zero the floor's reaction away and cost another half second.
+            tare=False,
         )
         # Where G really is: the planned contact pose put where the arm now is, in the plane.
         w = self._nearest("tilt", self.contact_theta_deg)
@@ -474,7 +527,10 @@ class Procedure:
         if len(ws) < 2:
             return
         frame, rate, opt = self._frame(), self.sc.speeds.regrasp_deg_s, self.opt
-        chunk_deg = max(rate * opt.regrasp_chunk_s, 1e-6)
+        chunk_s = (
+            opt.expedited_regrasp_chunk_s if self.sc.variants.expedited else opt.regrasp_chunk_s
+        )
+        chunk_deg = max(rate * chunk_s, 1e-6)
         chunks: list[list[WaypointLike]] = [[ws[0]]]
         for w in ws[1:]:
             chunks[-1].append(w)
@@ -485,9 +541,9 @@ class Procedure:
             dt = (chunk[-1].psi_deg - chunk[0].psi_deg) / rate
             d_open = abs(chunk[-1].opening_mm - chunk[0].opening_mm)
             speed = max(d_open / max(dt, 1e-3), 1.0)
-            grip = self.dev.gripper.move(chunk[-1].opening_mm, speed, opt.regrasp_force_n)
+            grip = self._grip(chunk[-1].opening_mm, speed, opt.regrasp_force_n)
             _, out = await together(self._stream("regrasp", chunk, "psi", rate, frame), grip)
-            if out.end == "stopped":
+            if out.outcome == "stopped":
                 raise ExecutiveError(
                     f"regrasp: the gripper stopped at {out.width_mm:.1f} mm "
                     f"(planned {chunk[-1].opening_mm:.1f} mm)"
@@ -531,7 +587,7 @@ class Procedure:
         """Open the fingers, then retreat out of the hole."""
         last = self.plan.path[-1].opening_mm if self.plan.path else 0.0
         width = min(last + self.opt.release_margin_mm, self.sc.gripper.max_opening_mm)
-        await self.dev.gripper.move(width, self.opt.grip_speed_mm_s, self.opt.grasp_force_n)
+        await self._grip(width, self.opt.grip_speed_mm_s, self.opt.grasp_force_n)
         self.learned.holding = False
         self.learned.released_at = time.monotonic()
         up = np.asarray(self._frame().wall_dir) * self.opt.retreat_mm

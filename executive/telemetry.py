@@ -8,27 +8,34 @@ recorded on ``/commands``.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import time
-from collections.abc import AsyncIterator, Sequence
+from collections.abc import Awaitable, Callable, Sequence
 from typing import Any, Protocol
+
+import numpy as np
 
 from executive.ports import (
     ArmPort,
     Devices,
     ForceSensorPort,
-    GripOutcome,
+    GripOutcomeLike,
     GripperPort,
+    GuardResultLike,
+    LocatedLike,
     Pose,
-    Sighting,
+    SubscriptionLike,
     VisionPort,
-    VisionTarget,
-    WrenchSample,
+    WrenchLike,
 )
 
 #: TCP pose sampling for the record: 50 Hz shows every motion phase without flooding the file
 #: (the arm's own 125/500 Hz stream is the driver's business).
 POSE_PERIOD_S = 0.02
+
+
+#: Pause after a wrench-stream error before the tap reads on (the driver reports each stale
+#: or link-lost episode once, then resumes with new samples).
+TAP_RETRY_S = 0.05
 
 
 class RecordSink(Protocol):
@@ -44,6 +51,17 @@ class NullSink:
 
     def write(self, topic: str, payload: dict[str, Any], log_time_ns: int | None = None) -> None:
         return None
+
+
+class TeeSink:
+    """Writes every message to each of several sinks (the record and a live view, say)."""
+
+    def __init__(self, *sinks: RecordSink) -> None:
+        self.sinks = sinks
+
+    def write(self, topic: str, payload: dict[str, Any], log_time_ns: int | None = None) -> None:
+        for s in self.sinks:
+            s.write(topic, payload, log_time_ns)
 
 
 def _floats(v: Sequence[float]) -> list[float]:
@@ -65,27 +83,53 @@ class LoggedArm:
     def safety_fault(self) -> str | None:
         return self._inner.safety_fault()
 
-    async def move_l(self, pose: Pose, speed_m_s: float, accel_m_s2: float) -> None:
+    @property
+    def servo_period_s(self) -> float:
+        return self._inner.servo_period_s
+
+    async def move_l(self, pose: Pose, speed_m_s: float, accel_m_s2: float) -> Any:
         self._cmd("move_l", pose=_floats(pose), speed_m_s=speed_m_s, accel_m_s2=accel_m_s2)
-        await self._inner.move_l(pose, speed_m_s, accel_m_s2)
+        return await self._inner.move_l(pose, speed_m_s, accel_m_s2)
 
-    async def speed_l(self, velocity: Sequence[float], accel_m_s2: float) -> None:
-        self._cmd("speed_l", velocity=_floats(velocity), accel_m_s2=accel_m_s2)
-        await self._inner.speed_l(velocity, accel_m_s2)
+    async def move_until(
+        self,
+        direction: Sequence[float],
+        speed_m_s: float,
+        samples: Any,
+        condition: Callable[[Any], bool],
+        *,
+        max_distance_m: float,
+        accel_m_s2: float,
+    ) -> GuardResultLike:
+        self._cmd(
+            "move_until",
+            direction=_floats(direction),
+            speed_m_s=speed_m_s,
+            max_distance_m=max_distance_m,
+            accel_m_s2=accel_m_s2,
+        )
+        return await self._inner.move_until(
+            direction,
+            speed_m_s,
+            samples,
+            condition,
+            max_distance_m=max_distance_m,
+            accel_m_s2=accel_m_s2,
+        )
 
-    async def servo_path(self, poses: Sequence[Pose], dt_s: float) -> None:
+    async def servo_path(self, poses: Sequence[Pose]) -> Any:
         self._cmd(
             "servo_path",
             n=len(poses),
-            dt_s=dt_s,
+            period_s=self._inner.servo_period_s,
             first=_floats(poses[0]) if poses else [],
             last=_floats(poses[-1]) if poses else [],
         )
-        await self._inner.servo_path(poses, dt_s)
+        return await self._inner.servo_path(poses)
 
-    async def stop(self, decel_m_s2: float) -> None:
+    async def stop(self, decel_m_s2: float) -> Any:
         self._cmd("stop", decel_m_s2=decel_m_s2)
-        await self._inner.stop(decel_m_s2)
+        return await self._inner.stop(decel_m_s2)
 
 
 class LoggedGripper:
@@ -94,11 +138,7 @@ class LoggedGripper:
     def __init__(self, inner: GripperPort, sink: RecordSink) -> None:
         self._inner, self._sink = inner, sink
 
-    async def activate(self) -> None:
-        self._sink.write("/commands", {"device": "gripper", "command": "activate", "args": {}})
-        await self._inner.activate()
-
-    async def move(self, width_mm: float, speed_mm_s: float, force_n: float) -> GripOutcome:
+    async def move(self, width_mm: float, speed_mm_s: float, force_n: float) -> GripOutcomeLike:
         self._sink.write(
             "/commands",
             {
@@ -110,13 +150,17 @@ class LoggedGripper:
         out = await self._inner.move(width_mm, speed_mm_s, force_n)
         self._sink.write(
             "/gripper/status",
-            {"end": out.end, "width_mm": float(out.width_mm), "object": out.object_detected},
+            {
+                "end": str(out.outcome),
+                "width_mm": float(out.width_mm),
+                "object": bool(out.object_detected),
+            },
         )
         return out
 
-    async def stop(self) -> None:
+    async def stop(self) -> Any:
         self._sink.write("/commands", {"device": "gripper", "command": "stop", "args": {}})
-        await self._inner.stop()
+        return await self._inner.stop()
 
 
 class LoggedForceSensor:
@@ -125,15 +169,16 @@ class LoggedForceSensor:
     def __init__(self, inner: ForceSensorPort, sink: RecordSink) -> None:
         self._inner, self._sink = inner, sink
 
-    def latest(self) -> WrenchSample | None:
-        return self._inner.latest()
+    @property
+    def latest(self) -> WrenchLike | None:
+        return self._inner.latest
 
-    def samples(self) -> AsyncIterator[WrenchSample]:
-        return self._inner.samples()
+    def subscribe(self) -> SubscriptionLike:
+        return self._inner.subscribe()
 
-    async def tare(self) -> None:
+    async def tare(self) -> Any:
         self._sink.write("/commands", {"device": "ft300", "command": "tare", "args": {}})
-        await self._inner.tare()
+        return await self._inner.tare()
 
 
 class LoggedVision:
@@ -142,21 +187,28 @@ class LoggedVision:
     def __init__(self, inner: VisionPort, sink: RecordSink) -> None:
         self._inner, self._sink = inner, sink
 
-    async def locate(self, target: VisionTarget, timeout_s: float) -> Sighting | None:
+    async def _locate(self, target: str, call: Callable[[], Awaitable[LocatedLike]]) -> LocatedLike:
         self._sink.write(
-            "/commands",
-            {"device": "camera", "command": "locate", "args": {"target": target}},
+            "/commands", {"device": "camera", "command": f"locate_{target}", "args": {}}
         )
-        s = await self._inner.locate(target, timeout_s)
+        s = await call()
+        pose = s.t_base_body
         self._sink.write(
             "/camera/sighting",
             {
                 "target": target,
-                "seen": s is not None,
-                "pose": [] if s is None else [float(v) for v in s.pose.ravel()],
+                "seen": bool(s.seen),
+                "reason": str(s.reason),
+                "pose": [] if pose is None else [float(v) for v in np.asarray(pose).ravel()],
             },
         )
         return s
+
+    async def locate_part(self) -> LocatedLike:
+        return await self._locate("part", self._inner.locate_part)
+
+    async def locate_hole(self) -> LocatedLike:
+        return await self._locate("hole", self._inner.locate_hole)
 
 
 def logged(devices: Devices, sink: RecordSink) -> Devices:
@@ -169,30 +221,44 @@ def logged(devices: Devices, sink: RecordSink) -> Devices:
     )
 
 
-def wrench_payload(s: WrenchSample) -> dict[str, Any]:
-    fx, fy, fz = s.force_n
-    tx, ty, tz = s.torque_nm
-    return {"t_s": s.t_s, "fx": fx, "fy": fy, "fz": fz, "tx": tx, "ty": ty, "tz": tz}
+def wrench_payload(s: WrenchLike) -> dict[str, Any]:
+    fx, fy, fz = (float(v) for v in s.force)
+    tx, ty, tz = (float(v) for v in s.torque)
+    return {"t_s": float(s.t_host), "fx": fx, "fy": fy, "fz": fz, "tx": tx, "ty": ty, "tz": tz}
 
 
 async def tap_wrench(ft: ForceSensorPort, sink: RecordSink) -> None:
     """Copy every wrench sample into the record until cancelled (or the stream fails)."""
+    sub = ft.subscribe()
     try:
-        stream = ft.samples()
-        async with contextlib.aclosing(stream):  # type: ignore[type-var]
-            async for s in stream:
-                sink.write("/ft300/wrench", wrench_payload(s))
-    except asyncio.CancelledError:
-        raise
-    except Exception as exc:  # the procedure's own guards report the failure; log it here
-        sink.write("/log", {"level": "warning", "message": f"wrench tap ended: {exc!r}"})
+        while True:
+            try:
+                s = await anext(sub)
+            except StopAsyncIteration:
+                return
+            except Exception as exc:  # stale data, link lost: the guards act on it; log it
+                sink.write("/log", {"level": "warning", "message": f"wrench stream: {exc!r}"})
+                await asyncio.sleep(TAP_RETRY_S)
+                continue
+            sink.write("/ft300/wrench", wrench_payload(s))
+    finally:
+        sub.close()
 
 
 async def tap_pose(arm: ArmPort, sink: RecordSink, period_s: float = POSE_PERIOD_S) -> None:
-    """Sample the TCP pose into the record at a fixed period until cancelled."""
+    """Sample the TCP pose into the record at a fixed period until cancelled (a stale state
+    stream is logged once per episode and skipped, not fatal)."""
     next_t = time.monotonic()
+    failing = False
     while True:
-        pose = arm.tcp_pose()
-        sink.write("/ur/tcp_pose", {"t_s": time.monotonic(), "pose": _floats(pose)})
+        try:
+            pose = arm.tcp_pose()
+        except Exception as exc:
+            if not failing:
+                sink.write("/log", {"level": "warning", "message": f"TCP pose: {exc!r}"})
+            failing = True
+        else:
+            failing = False
+            sink.write("/ur/tcp_pose", {"t_s": time.monotonic(), "pose": _floats(pose)})
         next_t += period_s
         await asyncio.sleep(max(0.0, next_t - time.monotonic()))

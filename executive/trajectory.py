@@ -18,10 +18,6 @@ from sdi_hw.geometry import TaskFrame, matrix_to_pose, pose_to_matrix
 
 Matrix = NDArray[np.float64]
 
-#: Servo stream period: 20 ms (50 Hz) is smooth for the arm's interpolator at the paper's
-#: speeds and light enough for the RTDE mailbox on CB3 and e-Series alike.
-SERVO_DT_S = 0.02
-
 
 def to_ur(t: Matrix) -> list[float]:
     """4×4 → UR pose as plain floats (for drivers and JSON records)."""

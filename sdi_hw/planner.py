@@ -72,7 +72,7 @@ class Plan:
         """
         phi = np.radians(waypoint.tool_angle_deg)
         f2 = np.array([np.cos(phi), np.sin(phi)])
-        m2 = np.array([f2[1], -f2[0]])  # m = −R(ψ)n is f turned by −90°
+        m2 = np.array([-f2[1], f2[0]])  # m = −R(ψ)n is f turned by +90°
         r_plane = frame.rotation
         z = r_plane[:, :2] @ f2
         x = r_plane[:, :2] @ m2
@@ -145,11 +145,19 @@ def build_path(s: Scenario, delta0: float, theta0: float, resolution_deg: float)
     r = np.radians
     res = r(resolution_deg)
     psi_end = r(90.0 - s.plan.eps1_deg)
-    path = _mark(s, prim.tilt(geom, r(90.0), r(theta0), 0.0, res), "tilt")
-    path += _mark(s, prim.regrasp(geom, r(theta0), 0.0, psi_end, res)[1:], "regrasp")
-    path += _mark(s, prim.tilt(geom, r(theta0), r(s.plan.eps2_deg), psi_end, res)[1:], "tilt2")
-    start = prim.state(geom, r(s.plan.eps2_deg), psi_end)
-    path += _mark(s, prim.tuck(geom, start, res)[1:], "tuck")
+    t = geom.thickness_mm
+
+    def placed(states: list[prim.GripperState]) -> list[prim.GripperState]:
+        return [prim.place(st, t) for st in states]
+
+    path = _mark(s, placed(prim.tilt(geom, r(90.0), r(theta0), 0.0, res)), "tilt")
+    path += _mark(s, placed(prim.regrasp(geom, r(theta0), 0.0, psi_end, res)[1:]), "regrasp")
+    path += _mark(
+        s, placed(prim.tilt(geom, r(theta0), r(s.plan.eps2_deg), psi_end, res)[1:]), "tilt2"
+    )
+    start = prim.place(prim.state(geom, r(s.plan.eps2_deg), psi_end), t)
+    tuck = prim.tuck(geom, start, res)
+    path += _mark(s, tuck[1:], "tuck")
     return path
 
 

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
-from collections.abc import Callable
-
 from fakes.webcam.fake import WebcamFake
 from fakes.webcam.render import RenderSettings
 from fakes.webcam.scene import aim_at_tag
@@ -53,12 +50,3 @@ def start_fake(
         aim_at_tag(world, look_at, distance_m, tilt_deg=tilt_deg, azimuth_deg=30, roll_deg=10)
     settings = RenderSettings.from_intrinsics(LENS)
     return WebcamFake(world, settings, fps=fps, **fake_kw).start()  # type: ignore[arg-type]
-
-
-async def wait_until(predicate: Callable[[], bool], timeout: float = WAIT_S) -> None:
-    """Wait for a condition another thread makes true (checked every 20 ms, bounded)."""
-    async with asyncio.timeout(timeout):
-        while not predicate():
-            await asyncio.sleep(0.02)
-
-

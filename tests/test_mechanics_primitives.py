@@ -72,15 +72,33 @@ def test_tcp_is_midway_between_the_fingertips() -> None:
 
 def test_tuck_turns_about_finger2_tip_down_to_theta_zero() -> None:
     g = prim.PartGeometry(85.0, 5.0, 40.0)
-    start = prim.state(g, R(10), R(70))
+    start = prim.place(prim.state(g, R(10), R(70)), g.thickness_mm)
     states = prim.tuck(g, start, R(1))
-    tips = np.array([s.finger2_tip for s in states])
-    assert np.allclose(tips, start.finger2_tip)
+    assert len(states) > 8
     thetas = [s.theta for s in states]
     assert thetas[0] == pytest.approx(R(10)) and thetas[-1] == pytest.approx(0.0, abs=1e-6)
     assert all(b <= a + 1e-12 for a, b in itertools.pairwise(thetas))
     assert np.degrees(states[-1].psi) == pytest.approx(90.0, abs=3.0)
-    # finger #1's tip stays on the part's upper face
     for s in states:
+        f = np.array([np.cos(s.tool_angle), np.sin(s.tool_angle)])
+        m = np.array([-f[1], f[0]])
+        # finger #2's tip only backs off along the fingers' normal, by a few millimetres
+        off = s.finger2_tip - start.finger2_tip
+        assert np.linalg.norm(off) < 3.0
+        # the part's upper end is never inside finger #2
+        assert (s.contact_b - s.finger2_tip) @ m <= 1e-9
+        # finger #1's tip stays on the upper face of the part, whose end is at the wall
         n = np.array([-np.sin(s.theta), np.cos(s.theta)])
-        assert s.finger1_tip @ n == pytest.approx(g.thickness_mm, abs=1e-9)
+        end = prim.corner_offset(s.theta, g.thickness_mm)
+        assert (s.finger1_tip - end) @ n == pytest.approx(g.thickness_mm, abs=1e-6)
+        assert s.opening_mm == pytest.approx(start.opening_mm)
+
+
+def test_placing_puts_the_parts_end_against_the_corner_wall() -> None:
+    g = prim.PartGeometry(49.0, 14.0, 20.0)
+    for theta in (R(90), R(45), R(10)):
+        st = prim.place(prim.state(g, theta, 0.0), g.thickness_mm)
+        end = st.contact_b - g.length_mm * np.array([np.cos(theta), np.sin(theta)])
+        upper_corner = end + g.thickness_mm * np.array([-np.sin(theta), np.cos(theta)])
+        assert upper_corner[0] == pytest.approx(0.0, abs=1e-9)  # touching the wall x = 0
+        assert end[1] == pytest.approx(0.0)  # lower-face tip on the floor

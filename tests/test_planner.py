@@ -91,7 +91,13 @@ def test_tcp_poses_in_the_base_frame(frame: TaskFrame) -> None:
         assert np.linalg.det(t[:3, :3]) == pytest.approx(1.0)
         # the tool's y axis is the plane normal: motion stays in the task plane
         assert abs(abs(t[:3, 1] @ frame.normal) - 1) < 1e-9
-    radii = np.linalg.norm(poses[:, :3, 3] - frame.origin, axis=1)
-    assert np.allclose(radii, radii[0])  # tilt turns about G in the base frame too
-    # at θ = 90°, ψ = 0 the fingers point straight down the corner wall, towards the floor
+    # tilt turns about the part's lower end, which stays t·sin θ from the corner wall
+    ends = np.array([frame.to_base([0.005 * np.sin(np.radians(w.theta_deg)), 0.0]) for w in tilt])
+    radii = np.linalg.norm(poses[:, :3, 3] - ends, axis=1)
+    assert np.allclose(radii, radii[0])
+    # at θ = 90°, ψ = 0 the fingers point straight down the corner wall, towards the floor,
+    # and finger #2 (x: from finger #1 to finger #2) is on the hole's side, finger #1 the wall's
     assert np.allclose(poses[0][:3, 2], -frame.wall_dir, atol=1e-9)
+    assert np.allclose(poses[0][:3, 0], frame.floor_dir, atol=1e-9)
+    # and the TCP is midway between the pads: half the card's thickness from the wall
+    assert frame.to_plane(poses[0][:3, 3])[0] == pytest.approx(0.0025)

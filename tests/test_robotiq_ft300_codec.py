@@ -90,9 +90,7 @@ def test_split_header_across_reads():
 
 @settings(max_examples=60, deadline=None)
 @given(
-    values=st.lists(
-        st.tuples(*[st.integers(-32768, 32767)] * 6), min_size=1, max_size=30
-    ),
+    values=st.lists(st.tuples(*[st.integers(-32768, 32767)] * 6), min_size=1, max_size=30),
     cuts=st.lists(st.integers(1, 40), min_size=1, max_size=40),
     junk=st.binary(max_size=20),
 )

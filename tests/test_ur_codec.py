@@ -30,8 +30,7 @@ def test_protocol_version_request_and_reply_bytes() -> None:
 
 def test_controller_version_bytes() -> None:
     assert codec.encode_controller_version_request() == H("000376")
-    reply = H("0013760000000500000000b000000010001a71e".replace("00000000b", "0000000b"))
-    reply = H("001376" "00000005" "0000000b" "00000001" "0001a71e")
+    reply = H("001376000000050000000b000000010001a71e")
     ptype, payload = codec.decode_package(reply)
     v = codec.decode_controller_version_reply(payload)
     assert (ptype, v) == (PackageType.GET_URCONTROL_VERSION, ControllerVersion(5, 11, 1, 108318))
@@ -152,7 +151,18 @@ ALL_TYPES = tuple(codec.TYPE_FORMATS)
 
 
 def test_every_type_round_trips() -> None:
-    values = [True, 200, 4_000_000_000, 2**63, -5, 1.5, (1.0, 2.0, 3.0), (0.5,) * 6, (-1,) * 6, (7,) * 6]
+    values = [
+        True,
+        200,
+        4_000_000_000,
+        2**63,
+        -5,
+        1.5,
+        (1.0, 2.0, 3.0),
+        (0.5,) * 6,
+        (-1,) * 6,
+        (7,) * 6,
+    ]
     recipe = Recipe(2, tuple(f"v{i}" for i in range(len(ALL_TYPES))), ALL_TYPES)
     data = codec.encode_data_package(recipe, values)
     assert len(data) == 3 + 1 + recipe.size
@@ -212,7 +222,7 @@ _package = st.one_of(
     st.just(codec.encode_controller_version_request()),
     st.builds(
         lambda t: codec.encode_text_message(TextMessage(t, "x", 3)),
-        st.text(st.characters(codepoint_range=(32, 126)), max_size=40),
+        st.text(st.characters(min_codepoint=32, max_codepoint=126), max_size=40),
     ),
     st.builds(
         lambda names, f: codec.encode_setup_outputs_request(names, f),

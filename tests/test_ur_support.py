@@ -96,6 +96,7 @@ class ScriptedRTDE:
         s = self.script
         out_names: list[str] = []
         in_recipes = 0
+        proto = 2
         streamer: asyncio.Task[None] | None = None
         try:
             while True:
@@ -109,15 +110,18 @@ class ScriptedRTDE:
                         writer.write(pkg("M", b"\x05hello\x03sim\x03"))
                     (ver,) = struct.unpack(">H", payload)
                     ok = s.accept_v2 or ver == 1
+                    if ok:
+                        proto = ver
                     writer.write(pkg("V", bytes([1 if ok else 0])))
                 elif t == "v":
                     writer.write(pkg("v", struct.pack(">IIII", *s.version)))
                 elif t == "O":
-                    names = payload[8:].decode().split(",")
+                    names = (payload[8:] if proto == 2 else payload).decode().split(",")
                     out_names = [n for n in names if n]
                     types = [TYPES.get(n, "NOT_FOUND") for n in out_names]
                     rid = 0 if "NOT_FOUND" in types else 1
-                    writer.write(pkg("O", bytes([rid]) + ",".join(types).encode()))
+                    head = bytes([rid]) if proto == 2 else b""
+                    writer.write(pkg("O", head + ",".join(types).encode()))
                 elif t == "I":
                     names = [n for n in payload.decode().split(",") if n]
                     types = []
@@ -134,7 +138,7 @@ class ScriptedRTDE:
                     writer.write(pkg("S", bytes([1 if s.start_accepted else 0])))
                     self.connected.set()
                     if s.stream and streamer is None:
-                        streamer = asyncio.create_task(self._stream(writer, out_names, conn))
+                        streamer = asyncio.create_task(self._stream(writer, out_names, proto))
                 elif t == "P":
                     if streamer is not None:
                         streamer.cancel()
@@ -153,7 +157,7 @@ class ScriptedRTDE:
             writer.close()
             self._tasks.discard(task)
 
-    async def _stream(self, writer: asyncio.StreamWriter, names: list[str], conn: int) -> None:
+    async def _stream(self, writer: asyncio.StreamWriter, names: list[str], proto: int) -> None:
         s = self.script
         fmt = ">" + "".join(FMT[TYPES[n]] for n in names)
         cycle = 0
@@ -172,7 +176,8 @@ class ScriptedRTDE:
                     values.append(2)
                 else:
                     values.append(7)
-            writer.write(pkg("U", b"\x01" + struct.pack(fmt, *values)))
+            rid = b"\x01" if proto == 2 else b""
+            writer.write(pkg("U", rid + struct.pack(fmt, *values)))
             step = s.skip_pattern[k % len(s.skip_pattern)]
             k += 1
             cycle += step

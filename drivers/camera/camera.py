@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import time
+from collections.abc import Callable
 
 from drivers.camera.capture import CaptureStats, Frame, FrameGrabber
 from drivers.camera.errors import CameraStalled
@@ -64,9 +65,9 @@ class Camera:
         f = self._grabber.latest()
         return None if f is None else time.monotonic() - f.stamp
 
-    async def next_frame(self, after_seq: int = 0, timeout: float | None = None) -> Frame:
+    async def next_frame(self, after_seq: int = 0, timeout_s: float | None = None) -> Frame:
         """The newest frame with ``seq > after_seq``; :class:`CameraStalled` if none in time."""
-        wait = self.frame_timeout_s if timeout is None else timeout
+        wait = self.frame_timeout_s if timeout_s is None else timeout_s
         try:
             async with asyncio.timeout(wait):
                 while True:
@@ -80,6 +81,10 @@ class Camera:
             raise CameraStalled(
                 f"camera {self.source}: no new frame in {wait:.1f} s ({err})"
             ) from None
+
+    async def wait_for(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
+        """Wait (off the loop) until ``predicate()`` holds after a frame, open or stall."""
+        return await asyncio.to_thread(self._grabber.wait_for, predicate, timeout_s)
 
     def _from_thread(self, frame: Frame) -> None:
         loop = self._loop

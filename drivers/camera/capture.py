@@ -12,6 +12,7 @@ the capture and reopens it with a doubling back-off.
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections.abc import Callable
@@ -23,6 +24,8 @@ from numpy.typing import NDArray
 
 from drivers.camera.errors import CameraOpenError, CameraSourceError
 from sdi_hw.config.camera import CameraConfig
+
+log = logging.getLogger(__name__)
 
 STREAM_SCHEMES = ("http://", "https://", "rtsp://")
 #: V4L2 auto-exposure values (``CAP_PROP_AUTO_EXPOSURE``): 1 = manual, 3 = aperture priority.
@@ -72,28 +75,38 @@ def open_capture(cfg: CameraConfig, source: str | None = None) -> cv2.VideoCaptu
     else:
         cap = cv2.VideoCapture(arg, api)
         if cap.isOpened():
-            _configure_v4l2(cap, cfg)
+            _configure_v4l2(cap, cfg, src)
     if not cap.isOpened():
         cap.release()
         raise CameraOpenError(f"cannot open camera source {src!r}")
     return cap
 
 
-def _configure_v4l2(cap: cv2.VideoCapture, cfg: CameraConfig) -> None:
-    """FOURCC first (UVC cameras give 1080p at full rate only as MJPG), then size, rate, focus."""
-    cap.set(cv2.CAP_PROP_FOURCC, cv2.VideoWriter.fourcc(*cfg.fourcc[:4].ljust(4)))
-    cap.set(cv2.CAP_PROP_FRAME_WIDTH, cfg.intrinsics.width)
-    cap.set(cv2.CAP_PROP_FRAME_HEIGHT, cfg.intrinsics.height)
-    cap.set(cv2.CAP_PROP_FPS, cfg.fps)
-    cap.set(cv2.CAP_PROP_BUFFERSIZE, 1)
-    cap.set(cv2.CAP_PROP_AUTOFOCUS, 1 if cfg.autofocus else 0)
+def _configure_v4l2(cap: cv2.VideoCapture, cfg: CameraConfig, source: str) -> list[str]:
+    """FOURCC first (UVC cameras give 1080p at full rate only as MJPG), then size, rate, focus
+    and exposure where the device allows; returns (and logs) the settings it refused."""
+    wanted: list[tuple[str, int, float]] = [
+        ("fourcc", cv2.CAP_PROP_FOURCC, cv2.VideoWriter.fourcc(*cfg.fourcc[:4].ljust(4))),
+        ("width", cv2.CAP_PROP_FRAME_WIDTH, cfg.intrinsics.width),
+        ("height", cv2.CAP_PROP_FRAME_HEIGHT, cfg.intrinsics.height),
+        ("fps", cv2.CAP_PROP_FPS, cfg.fps),
+        ("buffersize", cv2.CAP_PROP_BUFFERSIZE, 1),
+        ("autofocus", cv2.CAP_PROP_AUTOFOCUS, 1 if cfg.autofocus else 0),
+    ]
     if cfg.focus is not None and not cfg.autofocus:
-        cap.set(cv2.CAP_PROP_FOCUS, cfg.focus)
+        wanted.append(("focus", cv2.CAP_PROP_FOCUS, cfg.focus))
     if cfg.exposure is not None:
-        cap.set(cv2.CAP_PROP_AUTO_EXPOSURE, V4L2_EXPOSURE_MANUAL)
-        cap.set(cv2.CAP_PROP_EXPOSURE, cfg.exposure)
+        wanted.append(("auto_exposure", cv2.CAP_PROP_AUTO_EXPOSURE, V4L2_EXPOSURE_MANUAL))
+        wanted.append(("exposure", cv2.CAP_PROP_EXPOSURE, cfg.exposure))
     else:
-        cap.set(cv2.CAP_PROP_AUTO_EXPOSURE, V4L2_EXPOSURE_AUTO)
+        wanted.append(("auto_exposure", cv2.CAP_PROP_AUTO_EXPOSURE, V4L2_EXPOSURE_AUTO))
+    refused = [name for name, prop, value in wanted if not cap.set(prop, value)]
+    got = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+    if got != (cfg.intrinsics.width, cfg.intrinsics.height):
+        refused.append(f"size (device gives {got[0]}×{got[1]})")
+    if refused:
+        log.warning("camera %s refused: %s", source, ", ".join(refused))
+    return refused
 
 
 @dataclass
@@ -164,6 +177,15 @@ class FrameGrabber:
             f = self._frame
             return f if f is not None and f.seq > seq else None
 
+    def wait_for(self, predicate: Callable[[], bool], timeout: float) -> bool:
+        """Block until ``predicate()`` holds (re-checked on every frame, open and stall)."""
+        with self._cond:
+            return self._cond.wait_for(predicate, timeout)
+
+    def _changed(self) -> None:
+        with self._cond:
+            self._cond.notify_all()
+
     # --- thread ---------------------------------------------------------------------------
     def _run(self) -> None:
         backoff = self.cfg.reconnect_min_s
@@ -174,27 +196,31 @@ class FrameGrabber:
             except Exception as exc:  # any open failure is recorded and retried
                 self.stats.open_failures += 1
                 self.stats.last_error = str(exc)
+                self._changed()
                 self._stop.wait(backoff)
                 backoff = min(backoff * 2, self.cfg.reconnect_max_s)
                 continue
             self.stats.opens += 1
             self.backend = cap.getBackendName()
+            self._changed()
             try:
                 while not self._stop.is_set():
                     ok, image = cap.read()
+                    arrived = time.monotonic()
                     if not ok or image is None:
                         self.stats.stalls += 1
                         self.stats.last_error = "read failed or timed out (stall)"
+                        self._changed()
                         break
                     backoff = self.cfg.reconnect_min_s
                     seq += 1
                     if image.ndim == 2:
                         image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
-                    frame = Frame(seq, time.monotonic() - self.cfg.latency_offset_s, image)
+                    frame = Frame(seq, arrived - self.cfg.latency_offset_s, image)
                     with self._cond:
                         self._frame = frame
+                        self.stats.frames += 1
                         self._cond.notify_all()
-                    self.stats.frames += 1
                     if self._on_frame is not None:
                         self._on_frame(frame)
             finally:

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from drivers.camera.averaging import average_poses
 from drivers.camera.camera import Camera
@@ -72,6 +73,8 @@ class Located:
     spread_deg: float = 0.0
     stamp: float = 0.0
     other_ids: tuple[int, ...] = ()
+    #: How far the tag was turned to face along the layout's ``face_normal_in_base`` (°).
+    normal_correction_deg: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary; poses as UR ``[x, y, z, rx, ry, rz]``."""
@@ -93,7 +96,26 @@ class Located:
             "spread_mm": round(self.spread_mm, 4),
             "spread_deg": round(self.spread_deg, 4),
             "other_ids": list(self.other_ids),
+            "normal_correction_deg": round(self.normal_correction_deg, 4),
         }
+
+
+def face_along(t_base_tag: Array, normal: tuple[float, float, float]) -> tuple[Array, float]:
+    """Turn the tag about its centre, by the smallest rotation, so its z is ``normal``.
+
+    Returns the corrected pose and the angle turned (°), which tells how far the estimate (or
+    the hand-eye transform) was from the known plane.
+    """
+    n = np.asarray(normal, float)
+    n = n / np.linalg.norm(n)
+    z = t_base_tag[:3, 2]
+    axis = np.cross(z, n)
+    s, c = float(np.linalg.norm(axis)), float(np.clip(z @ n, -1.0, 1.0))
+    angle = float(np.arctan2(s, c))
+    out = t_base_tag.copy()
+    if s > 1e-12:
+        out[:3, :3] = Rotation.from_rotvec(axis / s * angle).as_matrix() @ t_base_tag[:3, :3]
+    return out, float(np.degrees(angle))
 
 
 class TagLocator:
@@ -131,14 +153,18 @@ class TagLocator:
         level = float(grey[::8, ::8].mean())
         return FrameTags(frame.seq, frame.stamp, time.monotonic(), level, sightings)
 
-    async def detect_frames(self, n: int, *, timeout: float | None = None) -> list[FrameTags]:
-        """Tags in each of the next ``n`` new frames (never the same frame twice)."""
+    async def detect(self, frame: Frame) -> FrameTags:
+        """Detect in ``frame`` on the detection thread."""
         loop = asyncio.get_running_loop()
+        return await loop.run_in_executor(self._executor, self.detect_frame, frame)
+
+    async def detect_frames(self, n: int, *, timeout_s: float | None = None) -> list[FrameTags]:
+        """Tags in each of the next ``n`` new frames (never the same frame twice)."""
         out = []
         for _ in range(n):
-            frame = await self.camera.next_frame(self._last_seq, timeout)
+            frame = await self.camera.next_frame(self._last_seq, timeout_s)
             self._last_seq = frame.seq
-            out.append(await loop.run_in_executor(self._executor, self.detect_frame, frame))
+            out.append(await self.detect(frame))
         return out
 
     # --- bodies ---------------------------------------------------------------------------
@@ -188,9 +214,12 @@ class TagLocator:
         avg_cam = average_poses(cam_poses, max_m, max_rad)
         t_base_tag = t_base_body = None
         chosen = avg_cam
+        prior_deg = 0.0
         if base_poses:
             chosen = average_poses(base_poses, max_m, max_rad)
             t_base_tag = chosen.t
+            if layout.face_normal_in_base is not None:
+                t_base_tag, prior_deg = face_along(t_base_tag, layout.face_normal_in_base)
             t_base_body = t_base_tag @ pose_to_matrix(layout.body_in_tag)
         if len(chosen.inliers) < cfg.min_sightings:
             return Located(
@@ -215,6 +244,7 @@ class TagLocator:
             t_base_body=t_base_body,
             spread_mm=chosen.spread_m * 1000,
             spread_deg=float(np.degrees(chosen.spread_rad)),
+            normal_correction_deg=prior_deg,
             stamp=float(np.mean([stamps[i] for i in chosen.inliers])),
         )
 

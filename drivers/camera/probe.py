@@ -26,10 +26,19 @@ DEFAULT_FRAMES = 30
 DEFAULT_TAG_SIZE_M = 0.03
 
 
+def _at_least_one(text: str) -> int:
+    n = int(text)
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {n}")
+    return n
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("source", help="/dev/videoN, a device index, or an http/rtsp URL")
     parser.add_argument("--config", help="cell config TOML (its [camera] table is used)")
-    parser.add_argument("--frames", type=int, default=DEFAULT_FRAMES, help="frames to grab")
+    parser.add_argument(
+        "--frames", type=_at_least_one, default=DEFAULT_FRAMES, help="frames to grab"
+    )
     parser.add_argument(
         "--tag-size",
         type=float,
@@ -42,8 +51,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     cfg = load_cell_config(args.config).camera if args.config else CameraConfig()
-    if args.frames < 1:
-        raise SystemExit("--frames must be at least 1")
     report = asyncio.run(probe(cfg, args.source, args.frames, args.tag_size, Path(args.png)))
     if args.json:
         emit_json(report)
@@ -67,7 +74,7 @@ async def probe(
     sizes = {cfg.part_tag.tag_id: cfg.part_tag.size_m, cfg.hole_tag.tag_id: cfg.hole_tag.size_m}
     async with Camera(cfg, source) as cam, TagLocator(cam, cfg) as loc:
         progress(f"probe camera: opening {source}")
-        first = await cam.next_frame(0)
+        first = await cam.next_frame(0, cfg.open_timeout_s + cfg.stall_timeout_s)
         last = first
         t0 = time.monotonic()
         for _ in range(frames - 1):
@@ -75,7 +82,7 @@ async def probe(
         span = last.stamp - first.stamp
         fps = (last.seq - first.seq) / span if span > 0 else 0.0
         t_det = time.monotonic()
-        tags = await asyncio.get_running_loop().run_in_executor(None, loc.detect_frame, last)
+        tags = await loc.detect(last)
         detect_ms = (time.monotonic() - t_det) * 1000
         backend, stats = cam.backend, cam.stats
         grab_s = time.monotonic() - t0

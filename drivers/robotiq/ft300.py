@@ -27,6 +27,7 @@ from drivers.robotiq.errors import (
     FTLinkLost,
     FTNotStreaming,
     FTStaleData,
+    RobotiqError,
     RobotiqLinkError,
     RobotiqNoResponse,
     RobotiqProtocolError,
@@ -64,6 +65,8 @@ STREAM_START_TIMEOUT_S = 1.0
 CLOSE_TIMEOUT_S = 2.0
 #: Pause between reopen attempts after the port went away.
 REOPEN_INTERVAL_S = 0.05
+#: Bytes kept while not streaming (a Modbus reply is at most 256 bytes).
+RX_LIMIT = 4096
 #: A subscriber that falls this many samples behind loses the oldest ones.
 SUBSCRIPTION_DEPTH = 256
 
@@ -153,8 +156,11 @@ class _Protocol(asyncio.Protocol):
 class FT300:
     """An FT 300 on one serial port (19200 8N1, device id 9)."""
 
-    def __init__(self, config: FT300Config) -> None:
+    def __init__(self, config: FT300Config, *, auto_reconnect: bool = False) -> None:
         self.config = config
+        #: Reopen the port by itself after an unplug (keeps trying until close()).
+        self.auto_reconnect = auto_reconnect
+        self._reconnect_task: asyncio.Task[None] | None = None
         self.decoder = StreamDecoder()
         self.identity: Identity | None = None
         self.latest: FTSample | None = None
@@ -229,6 +235,11 @@ class FT300:
 
     async def close(self) -> None:
         """Stop the stream if it runs (best effort) and close the port."""
+        self._closing = True
+        task, self._reconnect_task = self._reconnect_task, None
+        if task is not None and task is not asyncio.current_task():
+            task.cancel()
+            await asyncio.gather(task, return_exceptions=True)
         if self.streaming and self.link_up:
             assert self._transport is not None
             self._transport.write(STOP_JAM)
@@ -268,6 +279,23 @@ class FT300:
         for sub in list(self._subs):
             sub._put(err)
         self._emit("link_lost", str(exc))
+        if self.auto_reconnect and self._reconnect_task is None:
+            self._reconnect_task = asyncio.get_running_loop().create_task(
+                self._reconnect_forever(), name="ft300-reconnect"
+            )
+
+    async def _reconnect_forever(self) -> None:
+        try:
+            while True:
+                try:
+                    await self.reconnect()
+                    return
+                except RobotiqError as exc:  # port still away, or not answering yet
+                    log.warning("FT 300 reconnect failed, trying again: %s", exc)
+                    await asyncio.sleep(REOPEN_INTERVAL_S)
+        finally:
+            if self._reconnect_task is asyncio.current_task():
+                self._reconnect_task = None
 
     async def reconnect(self) -> Identity:
         """Reopen the same path (until reconnect_timeout_s), identify, restart the stream if it
@@ -302,6 +330,8 @@ class FT300:
         now = time.monotonic()
         self._last_rx = now
         if not self.streaming:
+            if len(self._rx) > RX_LIMIT:
+                del self._rx[:-RX_LIMIT]  # noise while nobody asked: keep only the tail
             self._rx += data
             self._rx_event.set()
             return

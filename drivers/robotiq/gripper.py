@@ -11,7 +11,7 @@ import asyncio
 import contextlib
 import logging
 import time
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
 from typing import Literal
 
@@ -20,6 +20,7 @@ from pymodbus.client import AsyncModbusSerialClient
 from pymodbus.exceptions import ConnectionException, ModbusException, ModbusIOException
 
 from drivers.robotiq.errors import (
+    GripperActivationRequired,
     GripperActivationTimeout,
     GripperMoveTimeout,
     RobotiqLinkError,
@@ -218,14 +219,36 @@ class Gripper:
                 next_t = time.monotonic()
             await asyncio.sleep(max(delay, 0.0))
 
+    async def _poll(
+        self, done: Callable[[GripperStatus], bool], timeout_s: float, *, faults: bool = True
+    ) -> GripperStatus | None:
+        """Read the status at poll_hz until ``done(status)``; None after ``timeout_s``.
+
+        Deadline checks, not ``asyncio.timeout``: pymodbus waits with ``asyncio.wait_for``,
+        which on Python 3.11 can swallow an outer cancellation when the reply lands in the
+        same loop pass, so a timeout around a tight poll loop may never fire.
+        """
+        deadline = time.monotonic() + timeout_s
+        period = 1.0 / self.config.poll_hz
+        while True:
+            status = await self.read_status()
+            if faults:
+                self._raise_fault(status)
+            if done(status):
+                return status
+            if time.monotonic() >= deadline:
+                return None
+            await asyncio.sleep(period)
+
     async def reset(self) -> GripperStatus:
         """rACT = 0: the gripper stops, forgets activation and clears faults."""
         await self.write_command(encode_command(act=False))
-        async with asyncio.timeout(RESET_TIMEOUT_S):
-            while True:
-                status = await self.read_status()
-                if status.gACT == 0 and status.gSTA == Activation.RESET:
-                    return status
+        status = await self._poll(
+            lambda s: s.gACT == 0 and s.gSTA == Activation.RESET, RESET_TIMEOUT_S, faults=False
+        )
+        if status is None:
+            raise RobotiqProtocolError(f"gripper still active {RESET_TIMEOUT_S} s after a reset")
+        return status
 
     async def activate(self, *, force: bool = False) -> GripperStatus:
         """Activate (reset first if there is a fault); skip if already active unless ``force``.
@@ -240,17 +263,14 @@ class Gripper:
         await self.reset()
         await self.write_command(encode_command(act=True))
         timeout = self.config.activation_timeout_s
-        try:
-            async with asyncio.timeout(timeout):
-                while True:
-                    status = await self.read_status()
-                    self._raise_fault(status)
-                    if status.activated:
-                        return status
-        except TimeoutError:
+        done = await self._poll(lambda s: s.activated, timeout)
+        if done is None:
+            last = self.last_status
             raise GripperActivationTimeout(
-                f"activation not complete after {timeout} s (gSTA={int(status.gSTA)})"
-            ) from None
+                f"activation not complete after {timeout} s "
+                f"(gSTA={int(last.gSTA) if last else '?'})"
+            )
+        return done
 
     async def clear_fault(self) -> GripperStatus:
         """Clear a latched fault: reset and activate again (rACT 1 → 0 → 1)."""
@@ -270,6 +290,11 @@ class Gripper:
         speed = speed_byte(spec, spec.speed_range_mm_s[1] if speed_mm_s is None else speed_mm_s)
         force = force_byte(spec, spec.force_range_n[1] if force_n is None else force_n)
         command = encode_command(act=True, gto=True, position=position, speed=speed, force=force)
+        status = self.last_status or await self.read_status()
+        if status.gACT == 0:
+            # Writing rACT = 1 here would start an activation run (fingers close and open
+            # fully), which nobody asked for: refuse instead.
+            raise GripperActivationRequired(detail="call activate() before move()")
         self._stop_requested.clear()
         if self._last_command is not None and self._last_command[1] == command[1]:
             # The same rPR again changes nothing after a contact (spec §2.5): drop rGTO first.
@@ -279,27 +304,33 @@ class Gripper:
 
     async def _await_move_end(self, position: int) -> MoveResult:
         timeout = self.config.move_timeout_s
-        try:
-            async with asyncio.timeout(timeout):
-                # Echo first (gPR == rPR): only then is gOBJ about this move (spec §2.7).
-                async with asyncio.timeout(ECHO_TIMEOUT_S):
-                    while True:
-                        status = await self.read_status()
-                        self._raise_fault(status)
-                        if status.gPR == position or status.gGTO == 0:
-                            break
-                while True:
-                    self._raise_fault(status)
-                    if status.gGTO == 0 or self._stop_requested.is_set():
-                        return self._result("stopped", status)
-                    if status.gOBJ != ObjectStatus.MOVING:
-                        return self._result(_OUTCOMES[status.gOBJ], status)
-                    await asyncio.sleep(1.0 / self.config.poll_hz)
-                    status = await self.read_status()
-        except TimeoutError:
-            raise GripperMoveTimeout(
-                f"move to count {position} not finished after {timeout} s"
-            ) from None
+        t0 = time.monotonic()
+        # Echo first (gPR == rPR): only then is gOBJ about this move (spec §2.7).
+
+        def stopped(s: GripperStatus) -> bool:
+            # gGTO = 0 while an action waits for activation (fault 0x05) is not a stop.
+            held = s.gGTO == 0 and s.gFLT != 0x05 and s.gSTA == Activation.COMPLETE
+            return held or self._stop_requested.is_set()
+
+        echo_timeout = ECHO_TIMEOUT_S + (self.config.activation_timeout_s if self._waiting() else 0)
+        status = await self._poll(
+            lambda s: (s.gPR == position and s.gGTO == 1) or stopped(s), min(echo_timeout, timeout)
+        )
+        if status is None:
+            raise GripperMoveTimeout(f"gripper did not echo position {position} in time")
+        status = await self._poll(
+            lambda s: stopped(s) or s.gOBJ != 0, timeout - (time.monotonic() - t0)
+        )
+        if status is None:
+            raise GripperMoveTimeout(f"move to count {position} not finished after {timeout} s")
+        if stopped(status):
+            return self._result("stopped", status)
+        return self._result(_OUTCOMES[status.gOBJ], status)
+
+    def _waiting(self) -> bool:
+        """The last status showed activation still running (the move will wait for it)."""
+        s = self.last_status
+        return s is not None and s.gSTA == Activation.IN_PROGRESS
 
     def _result(self, outcome: Outcome, status: GripperStatus) -> MoveResult:
         return MoveResult(
@@ -316,6 +347,16 @@ class Gripper:
         last = self._last_command or encode_command(act=True)
         command = [last[0] & ~(1 << 11), last[1], last[2]]
         return await self.write_and_read(command)
+
+    async def auto_release(self, *, opening: bool = True, timeout_s: float = 10.0) -> GripperStatus:
+        """Emergency automatic release (rATR): the fingers go slowly to the open (or closed)
+        end. Meant for after an e-stop; it ends in fault 0x0F, which :meth:`clear_fault`
+        clears. Returns the final status (gFLT = 0x0F)."""
+        await self.write_command(encode_command(act=True, atr=True, ard=opening))
+        status = await self._poll(lambda s: s.gFLT == 0x0F, timeout_s, faults=False)
+        if status is None:
+            raise GripperMoveTimeout(f"automatic release not finished after {timeout_s} s")
+        return status
 
     def _raise_fault(self, status: GripperStatus) -> None:
         if status.gFLT not in TOLERATED_FAULTS:

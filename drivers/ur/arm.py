@@ -34,12 +34,16 @@ from drivers.ur.errors import (
     LinkLost,
     ProgramStopped,
     ProtectiveStop,
-    ScriptError,
     URError,
     WatchdogTripped,
 )
 from drivers.ur.kinematics import tcp_pose as fk_tcp_pose
-from drivers.ur.primary import PrimaryClient, RobotMessage, RuntimeExceptionMessage
+from drivers.ur.primary import (
+    ErrorCodeMessage,
+    PrimaryClient,
+    RobotMessage,
+    RuntimeExceptionMessage,
+)
 from drivers.ur.rtde.client import RTDEClient, RTDEState
 from sdi_hw.config.ur import URConfig
 
@@ -71,13 +75,19 @@ ACK_TIMEOUT_S = 1.0
 STOP_TIMEOUT_S = 3.0
 #: Longest time a short, non-motion command (set_tcp, payload, idle) may take.
 QUICK_TIMEOUT_S = 1.0
+#: After the program stopped, how long to wait for the secondary interface's reason (the
+#: controller sends it in the same cycle; 0.2 s covers a busy PC's scheduling).
+SCRIPT_ERROR_GRACE_S = 0.2
 #: Recovery: the longest wait for the safety system to report NORMAL after unlock.
 RECOVERY_TIMEOUT_S = 15.0
-#: A state older than this many output periods is stale (reading it is refused).
-STALE_CYCLES = 50
+#: A state older than this is stale (reading it is refused). Well above a loaded machine's
+#: scheduling hiccups; a dead link is caught sooner by the RTDE client's silence timeout.
+STALE_S = 0.5
 #: Joint position limit of every UR10 joint (±2π).
 JOINT_LIMIT_RAD = 2 * math.pi
 
+#: ERROR_CODE of a script refused in Local mode (spec §3.1).
+C210_SCRIPT_REFUSED = 210
 SAFETY_NORMAL = 1
 SAFETY_REDUCED = 2
 SAFETY_PROTECTIVE_STOP = 3
@@ -124,6 +134,10 @@ T = TypeVar("T")
 
 class CommandPreempted(URError):
     """A later command replaced this one before it finished (e.g. ``stop()`` during a move)."""
+
+
+class ScriptRefused(ControllerRefused):
+    """The controller would not run our script (C210: not in Remote Control mode)."""
 
 
 class GuardNotTripped(URError):
@@ -217,7 +231,8 @@ class Arm:
         self.protective_stopped = asyncio.Event()
         self.emergency_stopped = asyncio.Event()
         self.last_stop_at: float | None = None
-        self.script_errors: list[ScriptError] = []
+        self.script_errors: list[URError] = []
+        self._script_error_seen = asyncio.Event()
         self._seq = mb.Sequencer()
         self._heartbeat = 0
         self._hb_task: asyncio.Task[None] | None = None
@@ -250,6 +265,9 @@ class Arm:
     async def close(self) -> None:
         """Stop the heartbeat and close every connection (the program's watchdog then stops
         any motion within ``watchdog_s``)."""
+        if self._connected and self.session and self.rtde.is_streaming:
+            with contextlib.suppress(URError):
+                self.stop_now()  # best effort; the watchdog would stop it anyway
         self._connected = False
         if self._hb_task is not None:
             self._hb_task.cancel()
@@ -293,6 +311,8 @@ class Arm:
         self._seq = mb.Sequencer(base)
         self.rtde.write_inputs("command", mb.idle().values(base))
         errors_before = len(self.script_errors)
+        if self.secondary.closed.is_set():  # the secondary link dropped since connect
+            await self.secondary.connect()
         self.secondary.send_script(self.program_text(session))
 
         def started(s: RTDEState) -> bool:
@@ -342,9 +362,17 @@ class Arm:
 
     def _on_robot_message(self, msg: RobotMessage) -> None:
         if isinstance(msg.payload, RuntimeExceptionMessage):
-            err = msg.payload.error()
-            self.script_errors.append(err)
-            self._emit(SafetyEventKind.SCRIPT_ERROR, self._last_safety or 0, str(err))
+            err: URError = msg.payload.error()
+        elif isinstance(msg.payload, ErrorCodeMessage) and msg.payload.code == C210_SCRIPT_REFUSED:
+            err = ScriptRefused(
+                f"controller refused the script (C{msg.payload.code}: {msg.payload.text}); "
+                "is the robot in Remote Control mode?"
+            )
+        else:
+            return
+        self.script_errors.append(err)
+        self._script_error_seen.set()
+        self._emit(SafetyEventKind.SCRIPT_ERROR, self._last_safety or 0, str(err))
 
     # --- heartbeat ------------------------------------------------------------------------
 
@@ -369,7 +397,7 @@ class Arm:
     def state(self) -> ArmState:
         """The newest state; ``LinkLost`` when there is none or it is stale."""
         s = self.rtde.latest
-        if s is None or self.rtde.age_s() > STALE_CYCLES / self.rtde.frequency_hz:
+        if s is None or self.rtde.age_s() > STALE_S:
             raise LinkLost("no fresh RTDE state from the controller")
         return ArmState.from_rtde(s)
 
@@ -482,23 +510,44 @@ class Arm:
         except TimeoutError:
             what = "finished" if done else "accepted"
             raise CommandTimeout(f"command {seq} not {what} within {timeout_s} s") from None
+        except ProgramStopped as stopped:
+            # The reason (a runtime exception) comes on the secondary interface, which may
+            # trail RTDE by a moment: give it that moment, then report the better error.
+            if len(self.script_errors) == errors_before:
+                with contextlib.suppress(TimeoutError):
+                    async with asyncio.timeout(SCRIPT_ERROR_GRACE_S):
+                        while len(self.script_errors) == errors_before:
+                            self._script_error_seen.clear()
+                            await self._script_error_seen.wait()
+            if len(self.script_errors) > errors_before:
+                raise self.script_errors[-1] from stopped
+            raise
 
     async def _command(self, cmd: mb.Command, timeout_s: float) -> RTDEState:
-        self._ready()
+        await self._ready()
         seq = self._send(cmd)
         return await self._wait_seq(seq, timeout_s, done=True)
 
-    def _ready(self) -> None:
+    async def _ready(self) -> None:
+        """Refuse a command when the link is down or the arm/program is not able to run it.
+
+        Just after a reconnect the first state may still be on its way: wait for it briefly.
+        """
+        if not self.rtde.is_streaming:
+            raise LinkLost("RTDE is not streaming (reconnecting?)")
         s = self.rtde.latest
-        if s is None or not self.rtde.is_streaming:
-            raise LinkLost("RTDE is not streaming")
+        if s is None:
+            try:
+                s = await self.rtde.wait_for(lambda _: True, ACK_TIMEOUT_S)
+            except TimeoutError:
+                raise LinkLost(f"no RTDE state within {ACK_TIMEOUT_S} s") from None
         fault = self._fault_in(s)
         if fault is not None:
             raise fault
 
     async def _motion(self, cmd: mb.Command, timeout_s: float | None) -> ArmState:
         timeout_s = self.config.limits.move_timeout_s if timeout_s is None else timeout_s
-        self._ready()
+        await self._ready()
         seq = self._send(cmd)
         try:
             return ArmState.from_rtde(await self._wait_seq(seq, timeout_s, done=True))
@@ -550,8 +599,10 @@ class Arm:
         return await self._motion(mb.movej(target, a, v), timeout_s)
 
     def _check_speedl(
-        self, twist: Sequence[float], a: float | None, t: float
+        self, twist: Sequence[float], a: float | None, t: float, *, guarded: bool = False
     ) -> tuple[np.ndarray, float, float]:
+        """Speed, acceleration, duration and end point of a speedl; a guarded move is bounded
+        by its distance (checked as the end point) rather than by ``max_speedl_time_s``."""
         lim = self.config.limits
         xd = self._finite(twist, 6, "twist")
         speed = float(np.linalg.norm(xd[:3]))
@@ -560,7 +611,11 @@ class Arm:
                 f"TCP speed {speed:.4f} exceeds limits.max_tcp_speed_m_s = {lim.max_tcp_speed_m_s}"
             )
         _, a = self._tcp_limits(None, a)
-        t = self._check_positive(t, lim.max_speedl_time_s, "speedl time", "max_speedl_time_s")
+        if guarded:
+            if not (math.isfinite(t) and t > 0):
+                raise IllegalRequest(f"guarded-move duration must be positive, got {t}")
+        else:
+            t = self._check_positive(t, lim.max_speedl_time_s, "speedl time", "max_speedl_time_s")
         end = self.tcp_pose()[:3] + xd[:3] * t
         self.check_workspace(end, "speedl end point")
         return xd, a, t
@@ -571,7 +626,7 @@ class Arm:
         Returns once the program accepted it, with its sequence number (``wait_done``).
         """
         xd, a, t = self._check_speedl(twist, a, t)
-        self._ready()
+        await self._ready()
         seq = self._send(mb.speedl(xd, a, t))
         await self._wait_seq(seq, ACK_TIMEOUT_S, done=False)
         return seq
@@ -580,16 +635,20 @@ class Arm:
         """Wait until command ``seq`` finished."""
         return ArmState.from_rtde(await self._wait_seq(seq, timeout_s, done=True))
 
-    def stop_now(self, decel_m_s2: float | None = None) -> int:
-        """Write a stopl command immediately (synchronous: it is on the socket on return)."""
-        decel = self.config.stop_accel_m_s2 if decel_m_s2 is None else decel_m_s2
-        seq = self._send(mb.stopl(decel))
-        self.last_stop_at = None
-        return seq
+    def stop_now(self, decel: float | None = None, joint_space: bool = False) -> int:
+        """Write a stop command immediately (synchronous: it is on the socket on return).
 
-    async def stop(self, decel_m_s2: float | None = None) -> ArmState:
-        """Stop any motion (stopl) and wait until the program finished decelerating."""
-        seq = self.stop_now(decel_m_s2)
+        ``stopl(decel)`` (m/s²) by default, ``stopj(decel)`` (rad/s²) with ``joint_space``.
+        """
+        if joint_space:
+            d = self.config.watchdog_decel_rad_s2 if decel is None else decel
+            return self._send(mb.stopj(d))
+        d = self.config.stop_accel_m_s2 if decel is None else decel
+        return self._send(mb.stopl(d))
+
+    async def stop(self, decel: float | None = None, joint_space: bool = False) -> ArmState:
+        """Stop any motion and wait until the program finished decelerating."""
+        seq = self.stop_now(decel, joint_space)
         return ArmState.from_rtde(await self._wait_seq(seq, STOP_TIMEOUT_S, done=True))
 
     async def move_until(
@@ -620,8 +679,8 @@ class Arm:
             raise IllegalRequest(f"max_distance_m must be positive, got {max_distance_m}")
         twist = np.concatenate([d / norm * speed, np.zeros(3)])
         t = max_distance_m / speed
-        xd, a, t = self._check_speedl(twist, a, t)
-        self._ready()
+        xd, a, t = self._check_speedl(twist, a, t, guarded=True)
+        await self._ready()
         seq = self._send(mb.speedl(xd, a, t))
 
         async def guard() -> tuple[T, float, np.ndarray]:
@@ -688,11 +747,13 @@ class Arm:
                 )
         look = self.config.servo_lookahead_s if lookahead_s is None else lookahead_s
         g = self.config.servo_gain if gain is None else gain
-        self._ready()
+        await self._ready()
         seq = 0
         i = 0
         async with asyncio.timeout(len(path) * dt * 20 + self.config.limits.move_timeout_s):
-            async for s in self.rtde.states():
+            # depth 1: after a hiccup, answer only the newest state (the path slows down
+            # rather than skipping points, which would exceed the speed limit)
+            async for s in self.rtde.states(depth=1):
                 fault = self._fault_in(s)
                 if fault is not None:
                     raise fault
@@ -728,6 +789,8 @@ class Arm:
         s = self.rtde.latest
         if s is not None and int(s["safety_mode"]) in SAFETY_ESTOP:  # type: ignore[arg-type]
             raise EmergencyStop("an e-stop needs a person: release it, then power on")
+        if not self.dashboard.connected:
+            await self.dashboard.connect()
         async with asyncio.timeout(timeout_s):
             if self.last_stop_at is not None:
                 wait = self.last_stop_at + self.config.unlock_delay_s - time.monotonic()

@@ -59,6 +59,10 @@ class DashboardClient:
             with contextlib.suppress(OSError, ConnectionError):
                 await writer.wait_closed()
 
+    @property
+    def connected(self) -> bool:
+        return self._writer is not None and not self._writer.is_closing()
+
     async def __aenter__(self) -> DashboardClient:
         await self.connect()
         return self
@@ -83,13 +87,17 @@ class DashboardClient:
 
     async def command(self, text: str) -> str:
         """Send one command line, return the reply line."""
-        if not _SAFE.match(text) or not text.strip():
+        if not _SAFE.fullmatch(text) or not text.strip():
             raise IllegalRequest(f"dashboard command must be one printable line: {text!r}")
         if self._writer is None:
             raise LinkLost("dashboard is not connected")
         async with self._lock:
-            self._writer.write(text.encode("ascii") + b"\n")
-            return await self._read_line(REPLY_TIMEOUT_S)
+            try:
+                self._writer.write(text.encode("ascii") + b"\n")
+                return await self._read_line(REPLY_TIMEOUT_S)
+            except LinkLost:
+                await self.close()  # a reply may still be in flight: never reuse this link
+                raise
 
     async def _expect(self, text: str, *prefixes: str) -> str:
         reply = await self.command(text)

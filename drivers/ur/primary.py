@@ -138,8 +138,9 @@ def decode_robot_message(body: bytes) -> RobotMessage:
         elif kind == RM_TEXT:
             payload = TextMessage(_text(rest))
         elif kind == RM_ERROR_CODE:
-            code, arg, level, _dtype, _data = struct.unpack_from(">iiiII", rest)
-            payload = ErrorCodeMessage(code, arg, level, _text(rest[20:]))
+            # URCL (error_code_message.h) reads data_type as uint8, not the spec's uint32.
+            code, arg, level, _dtype, _data = struct.unpack_from(">iiiBI", rest)
+            payload = ErrorCodeMessage(code, arg, level, _text(rest[17:]))
         elif kind == RM_KEY:
             code, arg, tlen = struct.unpack_from(">iiB", rest)
             title = _text(rest[9 : 9 + tlen])
@@ -227,7 +228,10 @@ class PrimaryClient:
         self._task: asyncio.Task[None] | None = None
 
     async def connect(self) -> VersionMessage:
-        """Connect and wait for the VERSION message."""
+        """Connect (or reconnect) and wait for the VERSION message."""
+        self.version = None
+        self.error = None
+        self._version_seen.clear()
         try:
             async with asyncio.timeout(self.connect_timeout_s):
                 self._reader, self._writer = await asyncio.open_connection(self.host, self.port)

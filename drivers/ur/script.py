@@ -84,15 +84,15 @@ def format_string(text: str) -> str:
         raise IllegalRequest(f"a string is required, got {type(text).__name__}")
     if len(text) > MAX_STRING:
         raise IllegalRequest(f"string of {len(text)} characters (limit {MAX_STRING})")
-    if not _SAFE_STRING.match(text):
-        bad = sorted({c for c in text if not _SAFE_STRING.match(c)})
+    if not _SAFE_STRING.fullmatch(text):
+        bad = sorted({c for c in text if not _SAFE_STRING.fullmatch(c)})
         raise IllegalRequest(f"string contains characters URScript cannot hold safely: {bad!r}")
     return f'"{text}"'
 
 
 def validate_name(name: str) -> str:
     """A URScript identifier (≤ 31 characters, not a keyword)."""
-    if not isinstance(name, str) or not _IDENT.match(name) or name in KEYWORDS:
+    if not isinstance(name, str) or not _IDENT.fullmatch(name) or name in KEYWORDS:
         raise IllegalRequest(f"{name!r} is not a valid URScript name")
     return name
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fakes.robotiq.pty_port import PtyPort, wire_time_s
+from fakes.robotiq.pty_port import PtyPort, wire_time_s, write_at
 from fakes.robotiq.rtu_slave import (
     ILLEGAL_ADDRESS,
     ModbusException,
@@ -111,6 +111,8 @@ class FakeFT300:
         self.port_io = PtyPort(self._on_data, link=link)
         self.streaming = False
         self.frames_sent = 0
+        #: Set each time a run of 0xFF stops the stream (tests wait on it).
+        self.stopped_by_jam = asyncio.Event()
         self._ff_run = 0
         self._task: asyncio.Task[None] | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -187,6 +189,7 @@ class FakeFT300:
                 if self._ff_run >= STOP_RUN:
                     self.streaming = False
                     self._ff_run = 0
+                    self.stopped_by_jam.set()
             return
         self._slave.feed(data)
 
@@ -198,7 +201,8 @@ class FakeFT300:
         delay = wire_time_s(len(request) + len(reply), self.baudrate) if self.wire_timing else 0.0
         if delay:
             box: list[asyncio.TimerHandle] = []
-            box.append(self._loop.call_later(delay, self._write_later, reply, start, box))
+            when = self._loop.time() + delay
+            box.append(write_at(self._loop, when, lambda: self._write_later(reply, start, box)))
             self._pending.add(box[0])
         else:
             self._write_later(reply, start, None)

@@ -13,7 +13,7 @@ import asyncio
 from pathlib import Path
 
 from fakes.robotiq.gripper_model import GripperModel
-from fakes.robotiq.pty_port import PtyPort, wire_time_s
+from fakes.robotiq.pty_port import PtyPort, wire_time_s, write_at
 from fakes.robotiq.rtu_slave import RtuSlave
 from fakes.world.base import CellWorld
 from fakes.world.kinematic import KinematicWorld
@@ -54,6 +54,7 @@ class FakeGripper:
         self.drop_reply_bytes = 0
         self.stalled = False
         self.replies = 0
+        self._rx_time = 0.0
         self._activation_s = activation_s
 
     # --- lifecycle -----------------------------------------------------------------------
@@ -84,7 +85,8 @@ class FakeGripper:
     # --- wire ---------------------------------------------------------------------------
     def _on_data(self, data: bytes) -> None:
         assert self.slave is not None and self.model is not None and self._loop is not None
-        self.model.on_request(self._loop.time())
+        self._rx_time = self._loop.time()
+        self.model.on_request(self._rx_time)
         self.slave.feed(data)
 
     def _send(self, request: bytes, reply: bytes) -> None:
@@ -104,7 +106,8 @@ class FakeGripper:
             return
         delay = wire_time_s(len(request) + len(reply), self.baudrate) + self.turnaround_s
         box: list[asyncio.TimerHandle] = []
-        box.append(self._loop.call_later(delay, self._write_later, reply, box))
+        when = self._rx_time + delay
+        box.append(write_at(self._loop, when, lambda: self._write_later(reply, box)))
         self._pending.add(box[0])
 
     def _write_later(self, reply: bytes, box: list[asyncio.TimerHandle]) -> None:

@@ -258,7 +258,9 @@ class GripperModel(RegisterHandler):
         self.world.set_finger_target(want_mm / 1000.0)
         got_mm = self.world.finger_opening() * 1000.0
         if closing and got_mm > want_mm + CONTACT_TOLERANCE_MM:
-            self.pos = self.count_at(got_mm)
+            # The motor keeps pushing towards rPR; the world says where the fingers stay.
+            self.world.set_finger_target(self.opening_mm(self._target) / 1000.0)
+            self.pos = self.count_at(self.world.finger_opening() * 1000.0)
             self._contact(2)
             return
         self.pos = free
@@ -286,7 +288,6 @@ class GripperModel(RegisterHandler):
         if self.gOBJ != 2:
             return
         held_mm = self.opening_mm(self.pos)
-        self.world.set_finger_target(self.opening_mm(self._target) / 1000.0)
         got_mm = self.world.finger_opening() * 1000.0
         if got_mm < held_mm - CONTACT_TOLERANCE_MM:
             self._holding = False

@@ -25,6 +25,25 @@ def wire_time_s(n_bytes: int, baudrate: int) -> float:
     return n_bytes * BITS_PER_CHAR / baudrate
 
 
+#: The event loop's timers wake up to ~1 ms late (epoll rounds its timeout up to whole ms), so
+#: a timed write is scheduled this much early and the rest is waited out on the clock.
+TIMER_SLACK_S = 0.0012
+
+
+def write_at(
+    loop: asyncio.AbstractEventLoop, when: float, write: Callable[[], None]
+) -> asyncio.TimerHandle:
+    """Call ``write()`` at loop time ``when`` to within ~0.1 ms (a timer, then a short spin),
+    so a fake's wire timing is the line's, not the event loop's timer granularity."""
+
+    def fire() -> None:
+        while loop.time() < when:
+            pass
+        write()
+
+    return loop.call_at(max(when - TIMER_SLACK_S, loop.time()), fire)
+
+
 class PtyPort:
     """One pseudo-terminal: data from the client goes to ``on_data``; ``write`` sends one chunk."""
 

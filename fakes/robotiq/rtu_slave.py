@@ -15,8 +15,6 @@ from dataclasses import dataclass
 ILLEGAL_FUNCTION, ILLEGAL_ADDRESS, ILLEGAL_VALUE = 1, 2, 3
 #: A partial request older than this is thrown away (spec §2.11: "about 50 ms").
 PARTIAL_FRAME_TIMEOUT_S = 0.05
-#: The longest RTU frame (256 bytes); an unknown request longer than this is noise.
-MAX_FRAME = 256
 
 
 def crc16(data: bytes) -> int:
@@ -118,9 +116,7 @@ class RtuSlave:
                 return
             if n == 0:  # unknown function code: its length is whatever prefix the CRC closes
                 n = next((k for k in range(4, len(buf) + 1) if _crc_ok(buf[:k])), 0)
-                if n == 0:
-                    if len(buf) < MAX_FRAME:
-                        return
+                if n == 0:  # noise, or a frame cut short: drop a byte (a pty has no gaps)
                     del buf[0]
                     continue
                 frame = bytes(buf[:n])

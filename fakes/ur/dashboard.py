@@ -19,18 +19,45 @@ UNLOCK_TOO_EARLY = (
     "Always inspect cause of protective stop before unlocking"
 )
 REMOTE_ONLY = frozenset(
-    {"power on", "power off", "brake release", "unlock protective stop", "play", "pause", "stop",
-     "restart safety", "load", "shutdown"}
+    {
+        "power on",
+        "power off",
+        "brake release",
+        "unlock protective stop",
+        "play",
+        "pause",
+        "stop",
+        "restart safety",
+        "load",
+        "shutdown",
+    }
 )
 
 ROBOT_MODES = {
-    -1: "NO_CONTROLLER", 0: "DISCONNECTED", 1: "CONFIRM_SAFETY", 2: "BOOTING", 3: "POWER_OFF",
-    4: "POWER_ON", 5: "IDLE", 6: "BACKDRIVE", 7: "RUNNING", 8: "UPDATING_FIRMWARE",
+    -1: "NO_CONTROLLER",
+    0: "DISCONNECTED",
+    1: "CONFIRM_SAFETY",
+    2: "BOOTING",
+    3: "POWER_OFF",
+    4: "POWER_ON",
+    5: "IDLE",
+    6: "BACKDRIVE",
+    7: "RUNNING",
+    8: "UPDATING_FIRMWARE",
 }
 SAFETY_MODES = {
-    1: "NORMAL", 2: "REDUCED", 3: "PROTECTIVE_STOP", 4: "RECOVERY", 5: "SAFEGUARD_STOP",
-    6: "SYSTEM_EMERGENCY_STOP", 7: "ROBOT_EMERGENCY_STOP", 8: "VIOLATION", 9: "FAULT",
-    10: "VALIDATE_JOINT_ID", 11: "UNDEFINED_SAFETY_MODE", 12: "AUTOMATIC_MODE_SAFEGUARD_STOP",
+    1: "NORMAL",
+    2: "REDUCED",
+    3: "PROTECTIVE_STOP",
+    4: "RECOVERY",
+    5: "SAFEGUARD_STOP",
+    6: "SYSTEM_EMERGENCY_STOP",
+    7: "ROBOT_EMERGENCY_STOP",
+    8: "VIOLATION",
+    9: "FAULT",
+    10: "VALIDATE_JOINT_ID",
+    11: "UNDEFINED_SAFETY_MODE",
+    12: "AUTOMATIC_MODE_SAFEGUARD_STOP",
     13: "SYSTEM_THREE_POSITION_ENABLING_STOP",
 }
 
@@ -113,6 +140,8 @@ class DashboardServer:
         self.server: asyncio.Server | None = None
         self.writers: set[asyncio.StreamWriter] = set()
         self.tasks: set[asyncio.Task[None]] = set()
+        self.stalled_until = 0.0
+        self.corrupt = False
 
     async def start(self, host: str, port: int) -> int:
         self.server = await asyncio.start_server(self._client, host, port)
@@ -145,6 +174,13 @@ class DashboardServer:
                     break
                 text = line.decode("utf-8", "replace")
                 answer = reply(self.ctrl, text)
+                stall = self.stalled_until - time.monotonic()
+                if stall > 0:  # fault hook: the controller answers late
+                    await asyncio.sleep(stall)
+                if self.corrupt:  # fault hook: a reply line that is not text
+                    self.corrupt = False
+                    writer.write(b"\xff\xfe\x00\n")
+                    continue
                 writer.write((answer + "\n").encode())
                 await writer.drain()
                 if text.strip().lower() == "quit":

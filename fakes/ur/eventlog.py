@@ -10,12 +10,16 @@ import asyncio
 import itertools
 import time
 from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 #: Events kept (the oldest are dropped); at 500 Hz with an input package per cycle that is
-#: about 40 s of history.
-MAX_EVENTS = 20_000
+#: about 10 s of history. Kept small: long-lived Python objects make the garbage collector's
+#: full passes slow, and a pause of tens of milliseconds is a missed stream of packages.
+MAX_EVENTS = 5_000
 #: Cycle records kept: 20 s at 500 Hz.
 MAX_CYCLES = 10_000
 
@@ -38,16 +42,57 @@ class CycleRecord:
     tcp_speed: tuple[float, ...]
 
 
+class CycleRing:
+    """The last :data:`MAX_CYCLES` cycles in one preallocated numpy array.
+
+    No Python object is kept per cycle (that would feed the garbage collector 30 objects a
+    cycle); iterating builds :class:`CycleRecord` values on demand, oldest first.
+    """
+
+    WIDTH = 2 + 6 * 4
+
+    def __init__(self, size: int = MAX_CYCLES) -> None:
+        self._buf = np.zeros((size, self.WIDTH))
+        self._n = 0
+
+    def append(self, t: float, timestamp: float, q: Any, qd: Any, pose: Any, twist: Any) -> None:
+        row = self._buf[self._n % len(self._buf)]
+        row[0] = t
+        row[1] = timestamp
+        row[2:8] = q
+        row[8:14] = qd
+        row[14:20] = pose
+        row[20:26] = twist
+        self._n += 1
+
+    def __len__(self) -> int:
+        return min(self._n, len(self._buf))
+
+    def __iter__(self) -> Iterator[CycleRecord]:
+        size = len(self._buf)
+        start = max(0, self._n - size)
+        rows = [self._buf[i % size].copy() for i in range(start, self._n)]
+        for r in rows:
+            yield CycleRecord(
+                float(r[0]),
+                float(r[1]),
+                tuple(r[2:8].tolist()),
+                tuple(r[8:14].tolist()),
+                tuple(r[14:20].tolist()),
+                tuple(r[20:26].tolist()),
+            )
+
+
 class EventLog:
     """A bounded event list with an awaitable ``wait_for``."""
 
     def __init__(self) -> None:
         self.events: deque[ControllerEvent] = deque(maxlen=MAX_EVENTS)
-        self.cycles: deque[CycleRecord] = deque(maxlen=MAX_CYCLES)
+        self.cycles = CycleRing()
         self._waiters: list[asyncio.Future[None]] = []
         self._count = 0
 
-    def add(self, kind: str, timestamp: float, **detail: Any) -> ControllerEvent:
+    def add(self, kind: str, timestamp: float, /, **detail: Any) -> ControllerEvent:
         ev = ControllerEvent(time.monotonic(), timestamp, kind, detail)
         self.events.append(ev)
         self._count += 1
@@ -57,13 +102,19 @@ class EventLog:
                 w.set_result(None)
         return ev
 
-    def find(self, kind: str, since: float = 0.0) -> list[ControllerEvent]:
+    def find(self, kind: str, /, since: float = 0.0) -> list[ControllerEvent]:
         return [e for e in self.events if e.kind == kind and e.t >= since]
 
     async def wait_for(
-        self, kind: str, since: float = 0.0, timeout: float = 5.0, **match: Any
+        self,
+        kind: str,
+        /,
+        since: float = 0.0,
+        timeout: float = 5.0,  # noqa: ASYNC109 - a bounded wait is what this helper is for
+        **match: Any,
     ) -> ControllerEvent:
         """The first event of ``kind`` at or after ``since`` whose detail has ``match``."""
+
         def hit(e: ControllerEvent) -> bool:
             return (
                 e.kind == kind
@@ -85,4 +136,3 @@ class EventLog:
                 fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
                 self._waiters.append(fut)
                 await fut
-

@@ -27,6 +27,16 @@ Q_MAX = np.full(6, 2 * math.pi)
 QD_MAX = np.radians([120.0, 120.0, 180.0, 180.0, 180.0, 180.0])
 
 
+#: The nearest-branch solution is taken as is when no joint moves further than this from
+#: ``qnear``; beyond it (a far target) every branch is compared.
+FAST_BRANCH_MAX_RAD = 0.5
+
+
+#: Near a wrist (q5 ≈ 0) or elbow (q3 ≈ 0) singularity both branches are close together, so
+#: both are computed there rather than guessing.
+SINGULAR_BRANCH_RAD = 0.2
+
+
 class IKError(ValueError):
     """No joint solution reaches the pose (out of reach or a singular wrist)."""
 
@@ -61,10 +71,24 @@ def _inv(t: Array) -> Array:
     return out
 
 
-def inverse_all(t06: ArrayLike, q6_default: float = 0.0) -> list[Array]:
-    """Every joint solution (up to 8) for the flange pose ``t06``; angles in (−π, π]."""
+def _wrapdist(a: float, b: float) -> float:
+    return abs((a - b + math.pi) % (2 * math.pi) - math.pi)
+
+
+def inverse_all(
+    t06: ArrayLike,
+    q6_default: float = 0.0,
+    verify: bool = True,
+    prefer: Array | None = None,
+) -> list[Array]:
+    """Every joint solution (up to 8) for the flange pose ``t06``; angles in (−π, π].
+
+    ``verify`` checks each candidate by forward kinematics. With ``prefer`` only the wrist and
+    elbow branches nearest those joint angles are computed, for both shoulders: two solutions,
+    4× cheaper, which is what a motion stepping in small increments needs.
+    """
     t = np.asarray(t06, float)
-    d1, d4, d5, d6 = D[0], D[3], D[4], D[5]
+    d1, d4, d6 = D[0], D[3], D[5]
     a2, a3 = A[1], A[2]
     p05 = t @ np.array([0.0, 0.0, -d6, 1.0])
     r05 = math.hypot(p05[0], p05[1])
@@ -74,14 +98,17 @@ def inverse_all(t06: ArrayLike, q6_default: float = 0.0) -> list[Array]:
     phi2 = math.acos(max(-1.0, min(1.0, d4 / r05)))
     sols: list[Array] = []
     t60 = _inv(t)
-    for s1 in (1.0, -1.0):
+    for s1 in (1.0, -1.0):  # both shoulders: near r05 ≈ d4 they are close together
         q1 = phi1 + s1 * phi2 + math.pi / 2
         s_1, c_1 = math.sin(q1), math.cos(q1)
         c5 = (t[0, 3] * s_1 - t[1, 3] * c_1 - d4) / d6
         if abs(c5) > 1.0 + 1e-9:
             continue
         c5 = max(-1.0, min(1.0, c5))
-        for s5 in (1.0, -1.0):
+        s5s = (1.0, -1.0)
+        if prefer is not None and math.acos(c5) > SINGULAR_BRANCH_RAD:
+            s5s = (min(s5s, key=lambda s: _wrapdist(s * math.acos(c5), prefer[4])),)
+        for s5 in s5s:
             q5 = s5 * math.acos(c5)
             sin5 = math.sin(q5)
             if abs(sin5) < 1e-9:
@@ -101,7 +128,10 @@ def inverse_all(t06: ArrayLike, q6_default: float = 0.0) -> list[Array]:
             if abs(c3) > 1.0 + 1e-9:
                 continue
             c3 = max(-1.0, min(1.0, c3))
-            for s3 in (1.0, -1.0):
+            s3s = (1.0, -1.0)
+            if prefer is not None and math.acos(c3) > SINGULAR_BRANCH_RAD:
+                s3s = (min(s3s, key=lambda s: _wrapdist(s * math.acos(c3), prefer[2])),)
+            for s3 in s3s:
                 q3 = s3 * math.acos(c3)
                 q2 = -math.atan2(p13[1], -p13[0]) + math.asin(
                     max(-1.0, min(1.0, a3 * math.sin(q3) / n13))
@@ -111,7 +141,7 @@ def inverse_all(t06: ArrayLike, q6_default: float = 0.0) -> list[Array]:
                 q4 = math.atan2(t34[1, 0], t34[0, 0])
                 q = np.array([q1, q2, q3, q4, q5, q6])
                 q = (q + math.pi) % (2 * math.pi) - math.pi
-                if np.allclose(forward(q), t, atol=1e-6):
+                if not verify or np.allclose(forward(q), t, atol=1e-6):
                     sols.append(q)
     _ = d1
     return sols
@@ -120,16 +150,48 @@ def inverse_all(t06: ArrayLike, q6_default: float = 0.0) -> list[Array]:
 def inverse(t06: ArrayLike, qnear: Sequence[float] | ArrayLike) -> Array:
     """The joint solution for ``t06`` nearest ``qnear`` (each joint unwrapped by 2π towards it)."""
     qn = np.asarray(qnear, float)
-    sols = inverse_all(t06, q6_default=float(qn[5]))
-    if not sols:
-        raise IKError("no inverse kinematics solution: the pose is out of reach")
-    best: Array | None = None
-    best_d = math.inf
+    t = np.asarray(t06, float)
+    near = [
+        np.clip(qn + (q - qn + math.pi) % (2 * math.pi) - math.pi, Q_MIN, Q_MAX)
+        for q in inverse_all(t, q6_default=float(qn[5]), verify=False, prefer=qn)
+    ]
+    near.sort(key=lambda q: float(np.max(np.abs(q - qn))))
+    for q in near:
+        if float(np.max(np.abs(q - qn))) < FAST_BRANCH_MAX_RAD and np.allclose(
+            forward(q), t, atol=1e-6
+        ):
+            return q
+    sols = inverse_all(t, q6_default=float(qn[5]), verify=False)
+    ranked = []
     for q in sols:
         q = qn + (q - qn + math.pi) % (2 * math.pi) - math.pi
         q = np.clip(q, Q_MIN, Q_MAX)
-        dist = float(np.max(np.abs(q - qn)))
-        if dist < best_d:
-            best, best_d = q, dist
-    assert best is not None
-    return best
+        ranked.append((float(np.max(np.abs(q - qn))), q))
+    ranked.sort(key=lambda x: x[0])
+    for _, q in ranked:
+        if np.allclose(forward(q), t, atol=1e-6):
+            return q
+    raise IKError("no inverse kinematics solution: the pose is out of reach")
+
+
+def rotvec(r: Array) -> Array:
+    """Rotation matrix → axis-angle vector (norm ≤ π); cheap enough for every cycle."""
+    tr = (r[0, 0] + r[1, 1] + r[2, 2] - 1.0) * 0.5
+    angle = math.acos(max(-1.0, min(1.0, tr)))
+    v = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    if angle < 1e-9:
+        return v * 0.5
+    if math.pi - angle > 1e-6:
+        return v * (angle / (2.0 * math.sin(angle)))
+    # near π: the axis from the symmetric part, sign from the largest diagonal element
+    b = (r + r.T) * 0.5 - np.eye(3) * math.cos(angle)
+    i = int(np.argmax(np.diag(b)))
+    axis = b[:, i] / math.sqrt(max(b[i, i], 1e-18))
+    if axis @ v < 0:
+        axis = -axis
+    return axis / np.linalg.norm(axis) * angle
+
+
+def matrix_to_pose(t: Array) -> Array:
+    """4×4 → UR pose ``[x, y, z, rx, ry, rz]``."""
+    return np.concatenate([t[:3, 3], rotvec(t[:3, :3])])

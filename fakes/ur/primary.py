@@ -14,8 +14,6 @@ import re
 import time
 from typing import TYPE_CHECKING
 
-from fakes.ur import primary_codec as pc
-
 if TYPE_CHECKING:
     from fakes.ur.controller import FakeURController
 
@@ -23,6 +21,9 @@ if TYPE_CHECKING:
 STATE_PERIOD_S = 0.1
 #: Script text buffered per connection before the fake gives up on a block that never ends.
 MAX_SCRIPT_BYTES = 4 << 20
+
+#: What ``corrupt_next`` sends: a message size of 2, smaller than the 5-byte header.
+CORRUPT = b"\x00\x00\x00\x02\x14"
 
 _OPEN = re.compile(r"^\s*(def|sec|thread|if|while)\b.*:\s*(#.*)?$")
 _END = re.compile(r"^\s*end\s*(#.*)?$")
@@ -102,7 +103,7 @@ class ScriptPort:
             return
         if self.corrupt:
             self.corrupt = False
-            data = b"\x00\x00\x00\x02\x14"  # message size 2: smaller than the 5-byte header
+            data = CORRUPT
         for w in list(self.writers):
             if not w.transport.is_closing():
                 w.write(data)
@@ -143,6 +144,10 @@ class ScriptPort:
         k = 0
         while not writer.transport.is_closing():
             if not (self.stalled_until and time.monotonic() < self.stalled_until):
-                writer.write(self.ctrl.robot_state_message())
+                if self.corrupt:
+                    self.corrupt = False
+                    writer.write(CORRUPT)
+                else:
+                    writer.write(self.ctrl.robot_state_message())
             k += 1
             await asyncio.sleep(max(0.0, t0 + k * STATE_PERIOD_S - loop.time()))

@@ -35,7 +35,9 @@ def robot_message(timestamp_us: int, rmtype: int, payload: bytes) -> bytes:
 def version_message(ts: int, version: Sequence[int], build_date: str) -> bytes:
     name = b"URControl"
     major, minor, bugfix, build = version
-    payload = struct.pack(">b", len(name)) + name + struct.pack(">BBii", major, minor, bugfix, build)
+    payload = (
+        struct.pack(">b", len(name)) + name + struct.pack(">BBii", major, minor, bugfix, build)
+    )
     return robot_message(ts, VERSION, payload + build_date.encode())
 
 

@@ -181,7 +181,9 @@ def encode_text_message(text: str, level: int, source: str, protocol: int) -> by
     msg = text.encode("utf-8")[:255]
     if protocol >= 2:
         src = source.encode("utf-8")[:255]
-        return pack(TEXT_MESSAGE, bytes([len(msg)]) + msg + bytes([len(src)]) + src + bytes([level]))
+        return pack(
+            TEXT_MESSAGE, bytes([len(msg)]) + msg + bytes([len(src)]) + src + bytes([level])
+        )
     return pack(TEXT_MESSAGE, bytes([level]) + msg)
 
 

@@ -67,7 +67,9 @@ class RTDEConnection(asyncio.Protocol):
         assert isinstance(transport, asyncio.Transport)
         self.transport = transport
         self.server.conns.add(self)
-        self.ctrl.log.add("rtde_connect", self.ctrl.timestamp, peer=transport.get_extra_info("peername"))
+        self.ctrl.log.add(
+            "rtde_connect", self.ctrl.timestamp, peer=transport.get_extra_info("peername")
+        )
 
     def connection_lost(self, exc: Exception | None) -> None:
         self.server.conns.discard(self)

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import threading
 import time
+import urllib.parse
 from collections import deque
 
 import cv2
@@ -58,6 +60,7 @@ class WebcamFake:
             port=port,
             may_send=lambda: not self.faults.stalled,
             drop_generation=lambda: self.faults.drop_generation,
+            faults=self._fault_request,
         )
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -98,6 +101,10 @@ class WebcamFake:
                 if item[0] == seq:
                     return item
             return None
+
+    def _fault_request(self, query: str) -> bytes:
+        self.faults.apply_query(urllib.parse.parse_qs(query, strict_parsing=bool(query)))
+        return json.dumps(self.faults.state()).encode()
 
     def render_once(self) -> tuple[Image, dict[int, Array]]:
         """One frame from the world now, with the faults applied (also used by benchmarks)."""

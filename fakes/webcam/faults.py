@@ -52,6 +52,46 @@ class WebcamFaults:
             self._occluded.clear()
             self._wrong_ids.clear()
 
+    def apply_query(self, query: dict[str, list[str]]) -> None:
+        """Apply ``/faults?...`` parameters: ``stall=1``, ``black=0``, ``occlude=2``,
+        ``unocclude=2``, ``wrong_id=2:5`` (``2:`` restores), ``drop=1``, ``clear=1``.
+
+        Raises ValueError naming the parameter on anything else.
+        """
+        for key, values in query.items():
+            for value in values:
+                try:
+                    if key == "clear" and _flag(value):
+                        self.clear()
+                    elif key == "stall":
+                        self.stall(_flag(value))
+                    elif key == "black":
+                        self.black(_flag(value))
+                    elif key == "occlude":
+                        self.occlude(int(value))
+                    elif key == "unocclude":
+                        self.occlude(int(value), on=False)
+                    elif key == "wrong_id":
+                        tag, _, shown = value.partition(":")
+                        self.wrong_id(int(tag), int(shown) if shown else None)
+                    elif key == "drop" and _flag(value):
+                        self.drop_clients()
+                    elif key not in ("clear", "drop"):
+                        raise ValueError("unknown fault")
+                except ValueError:
+                    raise ValueError(f"bad fault parameter {key}={value!r}") from None
+
+    def state(self) -> dict[str, object]:
+        """The current switches, for ``/faults`` replies."""
+        with self._lock:
+            return {
+                "stall": self._stalled,
+                "black": self._black,
+                "occluded": sorted(self._occluded),
+                "wrong_ids": {str(k): v for k, v in sorted(self._wrong_ids.items())},
+                "drops": self._drop_generation,
+            }
+
     # --- read side ------------------------------------------------------------------------
     @property
     def stalled(self) -> bool:
@@ -75,3 +115,11 @@ class WebcamFaults:
     def is_occluded(self, tag_id: int) -> bool:
         with self._lock:
             return tag_id in self._occluded
+
+
+def _flag(value: str) -> bool:
+    if value in ("1", "true", "on"):
+        return True
+    if value in ("0", "false", "off"):
+        return False
+    raise ValueError(value)

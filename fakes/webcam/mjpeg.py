@@ -15,8 +15,11 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 BOUNDARY = "frame"
 STREAM_PATH = "/stream.mjpg"
 SNAPSHOT_PATH = "/snapshot.jpg"
+FAULTS_PATH = "/faults"
 #: How often a silent stream handler wakes to check for shutdown or a drop (s).
 HANDLER_POLL_S = 0.25
+#: How often the accept loop checks for shutdown (s): stop() returns within this.
+SERVE_POLL_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -78,8 +81,10 @@ class MjpegServer:
         port: int = 0,
         may_send: Callable[[], bool] = lambda: True,
         drop_generation: Callable[[], int] = lambda: 0,
+        faults: Callable[[str], bytes] | None = None,
     ) -> None:
         self.board = board
+        self._faults = faults
         self._may_send = may_send
         self._drop_generation = drop_generation
         server = self
@@ -93,8 +98,10 @@ class MjpegServer:
                     server._stream(self)
                 elif path == SNAPSHOT_PATH:
                     server._snapshot(self)
+                elif path == FAULTS_PATH and server._faults is not None:
+                    server._fault_control(self)
                 else:
-                    self.send_error(404, "try /stream.mjpg or /snapshot.jpg")
+                    self.send_error(404, "try /stream.mjpg, /snapshot.jpg or /faults")
 
             def log_message(self, format: str, *args: object) -> None:
                 pass
@@ -115,7 +122,10 @@ class MjpegServer:
 
     def start(self) -> None:
         self._thread = threading.Thread(
-            target=self._httpd.serve_forever, name="webcam-http", daemon=True
+            target=self._httpd.serve_forever,
+            args=(SERVE_POLL_S,),
+            name="webcam-http",
+            daemon=True,
         )
         self._thread.start()
 
@@ -154,6 +164,21 @@ class MjpegServer:
         finally:
             with self._clients_lock:
                 self.clients -= 1
+
+    def _fault_control(self, h: BaseHTTPRequestHandler) -> None:
+        """``GET /faults?stall=1`` etc.: set fault hooks from outside the process; JSON reply."""
+        assert self._faults is not None
+        query = h.path.split("?", 1)[1] if "?" in h.path else ""
+        try:
+            body = self._faults(query)
+        except ValueError as exc:
+            h.send_error(400, str(exc))
+            return
+        h.send_response(200)
+        h.send_header("Content-Type", "application/json")
+        h.send_header("Content-Length", str(len(body)))
+        h.end_headers()
+        h.wfile.write(body)
 
     def _snapshot(self, h: BaseHTTPRequestHandler) -> None:
         frame = self.board.wait_newer(-1, 2.0) if self._may_send() else None

@@ -15,6 +15,7 @@ follow.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -85,7 +86,7 @@ class TagRenderer:
         self.s = s = settings or RenderSettings()
         self._k = s.camera_matrix
         self._dist = np.array(s.dist, float)
-        self._rays = self._undistorted_rays()
+        self._rays = _undistorted_rays(s)
         self._dict = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
         self._textures: dict[tuple[int, int], Image] = {}
         self._rng = np.random.default_rng(seed)
@@ -159,16 +160,16 @@ class TagRenderer:
         w = h_inv[2, 0] * xn + h_inv[2, 1] * yn + h_inv[2, 2]
         tx = (h_inv[0, 0] * xn + h_inv[0, 1] * yn + h_inv[0, 2]) / w
         ty = (h_inv[1, 0] * xn + h_inv[1, 1] * yn + h_inv[1, 2]) / w
-        ppc = int(np.clip(np.ceil(s.fx * size / TAG_CELLS / t[2]), MIN_PX_PER_CELL, MAX_PX_PER_CELL))
+        ppc = int(
+            np.clip(np.ceil(s.fx * size / TAG_CELLS / t[2]), MIN_PX_PER_CELL, MAX_PX_PER_CELL)
+        )
         tex = self._texture(shown, ppc)
         n = tex.shape[0]
         # Texture pixel i covers [i, i+1): its centre is i + 0.5, hence the −0.5.
         map_x = ((tx + half) / (2 * half) * n - 0.5).astype(np.float32)
         map_y = ((half - ty) / (2 * half) * n - 0.5).astype(np.float32)
         patch = np.ascontiguousarray(img[y0:y1, x0:x1])
-        cv2.remap(
-            tex, map_x, map_y, cv2.INTER_LINEAR, dst=patch, borderMode=cv2.BORDER_TRANSPARENT
-        )
+        cv2.remap(tex, map_x, map_y, cv2.INTER_LINEAR, dst=patch, borderMode=cv2.BORDER_TRANSPARENT)
         img[y0:y1, x0:x1] = patch
         return x0, y0, x1, y1
 
@@ -195,17 +196,6 @@ class TagRenderer:
         return tex
 
     # --- camera model and noise -----------------------------------------------------------
-    def _undistorted_rays(self) -> NDArray[np.float32]:
-        """Normalised undistorted coordinates (x/z, y/z) of every pixel centre, (H, W, 2)."""
-        s = self.s
-        u, v = np.meshgrid(np.arange(s.width, dtype=np.float64), np.arange(s.height))
-        if not np.any(self._dist):
-            return np.stack([(u - s.cx) / s.fx, (v - s.cy) / s.fy], axis=-1).astype(np.float32)
-        pts = np.stack([u, v], axis=-1).reshape(-1, 1, 2)
-        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)
-        und = cv2.undistortPoints(pts, self._k, self._dist, R=None, P=None, criteria=criteria)
-        return und.reshape(s.height, s.width, 2).astype(np.float32)
-
     def _noise_field(self, seed: int) -> tuple[Image, Image]:
         """A noise field a little larger than a frame; each frame adds a random crop of it."""
         s = self.s
@@ -220,6 +210,26 @@ class TagRenderer:
         pos = self._noise[0][dy : dy + s.height, dx : dx + s.width]
         neg = self._noise[1][dy : dy + s.height, dx : dx + s.width]
         return cv2.subtract(cv2.add(img, pos), neg)
+
+
+@functools.lru_cache(maxsize=4)
+def _undistorted_rays(s: RenderSettings) -> NDArray[np.float32]:
+    """Normalised undistorted coordinates (x/z, y/z) of every pixel centre, (H, W, 2).
+
+    Computed once per camera model (iterating ``undistortPoints`` to convergence over two
+    million pixels takes about half a second) and shared read-only by renderers.
+    """
+    u, v = np.meshgrid(np.arange(s.width, dtype=np.float64), np.arange(s.height))
+    dist = np.array(s.dist, float)
+    if not np.any(dist):
+        rays = np.stack([(u - s.cx) / s.fx, (v - s.cy) / s.fy], axis=-1).astype(np.float32)
+    else:
+        pts = np.stack([u, v], axis=-1).reshape(-1, 1, 2)
+        criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)
+        und = cv2.undistortPoints(pts, s.camera_matrix, dist, R=None, P=None, criteria=criteria)
+        rays = und.reshape(s.height, s.width, 2).astype(np.float32)
+    rays.setflags(write=False)
+    return rays
 
 
 def _level(value: float, gain: float) -> int:

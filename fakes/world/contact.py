@@ -50,6 +50,7 @@ class Weld(_Strict):
 
     solref: tuple[Pos, Pos]
     solimp: tuple[Unit, Unit, Pos]
+    torquescale: Pos
 
 
 class Fingers(_Strict):
@@ -87,7 +88,10 @@ class ContactParams(_Strict):
 
     def __post_init__(self) -> None:
         dt = self.option.timestep_s
-        for key, ref in (("contact.solref", self.contact.solref), ("weld.solref", self.weld.solref)):
+        for key, ref in (
+            ("contact.solref", self.contact.solref),
+            ("weld.solref", self.weld.solref),
+        ):
             if ref[0] < 2 * dt:
                 raise ValueError(
                     f"key '{key}' = {list(ref)}: timeconst must be >= 2 * option.timestep_s "

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
@@ -113,13 +114,15 @@ def guarded_move(
 
 
 def pick(world: MujocoWorld, delta_m: float, *, touch_n: float = 3.0) -> None:
-    """The paper's pick: above the part, find its top edge by force, back off, grasp at δ0."""
+    """The paper's pick: above the part, find its top edge by force, back off, grasp at δ0.
+
+    The part's x, y come from its holder's pose (what the camera gives the procedure); its
+    height is found by touching the top edge with the closed fingertips.
+    """
     home = world.scene.t_base_part_home
     length = world.scene.part_dims_m[2]
-    set_opening(world, world.scene.scenario.gripper.max_opening_mm / 1000 * 0.6)
     above = tool_down(home[0, 3], home[1, 3], home[2, 3] + length + 0.03)
-    # Close enough to touch the edge with a (nearly) closed hand: the 2F's fingertips.
-    set_opening(world, 0.0)
+    set_opening(world, 0.0)  # closed: the fingertips together touch the edge
     move_tcp(world, above)
     guarded_move(world, (0, 0, -1), touch_n)
     tip_z = (world.flange_pose() @ world.scene.t_flange_tcp)[2, 3]
@@ -225,8 +228,8 @@ class InsertionResult:
 def contact_corner(world: MujocoWorld, delta: float, *, force_n: float = 3.0) -> TaskFrame:
     """Carry the held part over the hole, touch the floor, slide to the corner wall (by force).
 
-    Returns the planar model's frame: its origin is where the part's lower-face tip is at
-    θ = 90° with the part's upper face against the corner wall (one thickness from the wall).
+    Returns the hole-corner frame found by force: its origin is the corner G itself (the
+    part's upper face was against the corner wall, its lower-face tip one thickness from it).
     """
     hole = world.scene.task_frame  # the hole's pose as the camera would give it
     t, _, length = world.scene.part_dims_m
@@ -238,24 +241,25 @@ def contact_corner(world: MujocoWorld, delta: float, *, force_n: float = 3.0) ->
     lifted = world.flange_pose() @ world.scene.t_flange_tcp
     lifted[:3, 3] += np.array([0, 0, 0.1])
     move_tcp(world, lifted)
-    move_tcp(world, planar_tcp_pose(guess, tcp_model + (0, 0.015), phi))
+    move_tcp(world, planar_tcp_pose(guess, tcp_model + np.array([0.0, 0.015]), phi))
     guarded_move(world, -hole.wall_dir, force_n)
     guarded_move(world, -hole.floor_dir, force_n)
     tcp = world.flange_pose() @ world.scene.t_flange_tcp
-    origin = tcp[:3, 3] - (tcp_model[0] * hole.floor_dir + tcp_model[1] * hole.wall_dir)
+    x_corner = tcp_model[0] + corner_shift(t, np.pi / 2)
+    origin = tcp[:3, 3] - (x_corner * hole.floor_dir + tcp_model[1] * hole.wall_dir)
     return TaskFrame(origin, hole.floor_dir, hole.wall_dir)
 
 
 def corner_shift(thick: float, theta: float) -> float:
-    """How far (m, along the floor, towards the corner wall) the planar model's G must move so
-    the part's end stays against the corner wall at θ.
+    """Where the planar model's G (the tip of the part's lower face) sits, along the floor from
+    the corner wall (m), so that the part's end stays against the wall at θ.
 
-    The model's G is the tip of the part's lower face; a part of thickness t standing at
-    θ = 90° against the wall has that tip t from the wall, but tilted to θ its end only
-    reaches the wall if the tip is t·sin θ from it. Without the shift a frictionless floor
-    lets the part slide t·(1 − sin θ) towards the wall during regrasp.
+    A part of thickness t tilted to θ has its upper-face corner at G + t·n, which touches the
+    wall when G is t·sin θ from it (t at θ = 90°, 0 when the part lies flat). Without it a
+    frictionless floor lets the part slide towards the wall during regrasp. The planner's
+    waypoints already include it (they are in the hole-corner frame).
     """
-    return -thick * (1.0 - np.sin(theta))
+    return thick * np.sin(theta)
 
 
 def drive_planar(
@@ -270,7 +274,7 @@ def drive_planar(
     t, _, length = world.scene.part_dims_m
     peak = 0.0
     for p in poses:
-        xy = p.tcp_xy(length, t) + (corner_shift(t, p.theta), 0.0)
+        xy = p.tcp_xy(length, t) + np.array([corner_shift(t, p.theta), 0.0])
         f = p.finger_dir()
         world.set_finger_target(max(0.0, p.opening(t) - squeeze_m))
         pose = planar_tcp_pose(frame, xy, float(np.arctan2(f[1], f[0])))
@@ -297,8 +301,59 @@ def tuck_and_release(
     phi1 = 1.5 * np.pi
     opening = max(0.0, d - squeeze_m)
     follow(world, frame, tuck_keyframes(tip2, phi0, phi1, tcp, opening))
-    set_opening(world, d + 0.015)
+    release(world, d)
+
+
+def release(world: MujocoWorld, opening_m: float) -> None:
+    """Open the hand past the part and back it out along the fingers."""
+    set_opening(world, opening_m + 0.015)
     out = world.flange_pose() @ world.scene.t_flange_tcp
     out[:3, 3] -= out[:3, 2] * 0.04
     move_tcp(world, out, speed_m_s=0.03)
     world.step_for(0.3)
+
+
+def drive_waypoints(
+    world: MujocoWorld,
+    frame: TaskFrame,
+    waypoints: Iterable[Any],
+    *,
+    squeeze_m: float = SQUEEZE_M,
+    speed_rad_s: float = np.radians(10),
+) -> float:
+    """Follow planner waypoints (duck-typed ``sdi_hw.planner.Waypoint``: ``tcp_xy_mm``,
+    ``tool_angle_deg``, ``opening_mm``, ``theta_deg``); returns the largest wrist force (N)."""
+    peak = 0.0
+    for w in waypoints:
+        xy = np.asarray(w.tcp_xy_mm, float) / 1000  # hole-corner frame, as planned
+        world.set_finger_target(max(0.0, w.opening_mm / 1000 - squeeze_m))
+        pose = planar_tcp_pose(frame, xy, np.radians(w.tool_angle_deg))
+        move_tcp(world, pose, speed_rad_s=speed_rad_s)
+        peak = max(peak, float(np.linalg.norm(world.wrist_wrench()[:3])))
+    return peak
+
+
+def run_insertion(world: MujocoWorld, poses: Sequence[PlanarPose]) -> InsertionResult:
+    """The whole procedure on the world: pick at δ0, contact G, the path, tuck, release."""
+    before_tuck = [p for p in poses if p.primitive != "tuck"]
+    delta = before_tuck[0].delta
+    pick(world, delta)
+    frame = contact_corner(world, delta)
+    peak = drive_planar(world, frame, before_tuck)
+    tuck_and_release(world, frame, before_tuck[-1])
+    snap = world.snapshot()
+    return InsertionResult(snap.part_inserted, snap.part_dropped, frame, peak)
+
+
+def poses_from_plan(plan: Any) -> list[PlanarPose]:
+    """Planar poses from an ``sdi_hw.planner`` plan (duck-typed: fakes do not import it).
+
+    Up to the tuck, δ stays δ0 (tilt and regrasp keep contact A where it is on the part); the
+    tuck itself is driven by :func:`tuck_and_release` from the last pose before it.
+    """
+    delta = float(plan.delta0_mm) / 1000
+    return [
+        PlanarPose(w.primitive, np.radians(w.theta_deg), np.radians(w.psi_deg), delta)
+        for w in plan.path
+        if w.primitive != "tuck"
+    ]

@@ -47,8 +47,13 @@ HOME_TILT_RAD = np.radians(10.0)
 #: A grasp counts as lost after this long without both pads on the part (s): contacts flicker
 #: for a step or two while a pad slides, which is not a drop.
 GRASP_LOST_S = 0.05
+#: Losing the grasp with the part already in the pocket within this tilt of the floor is the
+#: end of the tuck (contact B slides off finger #2's tip), not a slip (rad).
+PLACED_TILT_RAD = np.radians(10.0)
 #: Opening the hand more than this beyond its last grasping opening is a release, not a slip (m).
 RELEASE_MARGIN_M = 0.003
+#: Pad friction while a slip fault is on: low enough that the part's weight pulls it out.
+SLIP_FRICTION = 1e-4
 #: A commanded flange pose whose rotation is this far from orthonormal is rejected.
 ROTATION_TOL = 1e-6
 
@@ -126,7 +131,9 @@ class MujocoWorld:
         self._q_pad2 = int(m.jnt_qposadr[name(m, mujoco.mjtObj.mjOBJ_JOINT, "pad2")])
         self._s_force = int(m.sensor_adr[name(m, mujoco.mjtObj.mjOBJ_SENSOR, "ft_force")])
         self._s_torque = int(m.sensor_adr[name(m, mujoco.mjtObj.mjOBJ_SENSOR, "ft_torque")])
-        self._geom_names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, i) for i in range(m.ngeom)]
+        self._geom_names = [
+            mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, i) for i in range(m.ngeom)
+        ]
         fingers = self.scene.params.fingers
         self._max_open = self.scene.scenario.gripper.max_opening_mm / 1000
         self._min_speed, self._max_speed = fingers.min_speed_m_s, fingers.max_speed_m_s
@@ -147,6 +154,8 @@ class MujocoWorld:
         mujoco.mj_forward(m, d)
 
         # Published state (written after each step under the lock).
+        self._slip_requested = False
+        self._slipping: tuple[float, float] | None = None  # pads' friction to restore
         self._grasped_now = False
         self._ungrasped_steps = 0
         self._held_opening = 0.0
@@ -242,6 +251,12 @@ class MujocoWorld:
                 self.model.geom_friction[self._g_pad1, 0] = max(float(mu_a), 1e-6)
             if mu_b is not None:
                 self.model.geom_friction[self._g_pad2, 0] = max(float(mu_b), 1e-6)
+
+    def slip_part(self) -> None:
+        """The part slips out of the fingers (the 2F fake's fault hook): both pads lose their
+        friction until the grasp is lost, then get it back."""
+        with self._lock:
+            self._slip_requested = True
 
     def part_pose(self) -> Array:
         """Ground truth: the part frame (lower tip centre, z along the length) in base."""
@@ -340,6 +355,14 @@ class MujocoWorld:
         with self._lock:
             cmd = self._cmd_flange
             target, speed, force = self._cmd_opening, self._cmd_speed, self._cmd_force
+            slip, self._slip_requested = self._slip_requested, False
+            if slip and self._slipping is None:
+                f = m.geom_friction
+                self._slipping = (float(f[self._g_pad1, 0]), float(f[self._g_pad2, 0]))
+                f[self._g_pad1, 0] = f[self._g_pad2, 0] = SLIP_FRICTION
+            elif self._slipping is not None and not self._grasped_now:
+                m.geom_friction[self._g_pad1, 0], m.geom_friction[self._g_pad2, 0] = self._slipping
+                self._slipping = None
         d.mocap_pos[self._mocap] = cmd[:3, 3]
         d.mocap_quat[self._mocap] = _mat_quat(cmd[:3, :3])
         step = speed * self._dt
@@ -358,7 +381,10 @@ class MujocoWorld:
         """Copy what the fakes read out of ``data`` into the hand-over slots."""
         d = self.data
         wrench = -np.concatenate(
-            [d.sensordata[self._s_force : self._s_force + 3], d.sensordata[self._s_torque : self._s_torque + 3]]
+            [
+                d.sensordata[self._s_force : self._s_force + 3],
+                d.sensordata[self._s_torque : self._s_torque + 3],
+            ]
         )
         tool = np.eye(4)
         tool[:3, :3] = d.xmat[self._b_tool].reshape(3, 3)
@@ -415,7 +441,9 @@ class MujocoWorld:
 
     def _track_grasp(self, pairs: Array, opening: float) -> None:
         """Update grasped / slipped (stepping thread): a grasp lost while the hand was not
-        opened past its holding opening is a slip, latched until the next grasp."""
+        opened past its holding opening, before the part lay in the pocket, is a slip --
+        latched until the next grasp, so a part that slipped out and happened to fall into
+        the hole still counts as dropped, not inserted."""
         on_part = pairs[(pairs == self._g_part).any(axis=1)]
         both = (on_part == self._g_pad1).any() and (on_part == self._g_pad2).any()
         if both:
@@ -430,15 +458,21 @@ class MujocoWorld:
             return
         self._grasped_now = False
         released = self._setpoint > self._held_opening + RELEASE_MARGIN_M
-        self._slipped = not released
+        part = np.eye(4)
+        part[:3, :3] = self.data.xmat[self._b_part].reshape(3, 3)
+        part[:3, 3] = self.data.xpos[self._b_part]
+        placed = self._in_pocket(part, PLACED_TILT_RAD)
+        self._slipped = not (released or placed)
 
     def _corners_in_hole(self, t_base_part: Array) -> Array:
         t, w, length = self.scene.part_dims_m
-        xs = np.array([[sx * t / 2, sy * w / 2, z] for sx in (-1, 1) for sy in (-1, 1) for z in (0, length)])
+        xs = np.array(
+            [[sx * t / 2, sy * w / 2, z] for sx in (-1, 1) for sy in (-1, 1) for z in (0, length)]
+        )
         local = invert(self.scene.t_base_hole) @ t_base_part
         return xs @ local[:3, :3].T + local[:3, 3]
 
-    def _in_pocket(self, t_base_part: Array) -> bool:
+    def _in_pocket(self, t_base_part: Array, tilt: float = INSERTED_TILT_RAD) -> bool:
         floor, width, depth = self.scene.hole_dims_m
         c = self._corners_in_hole(t_base_part)
         tol = INSERTED_TOL_M
@@ -450,7 +484,7 @@ class MujocoWorld:
             and (c[:, 2] <= depth + tol).all()
         )
         axis_out = float(self.scene.t_base_hole[:3, 2] @ t_base_part[:3, 2])
-        return bool(inside and abs(axis_out) < np.sin(INSERTED_TILT_RAD))
+        return bool(inside and abs(axis_out) < np.sin(tilt))
 
     def _at_home(self, t_base_part: Array) -> bool:
         home = self.scene.t_base_part_home

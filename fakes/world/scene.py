@@ -47,6 +47,8 @@ PALM_HALF_Y_M = 0.03
 TOOL_COM_Z_M = 0.075
 #: Mass of the flange side of the sensor (not measured by it).
 FLANGE_MASS_KG = 0.3
+#: The fingertips start at least this far above the part's top edge (m).
+START_CLEARANCE_M = 0.05
 #: Tag plates are this thick (m) and stand this far off the face they are on.
 TAG_THICKNESS_M = 0.0002
 
@@ -80,7 +82,7 @@ class CellLayout:
     #: Vertical hole: G (the hole's lower corner) and the wall face's outward normal.
     wall_corner: tuple[float, float, float] = (0.75, 0.0, 0.20)
     wall_out: tuple[float, float, float] = (-1.0, 0.0, 0.0)
-    #: The flange's start pose: tool down above the part.
+    #: The flange's start height (tool down above the part), raised for tall parts.
     flange_home_z: float = 0.5
     #: Camera optical frame in the flange frame (looks along the tool axis, beside the tool).
     cam_in_flange: Array = field(default_factory=lambda: se3(None, (0.0, -0.08, 0.05)))
@@ -122,11 +124,13 @@ def task_frame_of(scenario: Scenario, layout: CellLayout) -> TaskFrame:
 
 
 def _tag_on_face(center: Array, outward: Array, right: Array) -> Array:
-    """A tag frame on a face: x right, y down, z into the face (the AprilTag convention)."""
-    z = -np.asarray(outward, float)
+    """A tag frame on a face, as ``docs/camera.md`` defines it: origin at the printed centre,
+    z out of the printed face, x right and y up as printed. The print sits on a plate
+    ``TAG_THICKNESS_M`` proud of the face."""
+    z = np.asarray(outward, float)
     x = np.asarray(right, float)
     y = np.cross(z, x)
-    return se3(np.column_stack([x, y, z]), np.asarray(center, float) - z * TAG_THICKNESS_M)
+    return se3(np.column_stack([x, y, z]), np.asarray(center, float) + z * TAG_THICKNESS_M)
 
 
 def _box(name: str, lo: Array, hi: Array, extra: str = "") -> str:
@@ -136,7 +140,7 @@ def _box(name: str, lo: Array, hi: Array, extra: str = "") -> str:
 
 
 def _tag_geom(name: str, t_body_tag: Array, size: float) -> str:
-    c = t_body_tag[:3, 3] + t_body_tag[:3, 2] * (TAG_THICKNESS_M / 2)
+    c = t_body_tag[:3, 3] - t_body_tag[:3, 2] * (TAG_THICKNESS_M / 2)
     return (
         f'<geom name="{name}" type="box" pos="{_v(*c)}" quat="{_quat(t_body_tag[:3, :3])}" '
         f'size="{_v(size / 2, size / 2, TAG_THICKNESS_M / 2)}" contype="0" conaffinity="0" '
@@ -144,7 +148,9 @@ def _tag_geom(name: str, t_body_tag: Array, size: float) -> str:
     )
 
 
-def build_scene(scenario: Scenario, params: ContactParams, layout: CellLayout | None = None) -> Scene:
+def build_scene(
+    scenario: Scenario, params: ContactParams, layout: CellLayout | None = None
+) -> Scene:
     """The MJCF of the cell for ``scenario``, with frames for the world to read it by."""
     lay = layout or CellLayout()
     part, grip, hole, fr = scenario.part, scenario.gripper, scenario.hole, scenario.friction
@@ -160,7 +166,9 @@ def build_scene(scenario: Scenario, params: ContactParams, layout: CellLayout | 
     t_base_hole = hole_pose_matrix(frame)
     c, s = np.cos(lay.part_heading_rad), np.sin(lay.part_heading_rad)
     t_base_part = se3([[c, -s, 0], [s, c, 0], [0, 0, 1]], lay.part_home)
-    t_flange_home = _tool_down(lay.part_home[0], lay.part_home[1], lay.flange_home_z)
+    # Start above the part, whatever its length (the lid is 385 mm tall in its holder).
+    home_z = max(lay.flange_home_z, surface + l_p + tip_z + START_CLEARANCE_M)
+    t_flange_home = _tool_down(lay.part_home[0], lay.part_home[1], home_z)
     t_flange_tcp = se3(None, (0.0, 0.0, tip_z))
 
     def fric(mu: float) -> str:
@@ -172,18 +180,28 @@ def build_scene(scenario: Scenario, params: ContactParams, layout: CellLayout | 
         hole_attr += ' condim="1"'
     r_ = HOLE_RIM_M
     hole_geoms = [
-        _box("hole_floor", (-r_, -w_h / 2 - r_, -HOLE_PLATE_M), (floor + r_, w_h / 2 + r_, 0), hole_attr),
+        _box(
+            "hole_floor",
+            (-r_, -w_h / 2 - r_, -HOLE_PLATE_M),
+            (floor + r_, w_h / 2 + r_, 0),
+            hole_attr,
+        ),
         _box("hole_wall_corner", (-r_, -w_h / 2 - r_, 0), (0, w_h / 2 + r_, depth), hole_attr),
-        _box("hole_wall_far", (floor, -w_h / 2 - r_, 0), (floor + r_, w_h / 2 + r_, depth), hole_attr),
+        _box(
+            "hole_wall_far", (floor, -w_h / 2 - r_, 0), (floor + r_, w_h / 2 + r_, depth), hole_attr
+        ),
         _box("hole_wall_left", (0, w_h / 2, 0), (floor, w_h / 2 + r_, depth), hole_attr),
         _box("hole_wall_right", (0, -w_h / 2 - r_, 0), (floor, -w_h / 2, depth), hole_attr),
     ]
-    # Hole tag on the rim beside the hole, facing out of the hole; part tag on its +x face.
+    # Hole tag on the rim beside the hole, facing out of the hole; part tag on its upper (−x)
+    # face -- the face finger #1 holds, which stays up through the whole insertion.
     t_hole_tag = _tag_on_face(
-        np.array([floor / 2, -(w_h / 2 + r_ / 2), depth]), np.array([0, 0, 1.0]), np.array([1.0, 0, 0])
+        np.array([floor / 2, -(w_h / 2 + r_ / 2), depth]),
+        np.array([0, 0, 1.0]),
+        np.array([1.0, 0, 0]),
     )
     t_part_tag = _tag_on_face(
-        np.array([t_p / 2, 0.0, 0.7 * l_p]), np.array([1.0, 0, 0]), np.array([0, 1.0, 0])
+        np.array([-t_p / 2, 0.0, 0.7 * l_p]), np.array([-1.0, 0, 0]), np.array([0, -1.0, 0])
     )
     hole_geoms.append(_tag_geom("tag_hole", t_hole_tag, lay.hole_tag_size_m))
 
@@ -191,7 +209,9 @@ def build_scene(scenario: Scenario, params: ContactParams, layout: CellLayout | 
     hy = w_p / 2 + 0.005
     holder_attr = f'{fric(fx.holder)} rgba="0.4 0.4 0.4 1"'
     holder_geoms = [
-        _box("holder_base", (-0.04, -hy - 0.01, -TABLE_DROP_M), (0.04, hy + 0.01, 0.0), holder_attr),
+        _box(
+            "holder_base", (-0.04, -hy - 0.01, -TABLE_DROP_M), (0.04, hy + 0.01, 0.0), holder_attr
+        ),
         _box(
             "holder_jaw1",
             (-jaw_x - HOLDER_JAW_THICKNESS_M, -hy, 0),
@@ -219,7 +239,9 @@ def build_scene(scenario: Scenario, params: ContactParams, layout: CellLayout | 
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{op.timestep_s}" integrator="{op.integrator}" cone="{op.cone}"
           impratio="{op.impratio}" solver="{op.solver}" iterations="{op.iterations}"
-          tolerance="{op.tolerance}" noslip_iterations="{op.noslip_iterations}" gravity="0 0 -9.81"/>
+          tolerance="{op.tolerance}" noslip_iterations="{
+        op.noslip_iterations
+    }" gravity="0 0 -9.81"/>
   <default>
     <geom solref="{_v(*ct.solref)}" solimp="{_v(*ct.solimp)}" margin="{ct.margin_m}"
           condim="3" {fric(fx.part)}/>
@@ -246,19 +268,28 @@ def build_scene(scenario: Scenario, params: ContactParams, layout: CellLayout | 
       <body name="tool">
         <site name="ft" pos="0 0 0" size="0.005"/>
         <inertial pos="0 0 {TOOL_COM_Z_M}" mass="{m_palm}" diaginertia="2e-3 2e-3 1e-3"/>
-        {_box("palm", (-palm_half_x, -PALM_HALF_Y_M, palm_lo),
-              (palm_half_x, PALM_HALF_Y_M, palm_hi),
-              f'{fric(fx.palm)} mass="0" rgba="0.2 0.2 0.2 1"')}
+        {
+        _box(
+            "palm",
+            (-palm_half_x, -PALM_HALF_Y_M, palm_lo),
+            (palm_half_x, PALM_HALF_Y_M, palm_hi),
+            f'{fric(fx.palm)} mass="0" rgba="0.2 0.2 0.2 1"',
+        )
+    }
         <body name="pad1" pos="0 0 {pad_z}">
           <joint name="pad1" type="slide" axis="-1 0 0" range="0 {max_open / 2}"
                  armature="{fg.armature_kg}"/>
-          <geom name="pad1" type="box" pos="{-f_th / 2} 0 0" size="{_v(f_th / 2, f_w / 2, f_len / 2)}"
+          <geom name="pad1" type="box" pos="{-f_th / 2} 0 0" size="{
+        _v(f_th / 2, f_w / 2, f_len / 2)
+    }"
                 mass="{fg.pad_mass_kg}" {fric(fr.mu_a)} priority="2" rgba="0.1 0.1 0.1 1"/>
         </body>
         <body name="pad2" pos="0 0 {pad_z}">
           <joint name="pad2" type="slide" axis="1 0 0" range="0 {max_open / 2}"
                  armature="{fg.armature_kg}"/>
-          <geom name="pad2" type="box" pos="{f_th / 2} 0 0" size="{_v(f_th / 2, f_w / 2, f_len / 2)}"
+          <geom name="pad2" type="box" pos="{f_th / 2} 0 0" size="{
+        _v(f_th / 2, f_w / 2, f_len / 2)
+    }"
                 mass="{fg.pad_mass_kg}" {fric(fr.mu_b)} priority="2" rgba="0.85 0.85 0.9 1"/>
         </body>
       </body>
@@ -275,7 +306,7 @@ def build_scene(scenario: Scenario, params: ContactParams, layout: CellLayout | 
   </tendon>
   <equality>
     <weld name="flange_weld" body1="flange_mocap" body2="flange" relpose="0 0 0 1 0 0 0"
-          solref="{_v(*wd.solref)}" solimp="{_v(*wd.solimp)}"/>
+          solref="{_v(*wd.solref)}" solimp="{_v(*wd.solimp)}" torquescale="{wd.torquescale}"/>
     <joint name="pads_coupled" joint1="pad1" joint2="pad2"/>
   </equality>
   <actuator>

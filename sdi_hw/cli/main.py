@@ -21,6 +21,7 @@ COMMANDS: dict[str, str] = {
     "map": "sdi_hw.cli.map",
     "fake": "sdi_hw.cli.device",
     "probe": "sdi_hw.cli.device",
+    "sim": "fakes.cell_cli",
 }
 
 HELPS: dict[str, str] = {
@@ -29,6 +30,7 @@ HELPS: dict[str, str] = {
     "map": "write the grasp map (force-closure regions over theta-psi for each gamma)",
     "fake": "start one device fake alone (ur, gripper, ft300, webcam)",
     "probe": "connect to a real or fake device and report (ur, gripper, ft, camera)",
+    "sim": "start the simulated cell: every device fake around one MuJoCo world",
 }
 
 

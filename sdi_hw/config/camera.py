@@ -26,6 +26,10 @@ class TagLayout(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only
     size_m: Annotated[float, msgspec.Meta(gt=0, le=1)]
     #: Pose of the body in the tag's frame [x, y, z, rx, ry, rz] (m, rad).
     body_in_tag: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    #: When the tag's face direction is known in the base frame (a hole in a level table:
+    #: [0, 0, 1]), the base-frame estimate is turned to face exactly that way; a small tag seen
+    #: head-on fixes its own tilt poorly. Unset = use the estimate as measured.
+    face_normal_in_base: tuple[float, float, float] | None = None
 
 
 class CameraConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):

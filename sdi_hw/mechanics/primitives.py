@@ -15,10 +15,11 @@ fingertips, A + (d/2)·m. The planar tool angle φ is the direction of f.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import brentq
 
 Array = NDArray[np.float64]
 
@@ -113,61 +114,116 @@ def regrasp(
     return [state(geom, theta, ps) for ps in _steps(psi_from, psi_to, res)]
 
 
-def tuck(
-    geom: PartGeometry, start: GripperState, res: float, max_turn: float = np.pi / 2
-) -> list[GripperState]:
-    """Rotate the gripper about finger #2's tip at a fixed opening until θ reaches 0.
+def corner_offset(theta: float, thickness_mm: float) -> Array:
+    """Where the model's G (the tip of the part's lower face) sits in the hole-corner frame.
 
-    Finger #1's tip stays on the part's upper face (sliding along it), which fixes θ for each
-    turn β of the gripper: with the tip at radius r and angle α about G, r·sin(α − θ) = t.
-    The direction of the turn is the one that lowers θ.
+    The part's end stays against the corner wall: its upper-face corner G + t·n touches the
+    wall when G is t·sin θ along the floor from it. For a thin part G is the corner itself.
     """
-    t = geom.thickness_mm
-    pivot = start.finger2_tip
-    rel = start.finger1_tip - pivot
-    tcp_rel = start.tcp - pivot
+    return np.array([thickness_mm * np.sin(theta), 0.0])
 
-    def at(beta: float) -> GripperState | None:
-        c, s = np.cos(beta), np.sin(beta)
-        rot = np.array([[c, -s], [s, c]])
-        tip1 = pivot + rot @ rel
-        r = float(np.hypot(*tip1))
-        if r <= t:
+
+def place(st: GripperState, thickness_mm: float) -> GripperState:
+    """A model-frame state moved into the hole-corner frame (see :func:`corner_offset`)."""
+    off = corner_offset(st.theta, thickness_mm)
+    return replace(
+        st,
+        finger1_tip=st.finger1_tip + off,
+        finger2_tip=st.finger2_tip + off,
+        tcp=st.tcp + off,
+        contact_b=st.contact_b + off,
+    )
+
+
+def tuck(
+    geom: PartGeometry,
+    start: GripperState,
+    res: float,
+    max_turn: float = np.pi / 2,
+) -> list[GripperState]:
+    """Rotate the gripper about finger #2's tip, at a fixed opening, until θ reaches 0.
+
+    ``start`` is a placed state (hole-corner frame, :func:`place`). Finger #1's tip pushes the
+    part down about its end (against the corner wall), sliding along the upper face. Turning
+    about a fixed tip would also swing finger #2's face into the part's upper end B (by up to
+    2 mm for the card): a rigid part cannot give way there, so the tip backs off along the
+    fingers' normal just enough that B slides down finger #2's face towards the tip (the
+    paper: "contact B slides towards the tip of finger #2"). The turn's direction is the one
+    that lowers θ.
+    """
+    l, t = geom.length_mm, geom.thickness_mm
+    pivot = start.finger2_tip.copy()
+    d = start.opening_mm
+
+    def root(fun, hi: float) -> float | None:
+        """The largest root of ``fun`` in [0, hi]."""
+        grid = np.linspace(hi, 0.0, 48)
+        vals = [fun(x) for x in grid]
+        for k in range(len(grid) - 1):
+            if vals[k] == 0:
+                return float(grid[k])
+            if np.sign(vals[k]) != np.sign(vals[k + 1]):
+                return float(brentq(fun, grid[k + 1], grid[k], xtol=1e-13))
+        return None
+
+    def at(phi: float, theta_hi: float) -> GripperState | None:
+        f = np.array([np.cos(phi), np.sin(phi)])
+        m = np.array([-f[1], f[0]])  # from finger #1 towards finger #2
+
+        def geometry(theta: float) -> tuple[Array, Array, Array, Array]:
+            u = np.array([np.cos(theta), np.sin(theta)])
+            n = np.array([-np.sin(theta), np.cos(theta)])
+            end = corner_offset(theta, t)
+            b = end + l * u
+            tip2 = pivot + max(0.0, float((b - pivot) @ m)) * m  # back off so B stays outside
+            return n, end, b, tip2
+
+        def on_face(theta: float) -> float:
+            n, end, _, tip2 = geometry(theta)
+            return float(n @ (tip2 - d * m - end) - t)
+
+        theta = root(on_face, theta_hi)
+        if theta is None:
             return None
-        theta = float(np.arctan2(tip1[1], tip1[0]) - np.arcsin(t / r))
-        phi = start.tool_angle + beta
-        psi = float((phi - theta - np.pi) % (2 * np.pi))
+        _, end, b, tip2 = geometry(theta)
+        tip1 = tip2 - d * m
         u = np.array([np.cos(theta), np.sin(theta)])
-        delta = geom.length_mm - float(tip1 @ u)
         return GripperState(
             theta=theta,
-            psi=psi,
-            delta_mm=delta,
-            opening_mm=start.opening_mm,
+            psi=float((phi - theta - np.pi) % (2 * np.pi)),
+            delta_mm=l - float((tip1 - end) @ u),
+            opening_mm=d,
             finger1_tip=tip1,
-            finger2_tip=pivot.copy(),
-            tcp=pivot + rot @ tcp_rel,
+            finger2_tip=tip2,
+            tcp=tip2 - 0.5 * d * m,
             tool_angle=phi,
-            contact_b=geom.length_mm * u,
+            contact_b=b,
         )
 
-    probe = at(-1e-3)
+    probe = at(start.tool_angle - 1e-3, start.theta + 1e-6)
     sign = -1.0 if probe is not None and probe.theta < start.theta else 1.0
-    # Find the turn that brings θ to 0 by bisection, then sample it at the resolution.
-    lo, hi = 0.0, max_turn
-    end = at(sign * hi)
-    if end is None or end.theta > 0:
-        raise ValueError("tuck cannot bring θ to 0 within a quarter turn of the gripper")
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        st = at(sign * mid)
-        if st is not None and st.theta > 0:
-            lo = mid
-        else:
-            hi = mid
-    out = []
-    for beta in _steps(0.0, hi, res):
-        st = at(sign * beta)
-        if st is not None:
-            out.append(st)
-    return out
+    out = [start]
+    beta = 0.0
+    while beta < max_turn:
+        beta = min(beta + res, max_turn)
+        st = at(start.tool_angle + sign * beta, out[-1].theta + 1e-6)
+        if st is None or st.theta <= 1e-9:
+            # the last step: bisect for the turn that lands on θ = 0
+            lo, hi = beta - res, beta
+            for _ in range(50):
+                mid = 0.5 * (lo + hi)
+                sm = at(start.tool_angle + sign * mid, out[-1].theta + 1e-6)
+                if sm is not None and sm.theta > 1e-9:
+                    lo = mid
+                else:
+                    hi = mid
+            final = at(start.tool_angle + sign * lo, out[-1].theta + 1e-6)
+            if final is None:
+                break
+            out.append(replace(final, theta=0.0) if final.theta < 1e-6 else final)
+            return out
+        out.append(st)
+    raise ValueError(
+        f"tuck cannot bring θ to 0 (stopped at θ = {np.degrees(out[-1].theta):.1f}° after a "
+        f"{np.degrees(beta):.0f}° turn of the gripper)"
+    )

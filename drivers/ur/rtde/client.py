@@ -1,11 +1,14 @@
-"""Asyncio RTDE client: handshake, a receive task that never stops reading, input writes.
+"""Asyncio RTDE client: handshake, a receive path that never stops reading, input writes.
 
 One ``RTDEClient`` owns one TCP connection to port 30004 at a time. ``connect()`` runs the full
 handshake (protocol version, controller version, the output recipe at the requested frequency,
-every input recipe, start) and starts the receive task. The task keeps the newest state, feeds
-subscribers, counts missed controller cycles from ``timestamp`` and, when the link drops, goes
-silent or carries a malformed package, records a typed error and reconnects, repeating the
-whole handshake (``IN_USE`` is retried: a just-closed connection may still hold the inputs).
+every input recipe, start). Reading is an ``asyncio.Protocol`` (``_Link``): every chunk the
+socket delivers is cut into packages and decoded in ``data_received``, so the newest state,
+the subscribers and the ``wait_for`` predicates are served without a task wake-up per package.
+A supervising task watches the link: when it drops, goes silent or carries a malformed
+package, a typed error is recorded and the client reconnects, repeating the whole handshake
+(``IN_USE`` is retried: a just-closed connection may still hold the inputs). Missed controller
+cycles are counted from ``timestamp``.
 """
 
 from __future__ import annotations
@@ -45,8 +48,6 @@ RECONNECT_MAX_S = 1.0
 #: IN_USE after a reconnect: our previous connection may still own the inputs for a few
 #: hundred ms (spec §10), so retry the handshake this many times, RECONNECT_BASE_S apart.
 IN_USE_RETRIES = 20
-#: Bytes per read: a 500 Hz stream of ~1 kB packages never fills this between two reads.
-READ_CHUNK = 65536
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,6 +93,44 @@ class _Subscriber:
         self.event.set()
 
 
+class _Link(asyncio.Protocol):
+    """One TCP connection: cuts packages in ``data_received`` and hands them to the client.
+
+    A protocol object rather than a stream reader: no coroutine wake-up per read, which is
+    most of the client's CPU at 500 Hz.
+    """
+
+    def __init__(self, client: RTDEClient) -> None:
+        self.client = client
+        self.framer = codec.Framer()
+        self.transport: asyncio.Transport | None = None
+        self.lost: asyncio.Future[URError] = asyncio.get_running_loop().create_future()
+        self.last_rx = time.monotonic()
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport  # type: ignore[assignment]
+
+    def data_received(self, data: bytes) -> None:
+        now = time.monotonic()
+        self.last_rx = now
+        try:
+            for ptype, payload in self.framer.feed(data):
+                self.client._on_package(self, ptype, payload, now)
+        except ProtocolError as exc:
+            self.fail(exc)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        why = f"RTDE connection failed: {exc}" if exc else "RTDE connection closed"
+        self.fail(LinkLost(why))
+
+    def fail(self, exc: URError) -> None:
+        if not self.lost.done():
+            self.lost.set_result(exc)
+            self.client._link_failed(self, exc)
+        if self.transport is not None and not self.transport.is_closing():
+            self.transport.abort()
+
+
 class RTDEClient:
     """RTDE connection with one output recipe and any number of named input recipes."""
 
@@ -131,15 +170,17 @@ class RTDEClient:
         self.connected = asyncio.Event()
         #: Set when the link is lost (cleared on the next successful handshake).
         self.disconnected = asyncio.Event()
+        #: Set after every successful handshake (clear it to wait for the next reconnect).
+        self.handshaken = asyncio.Event()
         #: Called (synchronously, in the receive task) for every new state.
         self.listeners: list[Callable[[RTDEState], None]] = []
 
-        self._reader: asyncio.StreamReader | None = None
-        self._writer: asyncio.StreamWriter | None = None
-        self._framer = codec.Framer()
+        self._link: _Link | None = None
+        self._streaming = False
         self._task: asyncio.Task[None] | None = None
         self._subscribers: set[_Subscriber] = set()
         self._replies: dict[int, asyncio.Future[bytes]] = {}
+        self._waiters: set[asyncio.Future[RTDEState]] = set()
         self._closing = False
         self._fatal: URError | None = None
 
@@ -160,8 +201,11 @@ class RTDEClient:
             with contextlib.suppress(asyncio.CancelledError):
                 await self._task
             self._task = None
-        await self._close_socket()
+        self._close_link()
         self.connected.clear()
+        for waiter in self._waiters:
+            if not waiter.done():
+                waiter.set_exception(LinkLost("RTDE client closed"))
         for sub in self._subscribers:
             sub.event.set()
 
@@ -184,24 +228,29 @@ class RTDEClient:
     # --- handshake ------------------------------------------------------------------------
 
     async def _connect_once(self) -> None:
+        loop = asyncio.get_running_loop()
         try:
             async with asyncio.timeout(self.connect_timeout_s):
-                reader, writer = await asyncio.open_connection(self.host, self.port)
+                transport, link = await loop.create_connection(
+                    lambda: _Link(self), self.host, self.port
+                )
         except (OSError, TimeoutError) as exc:
             raise LinkLost(f"RTDE connect to {self.host}:{self.port} failed: {exc}") from exc
-        sock = writer.get_extra_info("socket")
+        sock = transport.get_extra_info("socket")
         if sock is not None:
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self._reader, self._writer = reader, writer
-        self._framer = codec.Framer()
+        self._link = link
+        self._streaming = False
         try:
             await self._handshake()
         except BaseException:
-            await self._close_socket()
+            self._close_link()
             raise
+        self._streaming = True
         self.stats.connections += 1
         self.disconnected.clear()
         self.connected.set()
+        self.handshaken.set()
 
     async def _handshake(self) -> None:
         # 1. protocol version (v2, falling back to v1 as URCL does)
@@ -271,66 +320,70 @@ class RTDEClient:
         return Recipe(setup.recipe_id, tuple(names), setup.types)
 
     async def _request(self, package: bytes, reply_type: int) -> bytes:
-        """Send one request and read until its reply, skipping data and text packages."""
-        assert self._reader is not None and self._writer is not None
-        self._writer.write(package)
+        """Send one handshake request and wait for the reply of the same type."""
+        link = self._link
+        assert link is not None and link.transport is not None
+        fut: asyncio.Future[bytes] = asyncio.get_running_loop().create_future()
+        self._replies[reply_type] = fut
+        link.transport.write(package)
         try:
             async with asyncio.timeout(REPLY_TIMEOUT_S):
-                while True:
-                    data = await self._reader.read(READ_CHUNK)
-                    if not data:
-                        raise LinkLost("RTDE connection closed during the handshake")
-                    found: bytes | None = None
-                    for ptype, payload in self._framer.feed(data):
-                        if ptype == reply_type and found is None:
-                            found = payload
-                        elif ptype == PackageType.TEXT_MESSAGE:
-                            self._on_text(payload)
-                    if found is not None:
-                        return found
+                return await fut
         except TimeoutError:
             name = PackageType(reply_type).name
             raise LinkLost(f"no RTDE {name} reply within {REPLY_TIMEOUT_S} s") from None
-        except OSError as exc:
-            raise LinkLost(f"RTDE connection failed during the handshake: {exc}") from exc
+        finally:
+            self._replies.pop(reply_type, None)
 
-    # --- receive task ---------------------------------------------------------------------
+    # --- receiving ------------------------------------------------------------------------
+
+    def _on_package(self, link: _Link, ptype: int, payload: bytes, now: float) -> None:
+        """Called by the link for every complete package (in ``data_received``)."""
+        if link is not self._link:
+            return
+        if ptype == PackageType.DATA_PACKAGE:
+            if self._streaming:
+                self._on_data(payload, now)
+        elif ptype == PackageType.TEXT_MESSAGE:
+            self._on_text(payload)
+        else:
+            fut = self._replies.pop(ptype, None)
+            if fut is not None and not fut.done():
+                fut.set_result(payload)
+
+    def _link_failed(self, link: _Link, exc: URError) -> None:
+        """The link closed or carried nonsense: fail whatever waits on a reply."""
+        if link is not self._link:
+            return
+        for fut in self._replies.values():
+            if not fut.done():
+                fut.set_exception(exc)
+        self._replies.clear()
 
     async def _run(self) -> None:
         while not self._closing:
-            try:
-                await self._receive()
-            except URError as exc:
-                self._lost(exc)
+            link = self._link
+            assert link is not None
+            exc = await self._watch(link)
+            self._lost(exc)
             if not self.auto_reconnect or self._closing:
                 return
             await self._reconnect()
             if self._fatal is not None:
                 return
 
-    async def _receive(self) -> None:
-        reader = self._reader
-        assert reader is not None
+    async def _watch(self, link: _Link) -> URError:
+        """Wait until the link fails or goes silent for ``silence_timeout_s``."""
+        tick = self.silence_timeout_s / 4
         while True:
             try:
-                async with asyncio.timeout(self.silence_timeout_s):
-                    data = await reader.read(READ_CHUNK)
+                async with asyncio.timeout(tick):
+                    return await asyncio.shield(link.lost)
             except TimeoutError:
-                raise LinkLost(f"no RTDE data for {self.silence_timeout_s} s") from None
-            except OSError as exc:
-                raise LinkLost(f"RTDE connection failed: {exc}") from exc
-            if not data:
-                raise LinkLost("RTDE connection closed by the controller")
-            now = time.monotonic()
-            for ptype, payload in self._framer.feed(data):
-                if ptype == PackageType.DATA_PACKAGE:
-                    self._on_data(payload, now)
-                elif ptype == PackageType.TEXT_MESSAGE:
-                    self._on_text(payload)
-                else:
-                    fut = self._replies.pop(ptype, None)
-                    if fut is not None and not fut.done():
-                        fut.set_result(payload)
+                if time.monotonic() - link.last_rx > self.silence_timeout_s:
+                    exc = LinkLost(f"no RTDE data for {self.silence_timeout_s} s")
+                    link.fail(exc)
+                    return exc
 
     def _on_data(self, payload: bytes, now: float) -> None:
         recipe = self.output_recipe
@@ -351,8 +404,11 @@ class RTDEClient:
         self.stats.packages += 1
         for sub in self._subscribers:
             sub.push(state)
-        for listener in self.listeners:
-            listener(state)
+        for listener in tuple(self.listeners):
+            try:
+                listener(state)
+            except Exception:  # a listener's bug must not take the link down
+                log.exception("RTDE state listener %r failed", listener)
 
     def _on_text(self, payload: bytes) -> None:
         try:
@@ -366,6 +422,7 @@ class RTDEClient:
     def _lost(self, exc: URError) -> None:
         log.warning("RTDE link to %s:%s lost: %s", self.host, self.port, exc)
         self.stats.errors.append(exc)
+        self._streaming = False
         self.connected.clear()
         self.disconnected.set()
         self.latest = None
@@ -373,11 +430,14 @@ class RTDEClient:
             if not fut.done():
                 fut.set_exception(LinkLost(str(exc)))
         self._replies.clear()
+        for waiter in self._waiters:
+            if not waiter.done():
+                waiter.set_exception(LinkLost(str(exc)))
         for sub in self._subscribers:
             sub.event.set()
 
     async def _reconnect(self) -> None:
-        await self._close_socket()
+        self._close_link()
         delay = RECONNECT_BASE_S
         in_use = 0
         while not self._closing:
@@ -400,12 +460,10 @@ class RTDEClient:
                 await asyncio.sleep(delay)
                 delay = min(delay * 2, RECONNECT_MAX_S)
 
-    async def _close_socket(self) -> None:
-        writer, self._writer, self._reader = self._writer, None, None
-        if writer is not None:
-            writer.close()
-            with contextlib.suppress(OSError, ConnectionError):
-                await writer.wait_closed()
+    def _close_link(self) -> None:
+        link, self._link = self._link, None
+        if link is not None and link.transport is not None:
+            link.transport.close()
 
     # --- requests while streaming -----------------------------------------------------------
 
@@ -451,10 +509,15 @@ class RTDEClient:
         self._write(codec.encode_data_package(recipe, values))
 
     def _write(self, package: bytes) -> None:
-        writer = self._writer
-        if writer is None or not self.connected.is_set() or writer.is_closing():
+        link = self._link
+        if (
+            link is None
+            or link.transport is None
+            or not self.connected.is_set()
+            or link.transport.is_closing()
+        ):
             raise LinkLost(f"RTDE link to {self.host}:{self.port} is down")
-        writer.write(package)
+        link.transport.write(package)
 
     # --- reading state --------------------------------------------------------------------
 
@@ -487,11 +550,32 @@ class RTDEClient:
             self._subscribers.discard(sub)
 
     async def wait_for(self, predicate: Callable[[RTDEState], bool], timeout_s: float) -> RTDEState:
-        """The first state (the current one included) for which ``predicate`` holds."""
+        """The first state (the current one included) for which ``predicate`` holds.
+
+        The predicate runs in the receive task as each state is decoded (no task wake-up per
+        state); an exception it raises is raised here. ``LinkLost`` if the link drops,
+        ``TimeoutError`` after ``timeout_s``.
+        """
         if self.latest is not None and predicate(self.latest):
             return self.latest
-        async with asyncio.timeout(timeout_s):
-            async for state in self.states():
+        if not self.connected.is_set() or self._closing:
+            raise LinkLost(f"RTDE link to {self.host}:{self.port} is down")
+        fut: asyncio.Future[RTDEState] = asyncio.get_running_loop().create_future()
+
+        def listener(state: RTDEState) -> None:
+            if fut.done():
+                return
+            try:
                 if predicate(state):
-                    return state
-        raise AssertionError("unreachable")  # pragma: no cover
+                    fut.set_result(state)
+            except Exception as exc:  # handed to the waiter, never to the receive task
+                fut.set_exception(exc)
+
+        self.listeners.append(listener)
+        self._waiters.add(fut)
+        try:
+            async with asyncio.timeout(timeout_s):
+                return await fut
+        finally:
+            self.listeners.remove(listener)
+            self._waiters.discard(fut)

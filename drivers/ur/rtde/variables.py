@@ -48,7 +48,7 @@ def expected_type(name: str) -> str | None:
     """The controller's type for ``name``, or None when this table does not know it."""
     if name in OUTPUT_TYPES:
         return OUTPUT_TYPES[name]
-    m = _REGISTER.match(name)
+    m = _REGISTER.fullmatch(name)
     if m:
         return _REGISTER_TYPES[m.group(2)]
     return None

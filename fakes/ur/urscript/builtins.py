@@ -127,7 +127,11 @@ def make_builtins(c: FakeURController) -> dict[str, Builtin]:
         return (yield from speed_common(m, t))
 
     def servoj(
-        q: Any, a: float = 0, v: float = 0, t: float = 0.002, lookahead_time: float = 0.1,
+        q: Any,
+        a: float = 0,
+        v: float = 0,
+        t: float = 0.002,
+        lookahead_time: float = 0.1,
         gain: float = 300,
     ) -> Gen:
         goal = target_q(q)
@@ -142,13 +146,13 @@ def make_builtins(c: FakeURController) -> dict[str, Builtin]:
         return None
 
     def stopl(a: float = 10.0, aRot: Any = "a") -> Gen:
-        c.stop(float(a), tool_space=True, cause="stopl")
+        c.begin_stop(float(a), tool_space=True, cause="stopl")
         while not c.at_rest:
             yield
         return None
 
     def stopj(a: float = 2.0) -> Gen:
-        c.stop(float(a), tool_space=False, cause="stopj")
+        c.begin_stop(float(a), tool_space=False, cause="stopj")
         while not c.at_rest:
             yield
         return None
@@ -169,12 +173,22 @@ def make_builtins(c: FakeURController) -> dict[str, Builtin]:
         tcpm = c.tcp_matrix if tcp is None else pose_to_matrix(_vec6(tcp, "tcp"))
         return _pose(matrix_to_pose(kinematics.forward(qs) @ tcpm))
 
-    def get_inverse_kin(x: Any, qnear: Any = None, maxPositionError: float = 1e-10,
-                        maxOrientationError: float = 1e-10, tcp: Any = None) -> list[float]:
+    def get_inverse_kin(
+        x: Any,
+        qnear: Any = None,
+        maxPositionError: float = 1e-10,
+        maxOrientationError: float = 1e-10,
+        tcp: Any = None,
+    ) -> list[float]:
         return [float(v) for v in ik(x, qnear)]
 
-    def get_inverse_kin_has_solution(x: Any, qnear: Any = None, maxPositionError: float = 1e-10,
-                                     maxOrientationError: float = 1e-10, tcp: Any = None) -> bool:
+    def get_inverse_kin_has_solution(
+        x: Any,
+        qnear: Any = None,
+        maxPositionError: float = 1e-10,
+        maxOrientationError: float = 1e-10,
+        tcp: Any = None,
+    ) -> bool:
         try:
             ik(x, qnear)
         except ScriptRuntimeError:
@@ -189,8 +203,9 @@ def make_builtins(c: FakeURController) -> dict[str, Builtin]:
         if cog is not None:
             c.payload_cog = [float(x) for x in cog]
 
-    def set_target_payload(m: float, cog: Any, inertia: Any = None,
-                           transition_time: float = 0) -> None:
+    def set_target_payload(
+        m: float, cog: Any, inertia: Any = None, transition_time: float = 0
+    ) -> None:
         set_payload(m, cog)
 
     def textmsg(s1: Any, s2: Any = "") -> None:
@@ -306,8 +321,9 @@ def make_builtins(c: FakeURController) -> dict[str, Builtin]:
     def get_standard_digital_out(n: int) -> bool:
         return bool(c.digital_out >> _index(n, 8, "get_standard_digital_out") & 1)
 
-    def popup(s: Any, title: Any = "", warning: bool = False, error: bool = False,
-              blocking: bool = False) -> None:
+    def popup(
+        s: Any, title: Any = "", warning: bool = False, error: bool = False, blocking: bool = False
+    ) -> None:
         return None
 
     table: dict[str, Builtin] = {

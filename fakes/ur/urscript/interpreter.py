@@ -468,7 +468,7 @@ class Interpreter:
         if len(args) > len(names):
             raise self._err(node, f"Too many arguments to {fdef.children[0]}")
         local: dict[str, Any] = {}
-        for (pname, default), val in zip(names, args, strict=False):
+        for (pname, _default), val in zip(names, args, strict=False):
             local[pname] = copy_value(val)
         for pname, default in names[len(args) :]:
             if pname in kwargs:

@@ -25,10 +25,19 @@ class CompileError(Exception):
         self.column = column
 
 
+#: How a token with no visible text is named in a syntax error.
+_TOKEN_WORDS = {"$END": "end_of_file", "_NL": "end_of_line"}
+
+
 @cache
 def _lark() -> Lark:
     grammar = resources.files("fakes.ur.urscript").joinpath("grammar.lark").read_text()
     return Lark(grammar, parser="lalr", propagate_positions=True, maybe_placeholders=True)
+
+
+def warm_up_parser() -> None:
+    """Build the parser now (about 0.1 s), not while the first script waits for it."""
+    _lark()
 
 
 @dataclass
@@ -51,7 +60,7 @@ def parse(text: str) -> Tree:
         return _lark().parse(text)
     except UnexpectedToken as exc:
         tok = exc.token
-        word = "end_of_file" if tok.type == "$END" else str(tok).strip() or tok.type
+        word = _TOKEN_WORDS.get(tok.type) or str(tok).strip() or tok.type
         line = exc.line if exc.line > 0 else text.count("\n")
         raise CompileError(f"syntax_error_on_line:{line}:{word}:", line, exc.column) from None
     except UnexpectedCharacters as exc:
@@ -117,6 +126,4 @@ def _check_names(tree: Tree, prog: Program, known: frozenset[str] | set[str]) ->
 
 
 def _not_found(name: Token) -> CompileError:
-    return CompileError(
-        f"compile_error_name_not_found:{name}:", name.line or 0, name.column or 0
-    )
+    return CompileError(f"compile_error_name_not_found:{name}:", name.line or 0, name.column or 0)

@@ -1,0 +1,1 @@
+"""Calibration scripts for the cell (camera intrinsics, hand-eye, gripper stroke, FT bias)."""

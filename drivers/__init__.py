@@ -1,0 +1,1 @@
+"""Device drivers: each speaks its device's real wire protocol (never imports fakes/)."""

@@ -1,0 +1,80 @@
+"""The real drivers as the executive's ports.
+
+The 2F gripper (``drivers.robotiq.gripper.Gripper``), the FT 300 (``drivers.robotiq.ft300.FT300``)
+and the tag locator (``drivers.camera.locate.TagLocator``) fit their ports as they are. The arm
+needs this thin wrapper: the port adds ``safety_fault`` and ``servo_period_s``, names the
+acceleration ``accel_m_s2``, and raises the executive's ``GuardNotTripped``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
+
+from executive.errors import GuardNotTripped
+from executive.ports import Devices, ForceSensorPort, GripperPort, GuardResultLike, Pose, VisionPort
+
+if TYPE_CHECKING:
+    from drivers.ur.arm import Arm
+
+
+class UrArm:
+    """``drivers.ur.arm.Arm`` as an ``ArmPort``."""
+
+    def __init__(self, arm: Arm) -> None:
+        self.arm = arm
+
+    def tcp_pose(self) -> Pose:
+        return self.arm.tcp_pose()
+
+    def safety_fault(self) -> str | None:
+        if self.arm.emergency_stopped.is_set():
+            return "emergency stop"
+        if self.arm.protective_stopped.is_set():
+            return "protective stop"
+        return None
+
+    @property
+    def servo_period_s(self) -> float:
+        # Arm.servo_path sends one pose per RTDE state it receives.
+        return 1.0 / self.arm.rtde.frequency_hz
+
+    async def move_l(self, pose: Pose, speed_m_s: float, accel_m_s2: float) -> Any:
+        return await self.arm.move_l(pose, speed_m_s, accel_m_s2)
+
+    async def move_until(
+        self,
+        direction: Sequence[float],
+        speed_m_s: float,
+        samples: Any,
+        condition: Callable[[Any], bool],
+        *,
+        max_distance_m: float,
+        accel_m_s2: float,
+    ) -> GuardResultLike:
+        from drivers.ur.arm import GuardNotTripped as DriverGuardNotTripped
+
+        try:
+            return await self.arm.move_until(
+                direction,
+                speed_m_s,
+                samples,
+                condition,
+                max_distance_m=max_distance_m,
+                a=accel_m_s2,
+            )
+        except DriverGuardNotTripped as exc:
+            raise GuardNotTripped(str(exc)) from exc
+
+    async def servo_path(self, poses: Sequence[Pose]) -> Any:
+        return await self.arm.servo_path(poses)
+
+    async def stop(self, decel_m_s2: float) -> Any:
+        return await self.arm.stop(decel_m_s2)
+
+
+def devices_from_drivers(
+    arm: Arm, gripper: GripperPort, ft: ForceSensorPort, locator: VisionPort
+) -> Devices:
+    """The four connected drivers as the executive's ``Devices``."""
+    return Devices(arm=UrArm(arm), gripper=gripper, ft=ft, vision=locator)

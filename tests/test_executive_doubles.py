@@ -1,0 +1,468 @@
+"""In-process test doubles of the executive's ports, and tests that keep the doubles honest.
+
+A ``DoubleCell`` holds one arm, gripper, force sensor and camera. Each double records what it
+was asked (``cell.calls``) and can be told to fail (``cell.fail[("arm", "move_l")] = exc``) or
+to block from a given state on (``cell.block_from``), so a test knows the executive is inside
+that state's work when it aborts. The force sensor makes contact after a scripted travel per
+(state, guarded move) and reports the reaction in the sensor frame; the arm integrates
+guarded moves ``rate`` times faster than real time so guarded searches take milliseconds.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+import pytest
+
+from executive.errors import GuardNotTripped
+from executive.ports import Devices, GripOutcome, Sighting, WrenchSample
+from executive.trajectory import to_matrix, to_ur
+from sdi_hw.config.task import Scenario
+from sdi_hw.geometry import TaskFrame, rot2, se3
+
+# --- plan double (the planner's documented geometry) -------------------------------------------
+
+
+@dataclass(frozen=True)
+class Wp:
+    primitive: str
+    theta_deg: float
+    psi_deg: float
+    opening_mm: float
+    tcp_xy_mm: tuple[float, float]
+    tool_angle_deg: float
+
+
+def _wp(prim: str, theta: float, psi: float, l: float, t: float, delta: float) -> Wp:
+    th, ps = np.radians(theta), np.radians(psi)
+    u = np.array([np.cos(th), np.sin(th)])
+    n = np.array([-np.sin(th), np.cos(th)])
+    a = (l - delta) * u + t * n
+    m = -(rot2(ps) @ n)
+    d = delta * np.sin(ps) + t * np.cos(ps)
+    tcp = a + d / 2 * m
+    phi = theta + psi + 180.0
+    return Wp(prim, theta, psi, float(d), (float(tcp[0]), float(tcp[1])), phi)
+
+
+@dataclass
+class PlanDouble:
+    feasible: bool
+    reason: str
+    delta0_mm: float
+    theta0_deg: float
+    eps1_deg: float
+    eps2_deg: float
+    path: list[Wp]
+
+    def tcp_pose(self, w: Wp, frame: TaskFrame) -> np.ndarray:
+        phi = np.radians(w.tool_angle_deg)
+        f = np.cos(phi) * frame.floor_dir + np.sin(phi) * frame.wall_dir
+        m = -np.sin(phi) * frame.floor_dir + np.cos(phi) * frame.wall_dir
+        r = np.column_stack([m, np.cross(f, m), f])
+        p = frame.to_base(np.asarray(w.tcp_xy_mm) / 1e3)
+        return se3(r, p)
+
+
+def plan_for(sc: Scenario) -> PlanDouble:
+    """A plan with the planner's shape for a scenario's preset (δ0, θ0, ε1, ε2), 1° steps."""
+    p = sc.plan
+    l, t = sc.part.length_mm, sc.part.thickness_mm
+    d0, th0 = float(p.delta0_mm or l / 3), float(p.theta0_deg or 30.0)
+    e1, e2 = p.eps1_deg, p.eps2_deg
+    psi_end = 90.0 - e1
+    path = [_wp("tilt", th, 0.0, l, t, d0) for th in np.arange(90.0, th0 - 0.5, -1.0)]
+    path += [_wp("regrasp", th0, ps, l, t, d0) for ps in np.arange(0.0, psi_end + 0.5, 1.0)]
+    path += [_wp("tilt2", th, psi_end, l, t, d0) for th in np.arange(th0, e2 - 0.5, -1.0)]
+    path += [_wp("tuck", th, psi_end, l, t, d0) for th in np.arange(e2, -0.5, -1.0)]
+    return PlanDouble(True, "", d0, th0, e1, e2, path)
+
+
+# --- devices -------------------------------------------------------------------------------
+
+
+@dataclass
+class DoubleCell:
+    """The shared state of the four doubles."""
+
+    contacts_mm: dict[tuple[str, int], float | None] = field(default_factory=dict)
+    stiffness_n_mm: float = 1.0
+    rate: float = 10.0
+    sample_period_s: float = 0.002
+    object_width_mm: float | None = 5.0
+    static_force_n: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    part_pose: np.ndarray | None = None
+    hole_pose: np.ndarray | None = None
+    calls: list[tuple[str, str, dict[str, Any]]] = field(default_factory=list)
+    call_times: list[tuple[str, str, float]] = field(default_factory=list)
+    fail: dict[tuple[str, str], BaseException] = field(default_factory=dict)
+    block_from: str | None = None
+    blocking: bool = False
+    blocked: asyncio.Event = field(default_factory=asyncio.Event)
+    state: str = "idle"
+    guarded_index: int = 0
+    safety: str | None = None
+    ft_error: Exception | None = None
+
+    def on_state(self, state: str) -> None:
+        self.state = state
+        self.guarded_index = 0
+        if state == self.block_from:
+            self.blocking = True
+
+    async def enter(self, device: str, command: str, gated: bool = True, **args: Any) -> None:
+        self.calls.append((device, command, args))
+        self.call_times.append((device, command, time.monotonic()))
+        exc = self.fail.pop((device, command), None)
+        if exc is not None:
+            raise exc
+        if gated and self.blocking:
+            self.blocked.set()
+            await asyncio.Event().wait()  # until cancelled
+        await asyncio.sleep(0)
+
+    def commands(self, device: str | None = None) -> list[str]:
+        return [c for d, c, _ in self.calls if device is None or d == device]
+
+
+class ArmDouble:
+    def __init__(self, cell: DoubleCell, start_pose: Sequence[float]) -> None:
+        self.cell = cell
+        self._pose = list(map(float, start_pose))
+        self._v: np.ndarray | None = None
+        self._v_p0 = np.zeros(3)
+        self.contact_at: float | None = None
+
+    def tcp_pose(self) -> list[float]:
+        return list(self._pose)
+
+    def travelled_mm(self) -> float:
+        return float(np.linalg.norm(np.asarray(self._pose[:3]) - self._v_p0)) * 1e3
+
+    def _advance(self) -> None:
+        """One sample period of guarded motion (``rate`` × real speed), independent of how
+        late the sample was: the doubles stay deterministic on a busy machine."""
+        if self._v is not None:
+            step = self._v * self.cell.sample_period_s * self.cell.rate
+            self._pose[:3] = [float(a + b) for a, b in zip(self._pose[:3], step, strict=True)]
+
+    def safety_fault(self) -> str | None:
+        return self.cell.safety
+
+    async def move_l(self, pose: Sequence[float], speed_m_s: float, accel_m_s2: float) -> None:
+        await self.cell.enter("arm", "move_l", pose=list(pose), speed_m_s=speed_m_s)
+        self._halt()
+        await asyncio.sleep(0.001)
+        self._pose = list(map(float, pose))
+
+    @property
+    def servo_period_s(self) -> float:
+        return 0.008
+
+    async def move_until(
+        self, direction, speed_m_s, samples, condition, *, max_distance_m, accel_m_s2
+    ) -> SimpleNamespace:
+        await self.cell.enter(
+            "arm",
+            "move_until",
+            direction=list(direction),
+            speed_m_s=speed_m_s,
+            max_distance_m=max_distance_m,
+        )
+        key = (self.cell.state, self.cell.guarded_index)
+        self.cell.guarded_index += 1
+        self.contact_at = self.cell.contacts_mm.get(key)
+        self.tcp_pose()
+        d = np.asarray(direction, float)
+        self._v = d / np.linalg.norm(d) * speed_m_s
+        self._v_p0 = np.asarray(self._pose[:3], float)
+        try:
+            async for sample in samples:
+                if condition(sample):
+                    self._halt()
+                    return SimpleNamespace(sample=sample, final_pose=np.array(self._pose))
+                if self.travelled_mm() >= max_distance_m * 1e3:
+                    break
+                self._advance()
+        finally:
+            self._halt()
+        raise GuardNotTripped(f"moved {max_distance_m} m without the condition holding")
+
+    async def servo_path(self, poses: Sequence[Sequence[float]]) -> None:
+        await self.cell.enter("arm", "servo_path", n=len(poses), last=list(poses[-1]))
+        self._halt()
+        # Paced against absolute deadlines, as a controller does (no drift from late wakeups).
+        period = self.servo_period_s / self.cell.rate
+        t_next = time.monotonic()
+        for p in poses:
+            self._pose = list(map(float, p))
+            t_next += period
+            await asyncio.sleep(max(0.0, t_next - time.monotonic()))
+
+    async def stop(self, decel_m_s2: float) -> None:
+        await self.cell.enter("arm", "stop", gated=False, decel_m_s2=decel_m_s2)
+        self.cell.blocking = False
+        self._halt()
+
+    def _halt(self) -> None:
+        self._v = None
+        self.contact_at = None
+
+    def moving_direction(self) -> np.ndarray | None:
+        if self._v is None or np.linalg.norm(self._v) == 0:
+            return None
+        return self._v / np.linalg.norm(self._v)
+
+
+class GripperDouble:
+    def __init__(self, cell: DoubleCell) -> None:
+        self.cell = cell
+        self.width_mm = 85.0
+
+    async def move(self, width_mm: float, speed_mm_s: float, force_n: float) -> GripOutcome:
+        await self.cell.enter("gripper", "move", width_mm=width_mm, speed_mm_s=speed_mm_s)
+        # As the driver does: values outside the 2F-85's datasheet ranges are refused.
+        if not (20.0 <= speed_mm_s <= 150.0 and 20.0 <= force_n <= 235.0 and 0 <= width_mm <= 85):
+            raise ValueError(f"gripper move out of range: {width_mm}, {speed_mm_s}, {force_n}")
+        obj = self.cell.object_width_mm
+        closing = width_mm < self.width_mm
+        await asyncio.sleep(0.001)
+        if (
+            closing
+            and obj is not None
+            and self.width_mm > obj > width_mm
+            and self.cell.state == "grasp"
+            and self._at_part()
+        ):
+            self.width_mm = obj
+            return GripOutcome("object_closing", obj)
+        self.width_mm = width_mm
+        return GripOutcome("reached", width_mm)
+
+    def _at_part(self) -> bool:
+        # The part is between the fingers once the fingertips are below its top edge.
+        arm = self.arm
+        return self.cell.part_pose is not None and arm.tcp_pose()[2] < self.cell.part_pose[2, 3]
+
+    arm: ArmDouble
+
+    async def stop(self) -> None:
+        await self.cell.enter("gripper", "stop", gated=False)
+
+
+class FTDouble:
+    def __init__(self, cell: DoubleCell, arm: ArmDouble) -> None:
+        self.cell, self.arm = cell, arm
+        self._latest: WrenchSample | None = None
+        self.subscriptions = []
+
+    @property
+    def latest(self) -> WrenchSample | None:
+        return self._latest
+
+    def _force_base(self) -> np.ndarray:
+        f = np.asarray(self.cell.static_force_n, float)
+        d = self.arm.moving_direction()
+        if d is not None and self.arm.contact_at is not None:
+            pen = self.arm.travelled_mm() - self.arm.contact_at
+            if pen > 0:
+                f = f - d * pen * self.cell.stiffness_n_mm
+        return f
+
+    def subscribe(self) -> FTSubscriptionDouble:
+        sub = FTSubscriptionDouble(self)
+        self.subscriptions.append(sub)
+        return sub
+
+    subscriptions: list[FTSubscriptionDouble]
+
+    def sample(self) -> WrenchSample:
+        r = to_matrix(self.arm.tcp_pose())[:3, :3]
+        f = r.T @ self._force_base()
+        s = WrenchSample(time.monotonic(), (float(f[0]), float(f[1]), float(f[2])))
+        self._latest = s
+        return s
+
+    async def tare(self) -> None:
+        await self.cell.enter("ft", "tare")
+
+
+class FTSubscriptionDouble:
+    """Samples every ``sample_period_s``; ``cell.ft_error`` raises once, as the driver does."""
+
+    def __init__(self, ft: FTDouble) -> None:
+        self.ft = ft
+        self.closed = False
+        self._first = True
+
+    def __aiter__(self) -> FTSubscriptionDouble:
+        return self
+
+    async def __anext__(self) -> WrenchSample:
+        if self.closed:
+            raise StopAsyncIteration
+        if not self._first:
+            await asyncio.sleep(self.ft.cell.sample_period_s)
+        self._first = False
+        err = self.ft.cell.ft_error
+        if err is not None:
+            self.ft.cell.ft_error = None
+            raise err
+        return self.ft.sample()
+
+    def close(self) -> None:
+        self.closed = True
+
+
+class VisionDouble:
+    def __init__(self, cell: DoubleCell) -> None:
+        self.cell = cell
+
+    async def _locate(self, target: str) -> Sighting:
+        await self.cell.enter("camera", f"locate_{target}")
+        pose = self.cell.part_pose if target == "part" else self.cell.hole_pose
+        if pose is None:
+            return Sighting(False, None, time.monotonic(), "not seen")
+        return Sighting(True, np.array(pose), time.monotonic())
+
+    async def locate_part(self) -> Sighting:
+        return await self._locate("part")
+
+    async def locate_hole(self) -> Sighting:
+        return await self._locate("hole")
+
+
+def default_cell(sc: Scenario) -> DoubleCell:
+    """A level hole at (0.6, 0, 0), the part standing at (0.4, 0.2, 0.1)."""
+    cell = DoubleCell(object_width_mm=sc.part.thickness_mm)
+    part = np.eye(4)
+    part[:3, 3] = (0.4, 0.2, 0.1)
+    cell.part_pose = part
+    frame = TaskFrame.level((0.6, 0.0, 0.0), 0.0)
+    if sc.hole.orientation == "vertical":
+        frame = TaskFrame.vertical((0.6, 0.0, 0.3), (-1.0, 0.0, 0.0))
+    from sdi_hw.geometry import hole_pose_matrix
+
+    cell.hole_pose = hole_pose_matrix(frame)
+    from executive.procedure import CellOptions
+
+    opt = CellOptions()
+    fast = sc.variants.expedited
+    clearance = opt.expedited_clearance_mm if fast else opt.clearance_mm
+    offset = opt.expedited_approach_offset_mm if fast else opt.approach_offset_mm
+    cell.contacts_mm = {
+        ("grasp", 0): opt.edge_clearance_mm,
+        ("contact_g", 0): sc.hole.depth_mm + clearance,
+        ("contact_g", 1): min(offset, sc.hole.floor_mm / 2),
+    }
+    return cell
+
+
+def devices_for(cell: DoubleCell) -> Devices:
+    arm = ArmDouble(cell, to_ur(se3(np.diag([1.0, -1.0, -1.0]), (0.3, 0.0, 0.4))))
+    grip = GripperDouble(cell)
+    grip.arm = arm
+    return Devices(arm=arm, gripper=grip, ft=FTDouble(cell, arm), vision=VisionDouble(cell))
+
+
+class ListSink:
+    """A record sink that keeps every message and tells the cell about state changes."""
+
+    def __init__(self, cell: DoubleCell | None = None) -> None:
+        self.cell = cell
+        self.messages: list[tuple[str, dict[str, Any]]] = []
+
+    def write(self, topic: str, payload: dict[str, Any], log_time_ns: int | None = None) -> None:
+        self.messages.append((topic, payload))
+        if topic == "/executive/state" and self.cell is not None:
+            self.cell.on_state(payload["to"])
+
+    def topic(self, name: str) -> list[dict[str, Any]]:
+        return [p for t, p in self.messages if t == name]
+
+
+# --- the doubles' own tests ----------------------------------------------------------------
+
+
+async def test_arm_double_guarded_move_stops_on_condition_and_on_distance():
+    cell = DoubleCell(rate=100.0)
+    arm = ArmDouble(cell, [0, 0, 0.5, 0, 0, 0])
+    ft = FTDouble(cell, arm)
+    sub = ft.subscribe()
+    res = await arm.move_until(
+        [0, 0, -1],
+        0.01,
+        sub,
+        lambda s: arm.travelled_mm() > 5.0,
+        max_distance_m=0.1,
+        accel_m_s2=1.0,
+    )
+    z = res.final_pose[2]
+    assert z < 0.495 and arm.tcp_pose()[2] == z  # stopped: no more travel
+    with pytest.raises(GuardNotTripped):
+        await arm.move_until(
+            [0, 0, -1], 0.01, sub, lambda s: False, max_distance_m=0.002, accel_m_s2=1.0
+        )
+    sub.close()
+    assert cell.commands("arm") == ["move_until", "move_until"]
+
+
+async def test_ft_double_reports_reaction_in_sensor_frame():
+    cell = DoubleCell(rate=100.0)
+    # Tool pointing down (z_tool = -z_base): a reaction along +z_base is -z in the sensor.
+    arm = ArmDouble(cell, to_ur(se3(np.diag([1.0, -1.0, -1.0]), (0, 0, 0.5))))
+    cell.contacts_mm = {("idle", 0): 1.0}
+    ft = FTDouble(cell, arm)
+    sub = ft.subscribe()
+    res = await arm.move_until(
+        [0, 0, -1],
+        0.01,
+        sub,
+        lambda s: abs(s.force[2]) > 2.0,
+        max_distance_m=0.1,
+        accel_m_s2=1.0,
+    )
+    sub.close()
+    assert res.sample.force[2] < -2.0 and abs(res.sample.force[0]) < 1e-9
+    cell.ft_error = RuntimeError("stale")
+    sub = ft.subscribe()
+    with pytest.raises(RuntimeError, match="stale"):
+        await anext(sub)
+    assert (await anext(sub)).t_host > 0  # goes on after reporting once
+    sub.close()
+
+
+async def test_double_failure_injection_and_blocking():
+    cell = DoubleCell()
+    grip = GripperDouble(cell)
+    cell.fail[("gripper", "move")] = RuntimeError("modbus timeout")
+    with pytest.raises(RuntimeError, match="modbus"):
+        await grip.move(10, 50, 20)
+    cell.block_from = "grasp"
+    cell.on_state("grasp")
+    task = asyncio.create_task(grip.move(10, 50, 20))
+    async with asyncio.timeout(2):
+        await cell.blocked.wait()
+    task.cancel()
+    await asyncio.gather(task, return_exceptions=True)
+    assert task.cancelled()
+
+
+def test_plan_double_matches_the_documented_geometry():
+    from sdi_hw.config import load_scenario
+
+    p = plan_for(load_scenario("card"))
+    w0 = p.path[0]
+    assert (w0.primitive, w0.theta_deg, w0.psi_deg) == ("tilt", 90.0, 0.0)
+    assert w0.opening_mm == pytest.approx(5.0)  # d(0) = t
+    frame = TaskFrame.level((0, 0, 0), 0.0)
+    t = p.tcp_pose(w0, frame)
+    # At θ = 90°, ψ = 0 the fingers point straight down and finger #1 → #2 is +x.
+    assert np.allclose(t[:3, 2], (0, 0, -1)) and np.allclose(t[:3, 0], (1, 0, 0), atol=1e-12)
+    assert np.allclose(np.cross(t[:3, 0], t[:3, 1]), t[:3, 2])

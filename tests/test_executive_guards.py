@@ -1,0 +1,172 @@
+"""The pure guards: force threshold with direction, consecutive samples and hysteresis; the
+gripper's object status; vision results. Plus the guarded move against the doubles."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from test_executive_doubles import ArmDouble, DoubleCell, FTDouble
+
+from executive.errors import GuardTimeout, NoObjectInGripper, NotSeen
+from executive.guarded import guarded_move, sensor_direction
+from executive.guards import ForceGuard, require_object, require_sighting
+from executive.ports import GripOutcome, Sighting, WrenchSample
+from executive.trajectory import to_ur
+from sdi_hw.config.task import Guard
+from sdi_hw.geometry import se3
+
+
+def ws(fz: float, fx: float = 0.0, t: float = 0.0) -> WrenchSample:
+    return WrenchSample(t, (fx, 0.0, fz))
+
+
+def feed(g: ForceGuard, values: list[float]) -> int | None:
+    """Index of the sample at which the guard trips, or None."""
+    for i, v in enumerate(values):
+        if g.update(ws(v)):
+            return i
+    return None
+
+
+def guard(**kw) -> ForceGuard:
+    base = dict(name="g", threshold_n=4.0, direction=(0, 0, 1), samples=3, hysteresis_n=1.0)
+    return ForceGuard(**{**base, **kw})
+
+
+def test_trips_after_n_consecutive_samples():
+    assert feed(guard(), [0, 5, 5, 5, 5]) == 3
+    assert feed(guard(samples=1), [0, 5]) == 1
+
+
+def test_a_dip_below_the_hysteresis_band_resets_the_count():
+    assert feed(guard(), [5, 5, 2.9, 5, 5, 0]) is None
+    assert feed(guard(), [5, 5, 2.9, 5, 5, 5]) == 5
+
+
+def test_readings_inside_the_band_hold_the_count():
+    # 3.5 is below the threshold but above threshold - hysteresis: neither counts nor resets.
+    assert feed(guard(), [5, 3.5, 5, 3.5, 5]) == 4
+
+
+def test_direction_is_projected_and_opposite_force_never_trips():
+    assert feed(guard(), [-10] * 10) is None
+    g = guard(direction=(1, 0, 1))  # normalised: 45° between x and z
+    assert g.update(ws(0.0, fx=10.0)) is False and g.value(ws(0.0, fx=10.0)) == pytest.approx(
+        10 / np.sqrt(2)
+    )
+
+
+def test_norm_guard_without_direction():
+    g = guard(direction=None, samples=1)
+    assert g.value(WrenchSample(0, (3.0, 4.0, 0.0))) == pytest.approx(5.0)
+    assert g.update(WrenchSample(0, (3.0, 4.0, 0.0)))
+
+
+def test_max_seen_and_tripped_sample_are_kept():
+    g = guard()
+    feed(g, [1, 2, 6, 7, 8])
+    assert g.max_seen_n == 8 and g.tripped_at is not None and g.tripped_at.force[2] == 8
+
+
+def test_bad_guards_are_refused():
+    with pytest.raises(ValueError):
+        guard(hysteresis_n=5.0)
+    with pytest.raises(ValueError):
+        guard(direction=(0, 0, 0))
+    with pytest.raises(ValueError):
+        guard(samples=0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-20, 20, allow_nan=False), max_size=60), st.integers(1, 5))
+def test_never_trips_without_n_samples_at_or_above_threshold(values, n):
+    g = guard(samples=n)
+    i = feed(g, values)
+    if i is None:
+        return
+    # The guard tripped at i: the n readings at or above the threshold since the last reset
+    # are all there, and the sample that tripped it is one of them.
+    assert values[i] >= 4.0
+    assert sum(v >= 4.0 for v in values[: i + 1]) >= n
+
+
+def test_object_status_guard():
+    assert require_object(GripOutcome("object_closing", 5.0), "grasp").width_mm == 5.0
+    with pytest.raises(NoObjectInGripper, match=r"ended 'reached' at 0\.0 mm"):
+        require_object(GripOutcome("reached", 0.0), "grasp")
+    with pytest.raises(NoObjectInGripper):
+        require_object(GripOutcome("stopped", 20.0), "grasp")
+
+
+def test_vision_guard():
+    now = time.monotonic()
+    ok = Sighting(True, np.eye(4), now)
+    assert np.array_equal(require_sighting(ok, "hole", now, 1.0), np.eye(4))
+    with pytest.raises(NotSeen, match="did not see the hole"):
+        require_sighting(None, "hole", now, 1.0)
+    with pytest.raises(NotSeen, match=r"did not see the hole \(saw other ids\)"):
+        require_sighting(Sighting(False, None, now, "saw other ids"), "hole", now, 1.0)
+    with pytest.raises(NotSeen, match="old"):
+        require_sighting(Sighting(True, np.eye(4), now - 5), "hole", now, 1.0)
+    bad = np.eye(4)
+    bad[0, 0] = 2.0
+    with pytest.raises(NotSeen, match="rotation"):
+        require_sighting(Sighting(True, bad, now), "part", now, 1.0)
+    nan = np.eye(4)
+    nan[0, 3] = np.nan
+    with pytest.raises(NotSeen, match="finite"):
+        require_sighting(Sighting(True, nan, now), "part", now, 1.0)
+
+
+def test_sensor_direction_follows_the_tool():
+    down = to_ur(se3(np.diag([1.0, -1.0, -1.0]), (0, 0, 0.5)))
+    d = sensor_direction(down, (0, 0, 1), np.eye(3))
+    assert np.allclose(d, (0, 0, -1))
+
+
+async def test_guarded_move_stops_on_contact():
+    cell = DoubleCell(rate=10.0, contacts_mm={("idle", 0): 3.0})
+    arm = ArmDouble(cell, to_ur(se3(np.diag([1.0, -1.0, -1.0]), (0, 0, 0.5))))
+    ft = FTDouble(cell, arm)
+    trip = await guarded_move(
+        arm,
+        ft,
+        name="down",
+        guard=Guard(threshold_n=2.0, samples=3, hysteresis_n=0.5),
+        move_dir_base=(0, 0, -1),
+        measure_dir_base=None,
+        speed_mm_s=10.0,
+        max_travel_mm=20.0,
+        accel_m_s2=0.5,
+        r_tool_sensor=np.eye(3),
+    )
+    assert trip.guard == "down" and trip.value_n >= 2.0
+    assert trip.travelled_mm > 3.0
+    assert cell.commands() == ["tare", "move_until"]
+
+
+async def test_guarded_move_that_never_trips_names_guard_threshold_and_max():
+    cell = DoubleCell(rate=10.0, contacts_mm={})
+    arm = ArmDouble(cell, to_ur(se3(np.diag([1.0, -1.0, -1.0]), (0, 0, 0.5))))
+    ft = FTDouble(cell, arm)
+    with pytest.raises(GuardTimeout) as ei:
+        await guarded_move(
+            arm,
+            ft,
+            name="edge_search",
+            guard=Guard(threshold_n=3.0),
+            move_dir_base=(0, 0, -1),
+            measure_dir_base=None,
+            speed_mm_s=50.0,
+            max_travel_mm=5.0,
+            accel_m_s2=0.5,
+            r_tool_sensor=np.eye(3),
+        )
+    e = ei.value
+    assert e.guard == "edge_search" and e.threshold_n == 3.0 and e.max_seen_n == 0.0
+    assert "edge_search" in str(e) and "3.00 N" in str(e)
+    assert cell.commands("arm") == ["move_until"]

@@ -1,0 +1,319 @@
+"""The executive's state machine against the in-process doubles: full runs, abort in each
+state, faults and retries, guards that never trip, refusals before anything moves."""
+
+from __future__ import annotations
+
+import asyncio
+
+import numpy as np
+import pytest
+from test_executive_doubles import ListSink, default_cell, devices_for, plan_for
+
+from executive.errors import ExecutiveError, ScenarioRefused
+from executive.machine import RETREAT_SAFE, Executive
+from executive.procedure import PHASES
+from executive.trajectory import to_matrix
+from sdi_hw.config import load_scenario, scenario_names
+
+FAST = {
+    "speeds": {
+        "travel_mm_s": 500,
+        "approach_mm_s": 250,
+        "search_mm_s": 50,
+        "tilt_deg_s": 90,
+        "regrasp_deg_s": 90,
+        "tuck_deg_s": 90,
+    }
+}
+
+#: Generous: the doubles finish a run in well under a second; the other core may be busy.
+RUN_TIMEOUT_S = 20.0
+
+
+def setup(name: str = "card", overrides: dict | None = None, **kw):
+    sc = load_scenario(name, {**FAST, **(overrides or {})})
+    cell = default_cell(sc)
+    sink = ListSink(cell)
+    ex = Executive(devices_for(cell), sc, plan_for(sc), sink=sink, **kw)
+    return sc, cell, sink, ex
+
+
+async def run(ex: Executive):
+    try:
+        async with asyncio.timeout(RUN_TIMEOUT_S):
+            return await ex.run()
+    finally:
+        await ex.close()
+
+
+def states_entered(sink: ListSink) -> list[str]:
+    return [m["to"] for m in sink.topic("/executive/state")]
+
+
+@pytest.mark.parametrize("name", scenario_names())
+async def test_full_insertion_each_scenario(name):
+    _sc, cell, sink, ex = setup(name)
+    summary = await run(ex)
+    assert summary.success, summary.fault
+    assert states_entered(sink) == [*PHASES, "done"]
+    assert set(summary.phases_s) == set(PHASES)
+    assert summary.cycle_s is not None and summary.cycle_s > 0
+    assert summary.regrasp_s == pytest.approx(summary.phases_s["regrasp"])
+    # Every command sent is on /commands, in the order the devices saw them.
+    sent = [(m["device"], m["command"]) for m in sink.topic("/commands")]
+    seen = [(d, c) for d, c, _ in cell.calls]
+    rename = {"ft": "ft300"}
+    assert sent == [(rename.get(d, d), c) for d, c in seen]
+    assert sink.topic("/ft300/wrench") and sink.topic("/ur/tcp_pose")
+    # Three guarded moves tripped (edge search, contact down, contact side), two tares.
+    assert cell.commands("arm").count("move_until") == 3
+    assert cell.commands("ft").count("tare") == 2
+
+
+async def test_regrasp_coordinates_the_arm_stream_and_the_opening():
+    sc, cell, sink, ex = setup("card")
+    await run(ex)
+    regrasp = [(d, c, a) for d, c, a in cell.calls if cell and (d, c) != ("ft", "tare")]
+    # In regrasp the gripper gets increasing openings, each with an arm stream beside it.
+    plan = ex.plan
+    widths = [a["width_mm"] for d, c, a in regrasp if d == "gripper" and c == "move"]
+    last = max(w.opening_mm for w in plan.path if w.primitive == "regrasp")
+    assert any(w == pytest.approx(last) for w in widths)
+    seg = [m for m in sink.topic("/executive/segment") if m["primitive"] == "regrasp"]
+    assert len(seg) >= 2
+    assert seg[-1]["psi_deg"][-1] == pytest.approx(90 - sc.plan.eps1_deg)
+
+
+@pytest.mark.parametrize("state", PHASES)
+async def test_abort_in_each_state(state):
+    _sc, cell, sink, ex = setup("card")
+    cell.block_from = state
+    task = asyncio.create_task(ex.run())
+    try:
+        async with asyncio.timeout(RUN_TIMEOUT_S):
+            await cell.blocked.wait()
+            n_before = len(cell.calls)
+            assert await ex.request_abort("test")
+            summary = await task
+    finally:
+        await ex.close()
+    assert summary.state == "aborted" and summary.stopped_in == state
+    after = cell.calls[n_before:]
+    cmds = [(d, c) for d, c, _ in after]
+    assert cmds[0] == ("arm", "stop")
+    assert ("gripper", "stop") in cmds
+    # The gripper holds: it is never told to move (open) after the abort.
+    assert ("gripper", "move") not in cmds
+    retreated = ("arm", "move_l") in cmds
+    assert retreated == (state in RETREAT_SAFE)
+    assert states_entered(sink)[-1] == "aborted"
+
+
+async def test_retry_after_a_failed_locate_resumes_there():
+    _sc, cell, sink, ex = setup("card")
+    hole = cell.hole_pose
+    cell.hole_pose = None
+    summary = await run(ex)
+    assert summary.state == "fault" and summary.stopped_in == "locate_hole"
+    assert summary.fault["kind"] == "NotSeen"
+    assert "hole" in summary.fault["error"]
+    assert "tcp_pose" in summary.fault["readings"]
+    grasps = cell.commands("arm").count("move_until")
+    cell.hole_pose = hole
+    try:
+        async with asyncio.timeout(RUN_TIMEOUT_S):
+            summary = await ex.request_retry()
+    finally:
+        await ex.close()
+    assert summary.success and summary.attempts == 2
+    entered = states_entered(sink)
+    assert entered[entered.index("retry") + 1] == "locate_hole"
+    # No second edge search: the part stayed in the gripper.
+    assert cell.commands("arm").count("move_until") == grasps + 2
+
+
+async def test_retry_after_a_fault_in_tilt_restarts_from_the_start():
+    _sc, cell, sink, ex = setup("card")
+    cell.fail[("arm", "servo_path")] = RuntimeError("RTDE connection dropped")
+    summary = await run(ex)
+    assert summary.state == "fault" and summary.stopped_in == "tilt"
+    assert "RTDE connection dropped" in summary.fault["error"]
+    try:
+        async with asyncio.timeout(RUN_TIMEOUT_S):
+            summary = await ex.request_retry()
+    finally:
+        await ex.close()
+    assert summary.success
+    entered = states_entered(sink)
+    assert entered[entered.index("retry") + 1] == "locate_part"
+
+
+async def test_a_guard_that_never_trips_times_out_with_a_clear_error():
+    _sc, cell, _sink, ex = setup("card")
+    cell.contacts_mm[("contact_g", 0)] = None  # the floor is never found
+    summary = await run(ex)
+    assert summary.state == "fault" and summary.stopped_in == "contact_g"
+    assert summary.fault["kind"] == "GuardTimeout"
+    msg = summary.fault["error"]
+    assert "contact_down" in msg and "threshold 4.00 N" in msg and "largest reading" in msg
+    # The arm's guarded move gave up (it stops itself), then the fault handling stopped it.
+    assert cell.commands("arm")[-2:] == ["move_until", "stop"]
+
+
+async def test_missing_part_is_a_fault_naming_the_gripper():
+    _sc, cell, _sink, ex = setup("card")
+    cell.object_width_mm = None
+    summary = await run(ex)
+    assert summary.stopped_in == "grasp" and summary.fault["kind"] == "NoObjectInGripper"
+
+
+async def test_force_limit_during_tilt_is_a_fault_with_readings():
+    _sc, cell, _sink, ex = setup("card", {"thresholds": {"max_force_n": 20.0}})
+    orig = cell.on_state
+
+    def on_state(state: str) -> None:
+        orig(state)
+        if state == "tilt":
+            cell.static_force_n = (0.0, 0.0, 30.0)
+
+    cell.on_state = on_state  # type: ignore[method-assign]
+    summary = await run(ex)
+    assert summary.stopped_in == "tilt" and summary.fault["kind"] == "ForceLimitExceeded"
+    assert summary.fault["readings"]["force_n"] == pytest.approx([0.0, 0.0, 30.0], abs=1e-6) or (
+        np.linalg.norm(summary.fault["readings"]["force_n"]) == pytest.approx(30.0)
+    )
+
+
+async def test_state_deadline_fires_a_fault():
+    _sc, cell, _sink, ex = setup("card", deadlines_s={"approach": 0.05})
+    cell.block_from = "approach"
+    summary = await run(ex)
+    assert summary.state == "fault" and summary.stopped_in == "approach"
+    assert summary.fault["kind"] == "StepTimeout" and "0.1 s" in summary.fault["error"]
+
+
+async def test_protective_stop_faults_and_blocks_retry():
+    _sc, cell, _sink, ex = setup("card")
+    orig = cell.on_state
+
+    def on_state(state: str) -> None:
+        orig(state)
+        if state == "regrasp":
+            cell.safety = "protective stop"
+
+    cell.on_state = on_state  # type: ignore[method-assign]
+    summary = await run(ex)
+    assert summary.stopped_in == "regrasp" and summary.fault["kind"] == "ArmSafetyStop"
+    with pytest.raises(Exception, match="protective stop"):
+        await ex.request_retry()
+    await ex.close()
+
+
+async def test_cancelling_the_caller_aborts_safely_and_reraises():
+    _sc, cell, _sink, ex = setup("card")
+    cell.block_from = "tilt"
+    task = asyncio.create_task(ex.run())
+    async with asyncio.timeout(RUN_TIMEOUT_S):
+        await cell.blocked.wait()
+    n = len(cell.calls)
+    task.cancel()
+    with pytest.raises(asyncio.CancelledError):
+        await task
+    await ex.close()
+    assert ex.state == "aborted"
+    assert ("arm", "stop") in [(d, c) for d, c, _ in cell.calls[n:]]
+
+
+@pytest.mark.parametrize(
+    "overrides, match",
+    [
+        ({"variants": {"pre_tilt_deg": 80}}, "pre_tilt_deg"),
+        ({"variants": {"push_slide_mm": 50}}, "push_slide_mm"),
+        ({"gripper": {"max_opening_mm": 20}}, "max_opening_mm"),
+    ],
+)
+async def test_bad_scenario_values_are_refused_before_anything_moves(overrides, match):
+    sc = load_scenario("card", overrides)
+    cell = default_cell(sc)
+    with pytest.raises(ScenarioRefused, match=match):
+        Executive(devices_for(cell), sc, plan_for(sc))
+    assert cell.calls == []
+
+
+async def test_infeasible_plan_is_refused():
+    sc = load_scenario("card")
+    plan = plan_for(sc)
+    plan.feasible, plan.reason = False, "theta_l > theta_u"
+    with pytest.raises(ScenarioRefused, match="theta_l > theta_u"):
+        Executive(devices_for(default_cell(sc)), sc, plan)
+
+
+async def test_snapshot_for_the_progress_line():
+    sc, _cell, _sink, ex = setup("card")
+    snap = ex.snapshot()
+    assert snap["state"] == "idle" and snap["theta_deg"] == 90.0 and snap["force_n"] is None
+    await run(ex)
+    snap = ex.snapshot()
+    assert snap["state"] == "done" and snap["theta_deg"] == pytest.approx(0.0)
+    assert snap["psi_deg"] == pytest.approx(90 - sc.plan.eps1_deg)
+
+
+@pytest.mark.parametrize("name", scenario_names())
+async def test_full_insertion_with_the_real_planner(name):
+    """plan=None: the executive asks ``sdi_hw.planner`` and follows its tool convention."""
+    sc = load_scenario(name, FAST)
+    cell = default_cell(sc)
+    sink = ListSink(cell)
+    ex = Executive(devices_for(cell), sc, None, sink=sink)
+    summary = await run(ex)
+    assert summary.success, summary.fault
+    # The grasp and the first planned pose agree: the tool turned only as the plan says.
+    w0 = ex.plan.path[0]
+    frame = ex.proc.learned.frame
+    assert frame is not None
+    planned = ex.plan.tcp_pose(w0, frame)
+    grasp = to_matrix(ex.proc.learned.grasp_tcp)
+    part = ex.proc.learned.part_pose
+    # Same tool-in-part rotation at the grasp as the plan has at θ = 90°, ψ = 0.
+    in_part = ex.proc.grasp_in_part()
+    assert np.allclose(np.linalg.inv(part) @ grasp, in_part, atol=1e-6)
+    assert planned.shape == (4, 4)
+
+
+async def test_retry_is_refused_unless_aborted_or_faulted():
+    _sc, _cell, _sink, ex = setup("card")
+    with pytest.raises(ExecutiveError, match="only after an abort or a fault"):
+        await ex.request_retry()
+    assert await ex.request_abort() is False  # nothing to abort in idle
+
+
+@pytest.mark.parametrize("real", [False, True])
+def test_the_grasp_sits_delta0_below_the_top_edge_with_fingers_down_the_part(real):
+    from executive.procedure import Procedure
+
+    sc = load_scenario("card")
+    plan = None if real else plan_for(sc)
+    if plan is None:
+        from sdi_hw.planner import plan as make_plan
+
+        plan = make_plan(sc)
+    proc = Procedure(devices_for(default_cell(sc)), sc, plan)
+    t = proc.grasp_in_part()
+    assert np.allclose(t[:3, 3], (0.0, 0.0, -plan.delta0_mm / 1e3), atol=1e-9)
+    assert np.allclose(t[:3, 2], (0.0, 0.0, -1.0), atol=1e-9)  # fingers point down the part
+
+
+async def test_the_configured_guard_direction_is_the_one_measured():
+    # The floor pushes back along +y of the task plane; a guard told to look along -y never
+    # sees it, and says so.
+    _sc, _cell, _sink, ex = setup(
+        "card", {"thresholds": {"contact_down": {"threshold_n": 4.0, "direction": [0, -1, 0]}}}
+    )
+    summary = await run(ex)
+    assert summary.stopped_in == "contact_g" and summary.fault["kind"] == "GuardTimeout"
+    assert "contact_down" in summary.fault["error"]
+    # Along +y it trips as the default (against the motion) does.
+    _sc, _cell, _sink, ex = setup(
+        "card", {"thresholds": {"contact_down": {"threshold_n": 4.0, "direction": [0, 1, 0]}}}
+    )
+    assert (await run(ex)).success
