@@ -1,4 +1,4 @@
-"""Regrasp with B sliding and the part's weight (Section IV-D), from a level hole to a vertical one."""
+"""Regrasp with B sliding and the weight (Section IV-D), from a level hole to a vertical one."""
 
 from __future__ import annotations
 
