@@ -7,7 +7,9 @@ Run: ``.venv/bin/python bench/camera.py`` → ``bench/results/camera.json``.
    and 1.0, at the fake's default look and at higher sensor noise.
 2. Pose accuracy against the fake's ground truth: the hole (30 mm) and part (20 mm) tags at
    0.3–0.6 m and 0–40° off-axis, each averaged over 10 frames through the driver's locator;
-   and the hole head-on again with its known face normal (the table's) as a prior.
+   and the hole head-on again with its known face normal (the table's) as a prior. The
+   driver's default refines AprilTag's corners by fitting the tag's edges; the head-on views
+   are repeated with AprilTag's corners alone for comparison.
 3. Latency from a frame's render in the fake to its detection result in the driver, and from
    its arrival in the driver to the result.
 """
@@ -111,20 +113,26 @@ def detection_rate() -> list[dict]:
 async def _accuracy(fake: WebcamFake, world: KinematicWorld) -> list[dict]:
     rows = []
     cfg = _config(fake.url, world)
-    async with Camera(cfg) as cam, TagLocator(cam, cfg) as loc:
+    async with (
+        Camera(cfg) as cam,
+        TagLocator(cam, cfg) as fitted,
+        TagLocator(cam, cfg, fit_edges=False) as raw,
+    ):
         hole_on_table = msgspec.structs.replace(cfg.hole_tag, face_normal_in_base=(0.0, 0.0, 1.0))
         cases = [
-            ("hole", cfg.hole_tag, (0.0, 20.0, 40.0)),
-            ("part", cfg.part_tag, (0.0, 20.0, 40.0)),
+            (fitted, "hole", cfg.hole_tag, (0.0, 20.0, 40.0)),
+            (fitted, "part", cfg.part_tag, (0.0, 20.0, 40.0)),
+            (fitted, "hole", hole_on_table, (0.0,)),
+            (raw, "hole", cfg.hole_tag, (0.0,)),
+            (raw, "part", cfg.part_tag, (0.0,)),
         ]
-        cases.append(("hole", hole_on_table, (0.0,)))
-        for name, layout, tilts in cases:
+        for loc, name, layout, tilts in cases:
             for distance in (0.3, 0.4, 0.5, 0.6):
                 for tilt in tilts:
                     aim_at_tag(world, name, distance, tilt_deg=tilt, azimuth_deg=30, roll_deg=15)
                     flange = world.flange_pose()
                     loc.flange_pose_at = lambda _t, f=flange: f
-                    await loc.detect_frames(3)  # frames rendered before the move
+                    await loc.detect_frames(4)  # frames rendered before the move
                     res = await loc.locate(layout, name, 10)
                     truth = {b.name: b.t_base_tag for b in world.tagged_bodies()}[name]
                     row = {
@@ -133,6 +141,7 @@ async def _accuracy(fake: WebcamFake, world: KinematicWorld) -> list[dict]:
                         "distance_m": distance,
                         "tilt_deg": tilt,
                         "face_normal_prior": layout.face_normal_in_base is not None,
+                        "corners": "edge_fit" if loc is fitted else "apriltag",
                         "seen": res.seen,
                         "used": res.used,
                     }
@@ -205,6 +214,8 @@ def main() -> int:
     rate = detection_rate()
     acc = pose_accuracy()
     lat = latency()
+    raw = [r for r in acc if r["corners"] == "apriltag"]
+    acc = [r for r in acc if r["corners"] == "edge_fit"]
     with_prior = [r for r in acc if r["seen"] and r["face_normal_prior"]]
     acc_plain = [r for r in acc if not r["face_normal_prior"]]
     seen = [r for r in acc_plain if r["seen"]]
@@ -240,7 +251,12 @@ def main() -> int:
                 "value": worst(head_on, "orientation_error_deg"),
                 "goal": f"<= {GOAL_DEG} deg (10-frame average, 0.3-0.6 m, tag on the optical axis)",
                 "pass": all(r["orientation_error_deg"] <= GOAL_DEG for r in head_on),
-                "note": "a small tag seen head-on fixes its tilt poorly (planar pose ambiguity)",
+                "note": "corners refined by edge fits (the driver's default)",
+            },
+            "pose_orientation_error_deg_max_head_on_apriltag_corners_only": {
+                "value": worst([r for r in raw if r["seen"]], "orientation_error_deg"),
+                "goal": "reference: the head-on views with AprilTag's corners alone",
+                "pass": True,
             },
             "pose_orientation_error_deg_max_head_on_hole_with_table_normal": {
                 "value": worst(with_prior, "orientation_error_deg"),
@@ -255,7 +271,7 @@ def main() -> int:
             },
         },
         "detection_rate": rate,
-        "pose_accuracy": acc,
+        "pose_accuracy": acc + raw,
         "latency": lat,
         "settings": {
             "resolution": [LENS.width, LENS.height],

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from executive.errors import GuardNotTripped, GuardTimeout
+from executive.errors import ExecutiveError, GuardNotTripped, GuardTimeout
 from executive.guards import ForceGuard, unit
 from executive.ports import ArmPort, ForceSensorPort, SubscriptionLike, WrenchLike
 from executive.trajectory import to_matrix
@@ -129,4 +129,68 @@ async def guarded_move(
         tcp_pose=end_pose,
         travelled_mm=travelled,
         elapsed_s=time.monotonic() - t0,
+    )
+
+
+async def relieve(
+    arm: ArmPort,
+    ft: ForceSensorPort,
+    trip: GuardTrip,
+    *,
+    guard: Guard,
+    move_dir_base: Sequence[float],
+    measure_dir_base: Sequence[float] | None,
+    release_n: float,
+    speed_mm_s: float,
+    max_travel_mm: float,
+    accel_m_s2: float,
+    r_tool_sensor: np.ndarray,
+) -> GuardTrip:
+    """Back off after ``trip`` (against its motion) until the reading is down to
+    ``release_n``: the press left by the guard's reaction time, which on a stiff contact is
+    several times the threshold and would stay in every pose computed from the trip (no new
+    tare: the zero of the guarded move still holds)."""
+    back = -unit(move_dir_base)
+    measure = -unit(move_dir_base) if measure_dir_base is None else unit(measure_dir_base)
+    start_pose = [float(v) for v in arm.tcp_pose()]
+    fg = ForceGuard.from_config(
+        trip.guard, guard, sensor_direction(start_pose, measure, r_tool_sensor)
+    )
+    last: list[WrenchLike] = []
+
+    def released(s: WrenchLike) -> bool:
+        last[:] = [s]
+        return fg.value(s) <= release_n
+
+    t0 = time.monotonic()
+    speed = speed_mm_s / 1e3
+    budget_s = max_travel_mm / speed_mm_s + speed / accel_m_s2 + GUARD_SLACK_S
+    with subscription(ft) as sub:
+        try:
+            async with asyncio.timeout(budget_s):
+                res = await arm.move_until(
+                    back,
+                    speed,
+                    sub,
+                    released,
+                    max_distance_m=max_travel_mm / 1e3,
+                    accel_m_s2=accel_m_s2,
+                )
+        except (GuardNotTripped, TimeoutError) as exc:
+            if isinstance(exc, TimeoutError):
+                await arm.stop(GUARD_STOP_DECEL_M_S2)
+            seen = fg.value(last[0]) if last else float("nan")
+            raise ExecutiveError(
+                f"guard {trip.guard!r}: the press did not come down to {release_n:.2f} N "
+                f"within {max_travel_mm:.1f} mm of backing off (last reading {seen:.2f} N)"
+            ) from None
+    end_pose = [float(v) for v in np.asarray(res.final_pose, float)]
+    return GuardTrip(
+        guard=trip.guard,
+        sample=trip.sample,
+        value_n=trip.value_n,
+        tcp_pose=end_pose,
+        travelled_mm=trip.travelled_mm
+        - float(np.linalg.norm(np.subtract(end_pose[:3], start_pose[:3]))) * 1e3,
+        elapsed_s=trip.elapsed_s + time.monotonic() - t0,
     )

@@ -23,7 +23,7 @@ from executive.errors import (
     NoObjectInGripper,
     NotSeen,
 )
-from executive.guarded import GuardTrip, guarded_move, subscription
+from executive.guarded import GuardTrip, guarded_move, relieve, subscription
 from executive.guards import require_object, require_sighting
 from executive.ports import Devices, PlanLike, WaypointLike, force_norm_n
 from executive.telemetry import NullSink, RecordSink
@@ -52,6 +52,10 @@ class CellOptions:
     #: Opening beyond the part's thickness while the fingers go down around it.
     grasp_open_margin_mm: float = 15.0
     grasp_force_n: float = 40.0
+    #: Dwell after the fingers report the object, before lifting: the grip force is still
+    #: building when the 2F reports contact (on the simulated cell a lift at once let the card
+    #: slip 1.5 mm down the pads, which then offsets every pose about G).
+    grasp_settle_s: float = 0.3
     grip_speed_mm_s: float = 50.0
     #: Lift out of the holder after grasping.
     lift_mm: float = 60.0
@@ -68,6 +72,13 @@ class CellOptions:
     expedited_regrasp_chunk_s: float = 0.5
     #: How far past the expected contact a contact search may go.
     contact_extra_mm: float = 10.0
+    #: After a contact guard trips, back off at this speed until the reading is down to the
+    #: guard's threshold: on a stiff contact the guard's reaction time (a few 100 Hz samples)
+    #: leaves a press several times the threshold (19 N for a 4 N guard on the simulated
+    #: card), which every later pose computed from the contact would keep.
+    relieve_mm_s: float = 1.0
+    #: ... for at most this far (a press that does not relieve is a fault).
+    relieve_max_mm: float = 2.0
     #: Gripper force while the fingers slide over the part in regrasp (clamped to the model's
     #: range: 20 N is the 2F-85's least).
     regrasp_force_n: float = 20.0
@@ -89,6 +100,9 @@ class CellOptions:
 #: Time a motion command may take beyond its planned duration before it counts as stuck:
 #: covers the controller's blend and settle at the end of a stream or a linear move.
 MOTION_MARGIN_S = 2.0
+#: A stream whose first pose is further than this from the arm (mm) starts with a short
+#: linear move to it: 0.2 mm is 0.1 m/s over one 2 ms servo period, well inside the arm's limit.
+STREAM_JOIN_MM = 0.2
 
 
 @dataclass
@@ -243,8 +257,10 @@ class Procedure:
         speed_mm_s: float,
         frame: TaskFrame | None,
         tare: bool = True,
+        relieve_press: bool = False,
     ) -> GuardTrip:
-        """A guarded move along a task-plane direction (or a base one when frame is None)."""
+        """A guarded move along a task-plane direction (or a base one when frame is None);
+        ``relieve_press``: then back off until the reading is down to the threshold."""
         self._check_safety()
         if frame is not None:
             move = plane_vector(frame, move_plane)
@@ -265,6 +281,20 @@ class Procedure:
             r_tool_sensor=self.r_tool_sensor,
             tare=tare,
         )
+        if relieve_press:
+            trip = await relieve(
+                self.dev.arm,
+                self.dev.ft,
+                trip,
+                guard=guard,
+                move_dir_base=move,
+                measure_dir_base=measure,
+                release_n=guard.threshold_n,
+                speed_mm_s=self.opt.relieve_mm_s,
+                max_travel_mm=self.opt.relieve_max_mm,
+                accel_m_s2=self.accel_m_s2,
+                r_tool_sensor=self.r_tool_sensor,
+            )
         self.learned.trips[name] = trip
         self.log(f"guard {name} tripped", value_n=trip.value_n, travelled_mm=trip.travelled_mm)
         return trip
@@ -308,6 +338,12 @@ class Procedure:
         psis = [w.psi_deg for w in ws]
         self._segment(primitive, knots, thetas, psis)
         self._check_safety()
+        # Start where the arm is: a servo stream ends a little short of its last pose (the
+        # controller's tracking lag; 1.1 mm after the simulated regrasp), and the arm refuses
+        # a first pose that would need more than its top speed in one period.
+        here = np.asarray(self.dev.arm.tcp_pose()[:3], float)
+        if float(np.linalg.norm(mats[0][:3, 3] - here)) * 1e3 > STREAM_JOIN_MM:
+            await self._move_l(mats[0], self.sc.speeds.search_mm_s)
         async with asyncio.timeout(float(ts[-1]) + MOTION_MARGIN_S):
             await self.watched(self.dev.arm.servo_path(poses))
         self.progress.theta_deg, self.progress.psi_deg = thetas[-1], psis[-1]
@@ -386,6 +422,7 @@ class Procedure:
             opt.edge_clearance_mm + opt.edge_search_extra_mm,
             sp.search_mm_s,
             frame=None,
+            relieve_press=True,
         )
         # The part's real top edge: where the fingertips stopped, along the part's axis
         # (nominally clearance below the start).
@@ -408,6 +445,7 @@ class Procedure:
         await self._move_l(grasp_at, sp.approach_mm_s)
         out = await self._grip(0.0, opt.grip_speed_mm_s, opt.grasp_force_n)
         require_object(out, "grasp")
+        await asyncio.sleep(opt.grasp_settle_s)
         self.learned.holding = True
         self.learned.grasp_tcp = [float(v) for v in self.dev.arm.tcp_pose()]
         await self._move_l(self._shifted_here(up * opt.lift_mm), sp.approach_mm_s)
@@ -481,6 +519,7 @@ class Procedure:
             off_y + opt.contact_extra_mm,
             sp.search_mm_s,
             frame,
+            relieve_press=True,
         )
         trip = await self._guarded(
             "contact_side",
@@ -492,6 +531,7 @@ class Procedure:
             # Same orientation as the descent: its zero still holds, and a second tare would
             # zero the floor's reaction away and cost another half second.
             tare=False,
+            relieve_press=True,
         )
         # Where G really is: the planned contact pose put where the arm now is, in the plane.
         w = self._nearest("tilt", self.contact_theta_deg)

@@ -24,27 +24,45 @@ from __future__ import annotations
 
 import asyncio
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from fakes.robotiq.ft300_fake import FakeFT300
+import numpy as np
+
+from fakes.robotiq.ft300_fake import NOISE, FakeFT300
 from fakes.robotiq.gripper_fake import FakeGripper
 from fakes.ur.controller import FakeURController
 from fakes.webcam.fake import WebcamFake
 from fakes.webcam.render import RenderSettings
+from fakes.webcam.scene import camera_facing, flange_for_camera
 from fakes.world.mujoco_world import MujocoWorld
 from fakes.world.scene import CellLayout
 from sdi_hw.config import load_scenario
 from sdi_hw.config.camera import CameraConfig, Intrinsics, TagLayout
 from sdi_hw.errors import ConfigError
-from sdi_hw.geometry import invert, matrix_to_pose
+from sdi_hw.geometry import invert, matrix_to_pose, se3
 
 DEVICES = ("ur", "gripper", "ft300", "webcam", "world")
 EVENTS = ("part_grasped", "part_released", "part_dropped", "part_inserted")
 #: How often the fault scheduler looks at the world for events (s): the 2F polls at 100 Hz.
 EVENT_POLL_S = 0.01
 WEBCAM_FPS = 15.0
+#: Where the hand's camera looks from for each tag (distance m, tilt and azimuth deg about the
+#: tag's normal; ``fakes.webcam.scene.camera_facing``): the part's tag at 0.35 m from above its
+#: face, the hole's at 0.4 m; both were read within 0.3 mm in ``tests/test_world_tags.py``.
+VIEWS: dict[str, tuple[float, float, float]] = {
+    "part": (0.35, 20.0, 180.0),
+    "hole": (0.4, 30.0, 30.0),
+}
+#: The FT 300 stream watchdog the simulated cell's configuration asks for (s): 25 frames.
+SIM_FT_STALE_S = 0.25
+#: The UR control program's heartbeat watchdog in the simulated cell's configuration (s).
+SIM_WATCHDOG_S = 1.0
+#: The controller events ``final_report`` passes on (motions, stops, safety).
+REPORTED_UR_EVENTS = frozenset(
+    {"motion_start", "motion_end", "decel_start", "at_rest", "protective_stop", "estop", "watchdog"}
+)
 
 
 @dataclass(frozen=True)
@@ -97,6 +115,44 @@ def load_faults(path: str | Path) -> list[Fault]:
     return out
 
 
+@dataclass(frozen=True)
+class Variation:
+    """How one simulated cell differs from the nominal one (``sdi trials`` draws these).
+
+    Sensing noise: the FT 300's Gaussian noise times ``ft_noise_scale`` and the webcam's
+    sensor noise (grey levels). Positioning error: the part holder and the hole stand this far
+    (mm, base x and y) from their nominal places (the camera finds them; nothing else is told).
+    Friction: the world's mu_a, mu_b, mu_g are the scenario's times these factors (the planner
+    keeps the nominal values, as it would with a real part).
+    """
+
+    ft_noise_scale: float = 1.0
+    camera_noise: float = 1.0
+    part_offset_mm: tuple[float, float] = (0.0, 0.0)
+    hole_offset_mm: tuple[float, float] = (0.0, 0.0)
+    friction_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    seed: int = 300
+
+    def layout(self, base: CellLayout | None = None) -> CellLayout:
+        lay = base or CellLayout()
+        px, py = (v / 1000 for v in self.part_offset_mm)
+        hx, hy = (v / 1000 for v in self.hole_offset_mm)
+        home = lay.part_home
+        return replace(
+            lay,
+            part_home=(home[0] + px, home[1] + py, home[2]),
+            hole_corner_xy=(lay.hole_corner_xy[0] + hx, lay.hole_corner_xy[1] + hy),
+            wall_corner=(lay.wall_corner[0], lay.wall_corner[1] + hy, lay.wall_corner[2]),
+        )
+
+    def world_scenario(self, name: str) -> Any:
+        f = load_scenario(name).friction
+        a, b, g = self.friction_scale
+        return load_scenario(
+            name, {"friction": {"mu_a": f.mu_a * a, "mu_b": f.mu_b * b, "mu_g": f.mu_g * g}}
+        )
+
+
 class SimCell:
     """The whole simulated cell. ``await start()`` → endpoints; ``await stop()``."""
 
@@ -108,14 +164,19 @@ class SimCell:
         layout: CellLayout | None = None,
         intrinsics: Intrinsics | None = None,
         webcam_fps: float = WEBCAM_FPS,
+        variation: Variation | None = None,
     ) -> None:
         self.scenario = load_scenario(scenario)
-        self.world = MujocoWorld(self.scenario, layout=layout)
+        self.variation = v = variation or Variation()
+        world_sc = self.scenario if variation is None else v.world_scenario(self.scenario.name)
+        self.world = MujocoWorld(world_sc, layout=v.layout(layout) if variation else layout)
         self.intrinsics = intrinsics or Intrinsics()
         self.ur = FakeURController(self.world)
         self.gripper = FakeGripper(self.world, model=self.scenario.gripper.model)
-        self.ft300 = FakeFT300(self.world)
-        settings = RenderSettings.from_intrinsics(self.intrinsics)
+        self.ft300 = FakeFT300(self.world, noise=tuple(NOISE * v.ft_noise_scale), seed=v.seed)
+        settings = replace(
+            RenderSettings.from_intrinsics(self.intrinsics), noise_sigma=v.camera_noise
+        )
         self.webcam = WebcamFake(self.world, settings, fps=webcam_fps)
         self.faults = list(faults or [])
         self._targets: dict[str, object] = {
@@ -192,6 +253,54 @@ class SimCell:
     def endpoints(self) -> dict[str, Any]:
         return dict(self._endpoints)
 
+    def part_body_in_part(self) -> np.ndarray:
+        """The executive's part frame (``docs/executive.md``: origin at the middle of the top
+        edge, x the outward normal of the face finger #1 holds, z up the part) in the world's
+        part frame (origin at the lower tip, the tagged face finger #1 holds is its -x face):
+        half a turn about z, one part length up."""
+        length = float(self.world.scene.part_dims_m[2])
+        return se3(np.diag([-1.0, -1.0, 1.0]), (0.0, 0.0, length))
+
+    def view_poses(self) -> dict[str, np.ndarray]:
+        """Flange poses (base frame) from which the hand's camera sees each tag whole: the
+        part's tag faces sideways (look from beside and above it), the hole's faces up."""
+        t_flange_cam = self.world.scene.layout.cam_in_flange
+        bodies = {b.name: b for b in self.world.tagged_bodies()}
+        out = {}
+        for name, (dist, tilt, azimuth) in VIEWS.items():
+            cam = camera_facing(
+                bodies[name].t_base_tag, dist, tilt_deg=tilt, azimuth_deg=azimuth, roll_deg=10
+            )
+            out[name] = flange_for_camera(cam, t_flange_cam)
+        return out
+
+    def final_report(self) -> dict[str, Any]:
+        """Ground truth at the end (for ``sdi run`` on the simulated cell): the world's outcome
+        flags and the UR controller's motion events, ``t`` on the system's monotonic clock (the
+        same clock in every process, so a client can compare its own times with them)."""
+        s = self.world.snapshot()
+        events = [
+            {"t": e.t, "kind": e.kind, "detail": {k: v for k, v in e.detail.items() if _plain(v)}}
+            for e in self.ur.log.events
+            if e.kind in REPORTED_UR_EVENTS
+        ]
+        tcp = self.world.tool_pose() @ self.world.scene.t_flange_tcp
+        part = self.world.part_pose()
+        return {
+            "stopped": True,
+            "world": {
+                "part_inserted": bool(s.part_inserted),
+                "part_dropped": bool(s.part_dropped),
+                "part_grasped": bool(s.part_grasped),
+                # The part's frame (lower tip) in the physical TCP's frame: how it sits in the
+                # hand at the end.
+                "part_in_tcp": [
+                    float(v) for v in matrix_to_pose(invert(tcp) @ self.world.part_pose())
+                ],
+            },
+            "ur_events": events,
+        }
+
     def camera_config(self) -> CameraConfig:
         """The camera driver's config for this cell: tag layouts and hand-eye from the world."""
         scene, lay = self.world.scene, self.world.scene.layout
@@ -202,7 +311,7 @@ class SimCell:
             part_tag=TagLayout(
                 tag_id=lay.part_tag_id,
                 size_m=lay.part_tag_size_m,
-                body_in_tag=_pose6(invert(scene.t_part_tag)),
+                body_in_tag=_pose6(invert(scene.t_part_tag) @ self.part_body_in_part()),
             ),
             hole_tag=TagLayout(
                 tag_id=lay.hole_tag_id,
@@ -229,12 +338,20 @@ class SimCell:
             f"realtime_port = {ur['realtime']}",
             f"dashboard_port = {ur['dashboard']}",
             f"payload_kg = {self.world.scene.tool_mass_kg}",
+            "# The control program's heartbeat watchdog: the drivers share the CPU with the",
+            "# simulated cell: a few hundred ms of scheduling gap is no dead PC (default 0.1 s).",
+            f"watchdog_s = {SIM_WATCHDOG_S}",
+            # The executive's TCP: the midpoint of the fingertips, along the flange's z.
+            f"tcp = {_toml_list(matrix_to_pose(self.world.scene.t_flange_tcp))}",
             "",
             "[gripper]",
             f'port = "{e["gripper"]["port"]}"',
             "",
             "[ft300]",
             f'port = "{e["ft300"]["port"]}"',
+            "# The simulated cell shares the CPU with the drivers (2 cores here): the stream may",
+            "# pause for a few frames, which on a real cell's own PC it does not (default 30 ms).",
+            f"stale_after_s = {SIM_FT_STALE_S}",
             "",
             "[camera]",
             f'source = "{cam.source}"',
@@ -287,6 +404,10 @@ class SimCell:
 def _pose6(t: Any) -> tuple[float, float, float, float, float, float]:
     p = [float(x) for x in matrix_to_pose(t)]
     return (p[0], p[1], p[2], p[3], p[4], p[5])
+
+
+def _plain(v: Any) -> bool:
+    return isinstance(v, str | int | float | bool)
 
 
 def _toml_list(xs: Any) -> str:

@@ -7,9 +7,10 @@ import asyncio
 import signal
 from pathlib import Path
 
-from fakes.cell import SimCell, load_faults
+from fakes.cell import SimCell, Variation, load_faults
 from sdi_hw.cli.output import emit_json, progress
 from sdi_hw.config import scenario_names
+from sdi_hw.geometry import matrix_to_pose
 
 HELP = "start the simulated cell: every device fake around one MuJoCo world"
 
@@ -21,6 +22,15 @@ def add_arguments(parser: argparse.ArgumentParser, name: str = "sim") -> None:
         "--config-out", help="write the drivers' cell configuration for these endpoints here"
     )
     parser.add_argument("--json", action="store_true", help="print the endpoints as one JSON line")
+    v = parser.add_argument_group("variation (sdi trials; see fakes.cell.Variation)")
+    v.add_argument("--ft-noise-scale", type=float, default=1.0, help="FT 300 noise factor")
+    v.add_argument("--camera-noise", type=float, default=1.0, help="webcam noise σ (grey levels)")
+    v.add_argument("--part-offset-mm", type=float, nargs=2, default=(0.0, 0.0), metavar=("X", "Y"))
+    v.add_argument("--hole-offset-mm", type=float, nargs=2, default=(0.0, 0.0), metavar=("X", "Y"))
+    v.add_argument(
+        "--friction-scale", type=float, nargs=3, default=(1.0, 1.0, 1.0), metavar=("A", "B", "G")
+    )
+    v.add_argument("--seed", type=int, default=300, help="the FT 300 noise generator's seed")
 
 
 async def serve(cell: SimCell, as_json: bool, config_out: str | None) -> int:
@@ -35,13 +45,17 @@ async def serve(cell: SimCell, as_json: bool, config_out: str | None) -> int:
                 await asyncio.to_thread(Path(config_out).write_text, cell.cell_config_toml())
                 endpoints = {**endpoints, "config": config_out}
             if as_json:
-                emit_json(endpoints)
+                views = {k: _pose6(v) for k, v in cell.view_poses().items()}
+                emit_json({**endpoints, "views": views})
             else:
                 print(cell.cell_config_toml(), end="", flush=True)
             progress(f"simulated cell ({cell.scenario.name}) running; Ctrl-C to stop")
             await stop.wait()
         finally:
             await cell.stop()
+        if as_json:
+            # A second line at the end: the world's outcome and the controller's events.
+            emit_json(cell.final_report())
     finally:
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
@@ -49,7 +63,19 @@ async def serve(cell: SimCell, as_json: bool, config_out: str | None) -> int:
     return 0
 
 
+def _pose6(t: object) -> list[float]:
+    return [float(x) for x in matrix_to_pose(t)]
+
+
 def run(args: argparse.Namespace) -> int:
     faults = load_faults(args.faults) if args.faults else []
-    cell = SimCell(args.scenario, faults=faults)
+    variation = Variation(
+        ft_noise_scale=args.ft_noise_scale,
+        camera_noise=args.camera_noise,
+        part_offset_mm=tuple(args.part_offset_mm),
+        hole_offset_mm=tuple(args.hole_offset_mm),
+        friction_scale=tuple(args.friction_scale),
+        seed=args.seed,
+    )
+    cell = SimCell(args.scenario, faults=faults, variation=variation)
     return asyncio.run(serve(cell, args.json, args.config_out))

@@ -10,6 +10,8 @@ import time
 import pytest
 from test_fake_ur_helpers import WAIT, RawRTDE, running
 
+from fakes.ur.controller import CATCH_UP_S
+
 
 async def test_handshake_protocol_version_and_controller_version():
     async with running(version="5.x") as ctrl:
@@ -164,7 +166,7 @@ async def test_fault_drop_stall_and_corrupt():
             after = struct.unpack(">d", (await c.next_data())[1:])[0]
             if after > t_stall:
                 break
-        assert after >= t_stall + 0.3 - 6 * ctrl.dt  # the clock may lag up to 5 cycles
+        assert after >= t_stall + 0.3 - CATCH_UP_S - ctrl.dt  # the clock may lag that much
         # corrupt: a header whose size is below 3
         ctrl.faults.corrupt_next("rtde")
         while True:
@@ -215,3 +217,39 @@ async def test_inputs_can_stay_in_use_for_a_moment_after_disconnect():
         await ctrl.wait_until(lambda: "input_int_register_40" not in ctrl.input_owner, WAIT)
         assert await b.request("I", b"input_int_register_40") == b"\x01INT32"  # retry works
         await b.close()
+
+
+def _hog_the_loop(seconds: float) -> None:
+    """Keep the event loop busy, as a CPU-starved controller would be."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        pass
+
+
+async def test_a_starved_controller_skips_cycles_and_timestamp_jumps():
+    async with running() as ctrl:
+        c = await RawRTDE.connect(ctrl.ports["rtde"])
+        await c.handshake(["timestamp"])
+        assert await c.request("S") == b"\x01"
+        before = struct.unpack(">d", (await c.next_data())[1:])[0]
+        _hog_the_loop(0.3)  # longer than the 0.1 s the clock catches up on
+        ev = await ctrl.log.wait_for("cycles_skipped", 0.0, WAIT)
+        assert ev.detail["count"] >= 100
+        assert ctrl.skipped_cycles >= 100
+        stamps = [struct.unpack(">d", (await c.next_data())[1:])[0] for _ in range(20)]
+        steps = [round((b - a) / ctrl.dt) for a, b in itertools.pairwise([before, *stamps])]
+        assert max(steps) >= 100  # the client sees the gap in timestamp, not a backlog
+
+
+async def test_a_short_delay_is_caught_up_cycle_by_cycle():
+    async with running() as ctrl:
+        c = await RawRTDE.connect(ctrl.ports["rtde"])
+        await c.handshake(["timestamp"])
+        assert await c.request("S") == b"\x01"
+        before = struct.unpack(">d", (await c.next_data())[1:])[0]
+        _hog_the_loop(0.03)  # 15 cycles late: every one is still computed and sent
+        stamps = [struct.unpack(">d", (await c.next_data())[1:])[0] for _ in range(40)]
+        steps = [round((b - a) / ctrl.dt) for a, b in itertools.pairwise([before, *stamps])]
+        assert all(s == 1 for s in steps)
+        assert ctrl.skipped_cycles == 0
+        await c.close()

@@ -260,3 +260,20 @@ end
 
 def test_pose_value_prints_like_urscript():
     assert repr(Pose([0.1, 0, 0, 0, 0, 1])) == "p[0.1, 0, 0, 0, 0, 1]"
+
+
+def test_script_splitter_waits_for_whole_blocks():
+    from fakes.ur.primary import ScriptSplitter
+
+    sp = ScriptSplitter()
+    prog = "def prog():\n  while True:\n    if x:\n      sync()\n    end\n  end  # loop\nend\n"
+    assert sp.feed(prog[:20]) == []  # a block split over several reads
+    assert sp.feed(prog[20:40]) == []
+    assert sp.feed(prog[40:]) == [prog]
+    assert sp.feed("movej([0, 0, 0, 0, 0, 0])\ntextmsg(1)\n") == [
+        "movej([0, 0, 0, 0, 0, 0])\ntextmsg(1)\n"
+    ]
+    two = "def a():\n  sync()\nend\ndef b():\n  sync()\nend\n"
+    assert sp.feed(two) == ["def a():\n  sync()\nend\n", "def b():\n  sync()\nend\n"]
+    assert sp.feed("sec s():\n  x = 1\n") == []
+    assert sp.feed("end\n") == ["sec s():\n  x = 1\nend\n"]

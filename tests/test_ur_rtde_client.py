@@ -256,3 +256,15 @@ async def test_wait_for_passes_predicate_errors() -> None:
         with pytest.raises(ControllerRefused, match="from the predicate"):
             await c.wait_for(boom, WAIT)
         assert c.is_streaming  # the receive path survived
+
+
+def test_writing_an_input_recipe_that_is_being_set_up_again_is_link_lost() -> None:
+    # Between a drop and the repeated handshake the recipe is asked for but has no id yet: a
+    # writer (the heartbeat) sees the link as down, not a programming error.
+    client = RTDEClient(
+        "127.0.0.1", 1, outputs=["actual_TCP_pose"], inputs={"heartbeat": ["input_int_register_24"]}
+    )
+    with pytest.raises(LinkLost, match="'heartbeat' is not set up yet"):
+        client.write_inputs("heartbeat", [1])
+    with pytest.raises(KeyError, match="no input recipe 'nope'"):
+        client.write_inputs("nope", [1])

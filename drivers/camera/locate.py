@@ -126,12 +126,15 @@ class TagLocator:
         camera: Camera,
         cfg: CameraConfig | None = None,
         flange_pose_at: FlangePoseAt | None = None,
+        *,
+        fit_edges: bool = True,
     ) -> None:
         self.camera = camera
         self.cfg = cfg or camera.cfg
         self.flange_pose_at = flange_pose_at
         self._t_flange_cam = pose_to_matrix(self.cfg.cam_in_flange)
-        self._detector = TagDetector(self.cfg)
+        # fit_edges=False: AprilTag's corners alone (see drivers/camera/tags.py).
+        self._detector = TagDetector(self.cfg, fit_edges=fit_edges)
         # pyapriltags' detector is not re-entrant: one worker thread owns it.
         self._executor = ThreadPoolExecutor(1, thread_name_prefix="apriltag")
         self._last_seq = 0

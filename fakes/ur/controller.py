@@ -40,9 +40,11 @@ VERSIONS: dict[str, tuple[int, int, int, int]] = {
 }
 BUILD_DATES = {5: "Dec 06 2021", 3: "Sep 20 2021"}
 DEFAULT_PORTS = {"rtde": 0, "primary": 0, "secondary": 0, "realtime": 0, "dashboard": 0}
-#: Lateness after which the clock stops trying to catch up and skips cycles (like a controller
-#: short of CPU, the skipped cycles show as a jump in ``timestamp``).
-MAX_LAG_CYCLES = 5
+#: How far behind the clock may fall and still run every cycle (back to back, each one
+#: published): a real controller's control thread never misses a cycle, only its network
+#: output may come late. Past this the fake skips cycles instead, like a controller short of
+#: CPU, and the skip shows as a jump in ``timestamp``.
+CATCH_UP_S = 0.1
 #: Stops after which ``play`` resumes the motion the program was waiting on.
 RESUMABLE_CAUSES = frozenset({"protective_stop", "paused", "watchdog_pause"})
 #: The joint configuration the arm starts in when the world's flange pose is unreachable.
@@ -133,6 +135,7 @@ class FakeURController:
         #: Time the motion advances this cycle: one period, or more after skipped cycles, so
         #: motion stays in step with ``timestamp`` (real time) when the fake is CPU-starved.
         self._dt_step = self.dt
+        self._max_lag = max(1, round(CATCH_UP_S / self.dt))
         #: Cycles the clock could not run in time (the process was starved) and the longest
         #: such gap; a real controller short of CPU skips output packages the same way.
         self.skipped_cycles = 0
@@ -162,7 +165,7 @@ class FakeURController:
             "realtime": await self.realtime.start(self.host, rp["realtime"]),
             "dashboard": await self.dashboard.start(self.host, rp["dashboard"]),
         }
-        self._clock = CycleClock(self.dt, self._on_tick, MAX_LAG_CYCLES)
+        self._clock = CycleClock(self.dt, self._on_tick, self._max_lag)
         self._clock.start(asyncio.get_running_loop())
         return dict(self.ports)
 
@@ -198,13 +201,13 @@ class FakeURController:
             return HOME_Q.copy()
 
     def _on_tick(self, k: int) -> None:
-        """Cycle ``k`` is due: run the cycles since the last one (a few back to back after a
-        short delay; after a long stall one step covering the gap, as a starved controller
-        skips cycles and its ``timestamp`` jumps)."""
+        """Cycle ``k`` is due: run the cycles since the last one (back to back after a delay of
+        up to :data:`CATCH_UP_S`; after a longer stall one step covering the gap, as a starved
+        controller skips cycles and its ``timestamp`` jumps)."""
         n = k - self.cycle
         if n <= 0:
             return
-        steps = n if n <= MAX_LAG_CYCLES else 1
+        steps = n if n <= self._max_lag else 1
         if steps == 1 and n > 1:
             self.skipped_cycles += n - 1
             self.longest_stall_s = max(self.longest_stall_s, n * self.dt)

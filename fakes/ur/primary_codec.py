@@ -56,7 +56,8 @@ def runtime_exception(ts: int, line: int, column: int, text: str) -> bytes:
 
 
 def error_code(ts: int, code: int, argument: int, level: int, text: str) -> bytes:
-    payload = struct.pack(">iiiII", code, argument, level, 0, 0) + text.encode()
+    # data_type is one byte (URCL error_code_message.h), not the spec's uint32.
+    payload = struct.pack(">iiiBI", code, argument, level, 0, 0) + text.encode()
     return robot_message(ts, ERROR_CODE, payload)
 
 

@@ -505,6 +505,9 @@ class RTDEClient:
         """Send one input data package on the named recipe (no await: it goes out now)."""
         recipe = self.input_recipes.get(key)
         if recipe is None:
+            if key in self.input_names:
+                # Asked for, but not (yet again) set up: the handshake is being repeated.
+                raise LinkLost(f"RTDE input recipe {key!r} is not set up yet (reconnecting)")
             raise KeyError(f"no input recipe {key!r}; have {sorted(self.input_names)}")
         self._write(codec.encode_data_package(recipe, values))
 

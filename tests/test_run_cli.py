@@ -1,0 +1,101 @@
+"""``sdi run`` as a process: one insertion of the card on the simulated cell end to end, and a
+bad scenario value refused before anything starts."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sdi_hw.record.reader import read_record
+
+#: A whole run on the simulated cell takes ~75 s on the shared 2-core machine (startup,
+#: two camera views, a 20 s regrasp); generous for a busy machine.
+RUN_TIMEOUT_S = 300
+#: A refused scenario returns at once (no cell starts): imports plus the planner.
+REFUSE_TIMEOUT_S = 60
+
+
+def _sdi(*args: str, timeout: float, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "sdi_hw.cli.main", *args],
+        stdin=subprocess.DEVNULL,  # not a TTY: the run goes straight through
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=cwd,
+    )
+
+
+def _gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    # Still in the table: only a zombie would be acceptable, and a reaped child is not one.
+    stat = Path(f"/proc/{pid}/stat").read_text()
+    return stat.split(")")[-1].split()[0] == "Z"
+
+
+@pytest.mark.slow
+def test_sdi_run_inserts_the_card_on_the_simulated_cell(tmp_path: Path) -> None:
+    out = tmp_path / "runs"
+    res = _sdi("run", "--json", "--out", str(out), timeout=RUN_TIMEOUT_S, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr[-3000:]
+    lines = res.stdout.strip().splitlines()
+    assert len(lines) == 1, res.stdout  # one JSON object on stdout, progress on stderr
+    summary = json.loads(lines[0])
+    assert summary["success"] is True and summary["state"] == "done", summary
+    assert summary["inserted"] is True and summary["dropped"] is False, summary
+    phases = summary["phases_s"]
+    assert list(phases)[:3] == ["locate_part", "grasp", "locate_hole"]
+    assert summary["regrasp_s"] == pytest.approx(phases["regrasp"])
+    assert summary["cycle_s"] > summary["regrasp_s"] > 0
+    # The record is complete and readable; the report was drawn beside it.
+    record, report = Path(summary["record"]), Path(summary["report"])
+    assert record.parent == out and report.parent == out
+    rec = read_record(record)
+    assert rec.complete
+    states = [m["to"] for m in rec.topic("/executive/state")]
+    assert states[-1] == "done" and "regrasp" in states and "tuck" in states
+    assert len(rec.topic("/ft300/wrench")) > 1000  # 100 Hz over the whole run
+    assert report.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # The child cell is gone.
+    m = re.search(r"simulated cell running \(pid (\d+);", res.stderr)
+    assert m, res.stderr[-2000:]
+    assert _gone(int(m.group(1)))
+    # Live progress went to stderr, one line per state.
+    assert re.search(r"^regrasp\s+θ", res.stderr, re.M)
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--theta0", "95"], "theta0"),  # outside (0, 90): the scenario's own check
+        (["--scenario", "no-such-row"], "no-such-row"),
+        (["--delta0", "84.9"], "δ0"),  # valid as config; the plan is infeasible
+    ],
+)
+def test_a_bad_scenario_is_refused_before_anything_starts(
+    tmp_path: Path, args: list[str], needle: str
+) -> None:
+    res = _sdi(
+        "run",
+        "--json",
+        "--out",
+        str(tmp_path / "runs"),
+        *args,
+        timeout=REFUSE_TIMEOUT_S,
+        cwd=tmp_path,
+    )
+    assert res.returncode == 1, (res.stdout, res.stderr)
+    assert "sdi run: error:" in res.stderr and needle in res.stderr, res.stderr
+    # Nothing started: no cell (so no controller that could have seen a command), no record.
+    assert "starting the simulated cell" not in res.stderr
+    assert not (tmp_path / "runs").exists()
+    assert res.stdout == ""

@@ -1,0 +1,132 @@
+"""The executive on the simulated cell (a child ``sdi sim``), the real drivers over the wire:
+aborts in moving states reach the fake controller as a deceleration, retries resume (also
+after an injected fault), and a guard that never trips ends in a clear error.
+
+The controller's events come back from the child when it stops (``SimCell.final_report``),
+stamped with the system's monotonic clock, the same clock this process reads.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from executive.machine import Executive
+from sdi_hw.cli.run import cell_options, insert_once
+from sdi_hw.config import load_scenario
+from sdi_hw.record.reader import read_record
+
+#: Any single step of the run on a busy 2-core machine (a view move plus the frames, a grasp).
+STEP_TIMEOUT_S = 60.0
+#: An arm moving at least this fast (m/s) is mid-motion: an abort then must decelerate it.
+MOVING_M_S = 0.002
+#: Bound in this test between the abort and the controller's ``decel_start``. The figure
+#: itself (goal 50 ms) is measured by ``bench/run_abort.py``; a test asserts the order and a
+#: bound a loaded machine always meets.
+DECEL_BOUND_S = 0.5
+
+pytestmark = pytest.mark.slow
+
+
+async def _until(ex: Executive, cond: Any, timeout_s: float = STEP_TIMEOUT_S) -> None:
+    """Until ``cond()`` holds, checked as each 500 Hz RTDE state arrives (event-driven)."""
+    await ex.raw_devices.arm.arm.rtde.wait_for(lambda _s: bool(cond()), timeout_s)
+
+
+def _moving(ex: Executive) -> bool:
+    arm = ex.raw_devices.arm.arm  # the UrArm adapter's drivers.ur.arm.Arm
+    return float(np.linalg.norm(arm.tcp_speed()[:3])) > MOVING_M_S
+
+
+def _faults_file(tmp_path: Path) -> Path:
+    # The hole's tag is covered from the start and uncovered 6 s after the grasp, so the
+    # first sighting of the hole fails and a retry (or two) succeeds.
+    p = tmp_path / "faults.toml"
+    p.write_text(
+        '[[fault]]\nat_s = 0.0\ndevice = "webcam"\nhook = "occlude"\n'
+        "args = { tag_id = 2 }\n\n"
+        '[[fault]]\non = "part_grasped"\ndelay_s = 6.0\ndevice = "webcam"\n'
+        'hook = "occlude"\nargs = { tag_id = 2, on = false }\n'
+    )
+    return p
+
+
+async def test_aborts_decelerate_the_arm_and_retries_resume(tmp_path: Path) -> None:
+    aborts: list[tuple[str, float]] = []
+    log: list[str] = []
+
+    async def abort_when_moving_in(ex: Executive, state: str) -> None:
+        await _until(ex, lambda: ex.state == state and _moving(ex))
+        aborts.append((state, time.monotonic()))
+        await ex.request_abort(f"test abort in {state}")
+        assert ex.state == "aborted"
+
+    async def operator(ex: Executive) -> None:
+        # 1. abort mid-motion in grasp; a retry resumes at locate_part.
+        await abort_when_moving_in(ex, "grasp")
+        retry = asyncio.create_task(ex.request_retry())
+        # 2. the hole's tag is covered: locate_hole faults; retry until it is uncovered.
+        for _ in range(5):
+            await _until(ex, lambda: ex.state == "fault" or ex.state == "contact_g")
+            if ex.state != "fault":
+                break
+            s = await retry
+            assert s.stopped_in == "locate_hole", s
+            log.append(s.fault["kind"])
+            retry = asyncio.create_task(ex.request_retry())
+        # 3. abort while searching for G; a retry resumes at approach (it lifts first).
+        await abort_when_moving_in(ex, "contact_g")
+        await retry
+        retry = asyncio.create_task(ex.request_retry())
+        await _until(ex, lambda: ex.state == "approach")
+        log.append("resumed at approach")
+        # 4. abort in the regrasp (arm stream and opening together); the run ends there.
+        await abort_when_moving_in(ex, "regrasp")
+        await retry
+
+    out = await insert_once(
+        load_scenario("card"),
+        out_dir=tmp_path / "runs",
+        faults=str(_faults_file(tmp_path)),
+        on_executive=operator,
+        report=False,
+    )
+    s = out.summary
+    assert s.state == "aborted" and s.stopped_in == "regrasp", s
+    assert [a[0] for a in aborts] == ["grasp", "contact_g", "regrasp"]
+    assert log and log[0] == "NotSeen" and log[-1] == "resumed at approach", log
+    # The controller decelerated after each abort, promptly.
+    assert out.sim is not None
+    decels = [e["t"] for e in out.sim["ur_events"] if e["kind"] == "decel_start"]
+    for state, t_abort in aborts:
+        after = [t for t in decels if t >= t_abort]
+        assert after, f"no deceleration at the controller after the abort in {state}"
+        assert after[0] - t_abort < DECEL_BOUND_S, (state, after[0] - t_abort)
+    # The record is readable afterwards and tells the story.
+    rec = read_record(out.record)
+    assert rec.complete
+    moves = [(m["from"], m["to"]) for m in rec.topic("/executive/state")]
+    assert ("grasp", "aborted") in moves and ("retry", "locate_part") in moves
+    assert ("locate_hole", "fault") in moves and ("retry", "locate_hole") in moves
+    assert ("contact_g", "aborted") in moves and ("retry", "approach") in moves
+    assert moves[-1] == ("regrasp", "aborted")
+
+
+async def test_a_guard_that_never_trips_faults_with_a_clear_error(tmp_path: Path) -> None:
+    # The edge search starts 60 mm above the card's top edge with only 20 mm to search.
+    opts = dataclasses.replace(cell_options(), edge_clearance_mm=60.0, edge_search_extra_mm=-40.0)
+    out = await insert_once(
+        load_scenario("card"), out_dir=tmp_path / "runs", options=opts, report=False
+    )
+    s = out.summary
+    assert s.state == "fault" and s.stopped_in == "grasp", s
+    assert s.fault["kind"] == "GuardTimeout"
+    assert "guard 'edge_search' never tripped: threshold 3.00 N" in s.fault["error"]
+    assert out.sim is not None and out.sim["world"]["part_grasped"] is False
+    assert read_record(out.record).complete
