@@ -90,15 +90,20 @@ async def operate(
         run: asyncio.Task[RunSummary] = asyncio.create_task(ex.run())
         running.append(run)
         ticker = asyncio.create_task(progress())
+        shown: asyncio.Task[RunSummary] | None = None  # the run whose summary was shown
         try:
             while True:
                 key_task = asyncio.create_task(keys.get())
-                done, _ = await asyncio.wait({run, key_task}, return_when=asyncio.FIRST_COMPLETED)
+                # Once the run has ended (and its summary was shown) only a key can move on:
+                # waiting on the finished run too would return at once, over and over.
+                waiting = {key_task} if run.done() and shown is run else {run, key_task}
+                done, _ = await asyncio.wait(waiting, return_when=asyncio.FIRST_COMPLETED)
                 key = key_task.result() if key_task in done else None
                 if key_task not in done:
                     key_task.cancel()
                 if run.done():
                     summary = run.result()
+                    shown = run
                     if key is None:
                         show(progress_line(ex.snapshot()), final=True)
                         show(where_it_stopped(summary), final=True)

@@ -54,8 +54,9 @@ class CellOptions:
     grasp_force_n: float = 40.0
     #: Dwell after the fingers report the object, before lifting: the grip force is still
     #: building when the 2F reports contact (on the simulated cell a lift at once let the card
-    #: slip 1.5 mm down the pads, which then offsets every pose about G).
-    grasp_settle_s: float = 0.3
+    #: slip 1.5 mm down the pads, which then offsets every pose about G; ``sdi run`` uses
+    #: 0.3 s). 0 = none.
+    grasp_settle_s: float = 0.0
     grip_speed_mm_s: float = 50.0
     #: Lift out of the holder after grasping.
     lift_mm: float = 60.0
@@ -77,8 +78,9 @@ class CellOptions:
     #: leaves a press several times the threshold (19 N for a 4 N guard on the simulated
     #: card), which every later pose computed from the contact would keep.
     relieve_mm_s: float = 1.0
-    #: ... for at most this far (a press that does not relieve is a fault).
-    relieve_max_mm: float = 2.0
+    #: ... for at most this far (a press that does not relieve is a fault); 0 = no back-off
+    #: (``sdi run`` uses 2 mm).
+    relieve_max_mm: float = 0.0
     #: Gripper force while the fingers slide over the part in regrasp (clamped to the model's
     #: range: 20 N is the 2F-85's least).
     regrasp_force_n: float = 20.0
@@ -100,6 +102,10 @@ class CellOptions:
 #: Time a motion command may take beyond its planned duration before it counts as stuck:
 #: covers the controller's blend and settle at the end of a stream or a linear move.
 MOTION_MARGIN_S = 2.0
+#: A servo stream may take this much longer than planned before it counts as stuck: the arm
+#: sends one pose per RTDE state it receives, so late states (a loaded host) stretch it (a
+#: 6 s tilt overran the fixed 2 s margin on the simulated cell with other work running).
+STREAM_TIME_SLACK = 1.5
 #: A stream whose first pose is further than this from the arm (mm) starts with a short
 #: linear move to it: 0.2 mm is 0.1 m/s over one 2 ms servo period, well inside the arm's limit.
 STREAM_JOIN_MM = 0.2
@@ -139,6 +145,26 @@ class Learned:
     contact_frame: TaskFrame | None = None
     trips: dict[str, GuardTrip] = field(default_factory=dict)
     released_at: float | None = None
+
+
+def join_poses(here: np.ndarray, there: np.ndarray, step_mm: float) -> list[list[float]]:
+    """UR poses from ``here`` to ``there`` (4×4), at most ``step_mm`` apart, ``there``
+    included; none when they are within ``step_mm`` already. Position linear, rotation slerp."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    gap_mm = float(np.linalg.norm(there[:3, 3] - here[:3, 3])) * 1e3
+    if gap_mm <= step_mm:
+        return []
+    n = int(np.ceil(gap_mm / step_mm))
+    slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([here[:3, :3], there[:3, :3]])))
+    out = []
+    for k in range(1, n + 1):
+        f = k / n
+        t = np.eye(4)
+        t[:3, :3] = slerp([f]).as_matrix()[0]
+        t[:3, 3] = here[:3, 3] + f * (there[:3, 3] - here[:3, 3])
+        out.append(to_ur(t))
+    return out
 
 
 def _first_exception(eg: BaseExceptionGroup[Any]) -> BaseException:
@@ -281,7 +307,7 @@ class Procedure:
             r_tool_sensor=self.r_tool_sensor,
             tare=tare,
         )
-        if relieve_press:
+        if relieve_press and self.opt.relieve_max_mm > 0:
             trip = await relieve(
                 self.dev.arm,
                 self.dev.ft,
@@ -341,10 +367,13 @@ class Procedure:
         # Start where the arm is: a servo stream ends a little short of its last pose (the
         # controller's tracking lag; 1.1 mm after the simulated regrasp), and the arm refuses
         # a first pose that would need more than its top speed in one period.
-        here = np.asarray(self.dev.arm.tcp_pose()[:3], float)
-        if float(np.linalg.norm(mats[0][:3, 3] - here)) * 1e3 > STREAM_JOIN_MM:
-            await self._move_l(mats[0], self.sc.speeds.search_mm_s)
-        async with asyncio.timeout(float(ts[-1]) + MOTION_MARGIN_S):
+        # The stream then starts with a few poses from here to its first pose, at most
+        # STREAM_JOIN_MM apart (a linear move there would cost a command round trip per
+        # regrasp chunk).
+        join = join_poses(to_matrix(self.dev.arm.tcp_pose()), mats[0], STREAM_JOIN_MM)
+        poses = join + list(poses)
+        budget = (float(ts[-1]) + len(join) * self.dev.arm.servo_period_s) * STREAM_TIME_SLACK
+        async with asyncio.timeout(budget + MOTION_MARGIN_S):
             await self.watched(self.dev.arm.servo_path(poses))
         self.progress.theta_deg, self.progress.psi_deg = thetas[-1], psis[-1]
         self.progress.seg_t = ()
@@ -445,7 +474,8 @@ class Procedure:
         await self._move_l(grasp_at, sp.approach_mm_s)
         out = await self._grip(0.0, opt.grip_speed_mm_s, opt.grasp_force_n)
         require_object(out, "grasp")
-        await asyncio.sleep(opt.grasp_settle_s)
+        if opt.grasp_settle_s > 0:
+            await asyncio.sleep(opt.grasp_settle_s)
         self.learned.holding = True
         self.learned.grasp_tcp = [float(v) for v in self.dev.arm.tcp_pose()]
         await self._move_l(self._shifted_here(up * opt.lift_mm), sp.approach_mm_s)

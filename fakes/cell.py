@@ -173,7 +173,9 @@ class SimCell:
         self.intrinsics = intrinsics or Intrinsics()
         self.ur = FakeURController(self.world)
         self.gripper = FakeGripper(self.world, model=self.scenario.gripper.model)
-        self.ft300 = FakeFT300(self.world, noise=tuple(NOISE * v.ft_noise_scale), seed=v.seed)
+        self.ft300 = FakeFT300(
+            self.world, noise=tuple(x * v.ft_noise_scale for x in NOISE), seed=v.seed
+        )
         settings = replace(
             RenderSettings.from_intrinsics(self.intrinsics), noise_sigma=v.camera_noise
         )
@@ -294,9 +296,7 @@ class SimCell:
                 "part_grasped": bool(s.part_grasped),
                 # The part's frame (lower tip) in the physical TCP's frame: how it sits in the
                 # hand at the end.
-                "part_in_tcp": [
-                    float(v) for v in matrix_to_pose(invert(tcp) @ self.world.part_pose())
-                ],
+                "part_in_tcp": [float(v) for v in matrix_to_pose(invert(tcp) @ part)],
             },
             "ur_events": events,
         }

@@ -43,6 +43,7 @@ def _gone(pid: int) -> bool:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(RUN_TIMEOUT_S + 30)
 def test_sdi_run_inserts_the_card_on_the_simulated_cell(tmp_path: Path) -> None:
     out = tmp_path / "runs"
     res = _sdi("run", "--json", "--out", str(out), timeout=RUN_TIMEOUT_S, cwd=tmp_path)
@@ -99,3 +100,51 @@ def test_a_bad_scenario_is_refused_before_anything_starts(
     assert "starting the simulated cell" not in res.stderr
     assert not (tmp_path / "runs").exists()
     assert res.stdout == ""
+
+
+def test_a_cell_that_cannot_start_is_a_clear_error_and_leaves_nothing(tmp_path: Path) -> None:
+    bad = tmp_path / "faults.toml"
+    bad.write_text('[[fault]]\nat_s = 1.0\ndevice = "toaster"\nhook = "burn"\n')
+    res = _sdi(
+        "run",
+        "--faults",
+        str(bad),
+        "--out",
+        str(tmp_path / "runs"),
+        timeout=REFUSE_TIMEOUT_S,
+        cwd=tmp_path,
+    )
+    assert res.returncode == 1
+    assert "the simulated cell exited at start (code 1)" in res.stderr, res.stderr[-2000:]
+    assert "'device' = 'toaster'" in res.stderr  # the child's own error, passed on
+    assert not (tmp_path / "runs").exists()
+
+
+def test_faults_and_config_together_are_refused(tmp_path: Path) -> None:
+    res = _sdi(
+        "run",
+        "--faults",
+        "f.toml",
+        "--config",
+        "cell.toml",
+        timeout=REFUSE_TIMEOUT_S,
+        cwd=tmp_path,
+    )
+    assert res.returncode == 1 and "--faults applies to the simulated cell only" in res.stderr
+
+
+def test_trials_refuses_an_unknown_scenario_and_formats_table_i() -> None:
+    from sdi_hw.cli.trials import PAPER, table
+
+    res = _sdi("trials", "--scenario", "nope", "-n", "1", timeout=REFUSE_TIMEOUT_S, cwd=Path.cwd())
+    assert res.returncode == 1 and "nope" in res.stderr
+    row = {
+        "scenario": "card",
+        "n": 3,
+        "successes": 2,
+        "regrasp_s_median": 20.14,
+        "paper": PAPER["card"],
+    }
+    text = table([row])
+    assert "card" in text and "2/3" in text and "20.1 s" in text
+    assert "19/20" in text and "24.0 s" in text  # the paper's Table I beside ours

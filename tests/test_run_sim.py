@@ -31,7 +31,10 @@ MOVING_M_S = 0.002
 #: bound a loaded machine always meets.
 DECEL_BOUND_S = 0.5
 
-pytestmark = pytest.mark.slow
+#: A whole test: the cell's start, the steps, the cell's stop.
+TEST_TIMEOUT_S = 400
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(TEST_TIMEOUT_S)]
 
 
 async def _until(ex: Executive, cond: Any, timeout_s: float = STEP_TIMEOUT_S) -> None:
@@ -80,6 +83,7 @@ async def test_aborts_decelerate_the_arm_and_retries_resume(tmp_path: Path) -> N
             assert s.stopped_in == "locate_hole", s
             log.append(s.fault["kind"])
             retry = asyncio.create_task(ex.request_retry())
+            await _until(ex, lambda: ex.state != "fault")  # the retry has begun
         # 3. abort while searching for G; a retry resumes at approach (it lifts first).
         await abort_when_moving_in(ex, "contact_g")
         await retry

@@ -22,15 +22,17 @@ COMMANDS: dict[str, str] = {
     "fake": "sdi_hw.cli.device",
     "probe": "sdi_hw.cli.device",
     "sim": "fakes.cell_cli",
+    "trials": "sdi_hw.cli.trials",
 }
 
 HELPS: dict[str, str] = {
-    "run": "run the main job: one insertion (for now: print the plan of the scenario)",
+    "run": "run the main job: one insertion (on the simulated cell unless --config)",
     "plan": "plan an insertion: delta0, theta bounds, theta0 and the (theta, psi) path",
     "map": "write the grasp map (force-closure regions over theta-psi for each gamma)",
     "fake": "start one device fake alone (ur, gripper, ft300, webcam)",
     "probe": "connect to a real or fake device and report (ur, gripper, ft, camera)",
     "sim": "start the simulated cell: every device fake around one MuJoCo world",
+    "trials": "run N insertions with randomised noise, positioning error and friction",
 }
 
 

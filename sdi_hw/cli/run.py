@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from prompt_toolkit.input import Input
 
 from drivers.camera.camera import Camera
 from drivers.camera.locate import TagLocator
@@ -74,6 +75,10 @@ VIEW_ACCEL_M_S2 = 0.8
 #: Settling time after arriving at a view pose before frames count: the soft weld of the
 #: simulated tool (and a real arm's vibration) settles within ~0.2 s.
 VIEW_SETTLE_S = 0.3
+#: Dwell after the grasp reports the object (s) and the back-off budget after a contact
+#: guard (mm): ``CellOptions.grasp_settle_s`` / ``relieve_max_mm`` (off by default there).
+GRASP_SETTLE_S = 0.3
+RELIEVE_MAX_MM = 2.0
 #: Linux prctl option: deliver a signal to the child when its parent dies.
 _PR_SET_PDEATHSIG = 1
 
@@ -147,14 +152,19 @@ class SimChild:
             async with asyncio.timeout(SIM_START_TIMEOUT_S):
                 line = await self.proc.stdout.readline()
         except TimeoutError:
+            tail = self._log_tail()
             await self.stop()
             raise RunError(
-                f"the simulated cell printed no endpoints within {SIM_START_TIMEOUT_S:.0f} s "
-                f"(its log: {self.log_path})"
+                f"the simulated cell printed no endpoints within {SIM_START_TIMEOUT_S:.0f} s: "
+                f"{tail}"
             ) from None
         if not line:
+            await self.proc.wait()
+            tail = self._log_tail()
             await self.stop()
-            raise RunError(f"the simulated cell exited at start: {self._log_tail()}")
+            raise RunError(
+                f"the simulated cell exited at start (code {self.proc.returncode}): {tail}"
+            )
         try:
             self.endpoints = json.loads(line)
         except json.JSONDecodeError:
@@ -316,9 +326,17 @@ class RunOutcome:
 
 
 def cell_options() -> CellOptions:
-    """The executive's cell options for a camera on the hand (see ``VISION_MAX_AGE_S``)."""
+    """The executive's cell options for ``sdi run``: a camera on the hand (see
+    ``VISION_MAX_AGE_S``), a dwell before lifting a grasped part and a back-off after each
+    contact guard (``executive.procedure.CellOptions``; both found needed on the simulated
+    cell, see ``docs/run.md``)."""
 
-    return CellOptions(vision_max_age_s=VISION_MAX_AGE_S, vision_timeout_s=VISION_TIMEOUT_S)
+    return CellOptions(
+        vision_max_age_s=VISION_MAX_AGE_S,
+        vision_timeout_s=VISION_TIMEOUT_S,
+        grasp_settle_s=GRASP_SETTLE_S,
+        relieve_max_mm=RELIEVE_MAX_MM,
+    )
 
 
 def check_before_anything_moves(sc: Scenario, plan: PlanLike, options: CellOptions) -> None:
@@ -345,6 +363,7 @@ async def record_run(
     interactive: bool,
     on_executive: Callable[[Any], Awaitable[None]] | None = None,
     report: bool = True,
+    inp: Input | None = None,
 ) -> tuple[RunSummary, Path, Path | None]:
     """The executive with its run record and PNG report (``executive.session`` plus a hook:
     ``on_executive(ex)`` runs beside the run, e.g. a test aborting in a chosen state and
@@ -358,7 +377,7 @@ async def record_run(
         hook = None if on_executive is None else asyncio.create_task(on_executive(ex))
         try:
             if interactive:
-                summary = await operate(ex)
+                summary = await operate(ex, inp=inp)
             else:
                 summary = await _straight_through(ex)
             if hook is not None:
@@ -418,6 +437,7 @@ async def insert_once(
     on_sim: Callable[[SimChild], None] | None = None,
     sim_args: list[str] | None = None,
     report: bool = True,
+    inp: Input | None = None,
 ) -> RunOutcome:
     """One insertion of ``sc``: on the simulated cell (child process), or on ``config``'s
     devices. The scenario and plan are checked before any device is touched."""
@@ -452,6 +472,7 @@ async def insert_once(
             interactive=interactive,
             on_executive=on_executive,
             report=report,
+            inp=inp,
         )
     return RunOutcome(summary, record, png, None if sim is None else sim.final)
 
