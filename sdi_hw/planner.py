@@ -156,7 +156,7 @@ def build_path(s: Scenario, delta0: float, theta0: float, resolution_deg: float)
         s, placed(prim.tilt(geom, r(theta0), r(s.plan.eps2_deg), psi_end, res)[1:]), "tilt2"
     )
     start = prim.place(prim.state(geom, r(s.plan.eps2_deg), psi_end), t)
-    tuck = prim.tuck(geom, start, res)
+    tuck = prim.tuck(geom, start, res, theta_end=r(s.plan.tuck_end_deg))
     path += _mark(s, tuck[1:], "tuck")
     return path
 

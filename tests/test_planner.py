@@ -22,7 +22,7 @@ def test_every_table_i_preset_is_feasible_with_the_papers_values(name: str) -> N
     assert [k for k in dict.fromkeys(prims)] == ["tilt", "regrasp", "tilt2", "tuck"]
     first, last = p.path[0], p.path[-1]
     assert (first.theta_deg, first.psi_deg) == (90.0, 0.0)
-    assert last.theta_deg == pytest.approx(0.0, abs=1e-6)
+    assert last.theta_deg == pytest.approx(s.plan.tuck_end_deg, abs=1e-6)
     regrasp = [w for w in p.path if w.primitive == "regrasp"]
     assert regrasp[-1].psi_deg == pytest.approx(90.0 - s.plan.eps1_deg)
     assert all(w.equilibrium for w in p.path if w.primitive != "tuck")

@@ -117,6 +117,10 @@ class PlanParams(_Strict, kw_only=True):
     theta0_deg: Annotated[float, msgspec.Meta(gt=0, lt=90)] | None = None
     eps1_deg: Annotated[float, msgspec.Meta(ge=0, lt=90)] = 20.0
     eps2_deg: Annotated[float, msgspec.Meta(ge=0, lt=90)] = 10.0
+    #: Tuck ends here and the part is released: pressing it fully flat with finger #1 pins it
+    #: against the hole floor (the wrist force jumps from ~10 N to 60–75 N in the last degree
+    #: on the simulated cell); released at 1° it drops the last millimetre or two by itself.
+    tuck_end_deg: Annotated[float, msgspec.Meta(ge=0, le=10)] = 1.0
     #: Margin kept inside (theta_l, theta_u) when the planner picks theta0.
     margin_deg: Annotated[float, msgspec.Meta(ge=0, le=20)] = 2.0
 

@@ -140,8 +140,10 @@ def tuck(
     start: GripperState,
     res: float,
     max_turn: float = np.pi / 2,
+    theta_end: float = 0.0,
 ) -> list[GripperState]:
-    """Rotate the gripper about finger #2's tip, at a fixed opening, until θ reaches 0.
+    """Rotate the gripper about finger #2's tip, at a fixed opening, until θ reaches
+    ``theta_end`` (0 by default: the part flat on the floor).
 
     ``start`` is a placed state (hole-corner frame, :func:`place`). Finger #1's tip pushes the
     part down about its end (against the corner wall), sliding along the upper face. Turning
@@ -207,20 +209,22 @@ def tuck(
     while beta < max_turn:
         beta = min(beta + res, max_turn)
         st = at(start.tool_angle + sign * beta, out[-1].theta + 1e-6)
-        if st is None or st.theta <= 1e-9:
+        if st is None or st.theta <= theta_end + 1e-9:
             # the last step: bisect for the turn that lands on θ = 0
             lo, hi = beta - res, beta
             for _ in range(50):
                 mid = 0.5 * (lo + hi)
                 sm = at(start.tool_angle + sign * mid, out[-1].theta + 1e-6)
-                if sm is not None and sm.theta > 1e-9:
+                if sm is not None and sm.theta > theta_end + 1e-9:
                     lo = mid
                 else:
                     hi = mid
             final = at(start.tool_angle + sign * lo, out[-1].theta + 1e-6)
             if final is None:
                 break
-            out.append(replace(final, theta=0.0) if final.theta < 1e-6 else final)
+            out.append(
+                replace(final, theta=0.0) if theta_end == 0 and final.theta < 1e-6 else final
+            )
             return out
         out.append(st)
     raise ValueError(
