@@ -6,6 +6,8 @@ import asyncio
 import time
 from typing import TYPE_CHECKING
 
+from fakes.ur.listener import TcpListener
+
 if TYPE_CHECKING:
     from fakes.ur.controller import FakeURController
 
@@ -134,32 +136,8 @@ def reply(ctrl: FakeURController, line: str) -> str:
     return f"could not understand: '{cmd}'"
 
 
-class DashboardServer:
-    def __init__(self, ctrl: FakeURController) -> None:
-        self.ctrl = ctrl
-        self.server: asyncio.Server | None = None
-        self.writers: set[asyncio.StreamWriter] = set()
-        self.tasks: set[asyncio.Task[None]] = set()
-        self.stalled_until = 0.0
-        self.corrupt = False
-
-    async def start(self, host: str, port: int) -> int:
-        self.server = await asyncio.start_server(self._client, host, port)
-        return self.server.sockets[0].getsockname()[1]
-
-    async def stop(self) -> None:
-        if self.server is not None:
-            self.server.close()
-        self.drop()
-        for t in list(self.tasks):
-            t.cancel()
-        await asyncio.gather(*self.tasks, return_exceptions=True)
-        if self.server is not None:
-            await self.server.wait_closed()
-
-    def drop(self) -> None:
-        for w in list(self.writers):
-            w.transport.abort()
+class DashboardServer(TcpListener):
+    """Port 29999: one command line in, one reply line out."""
 
     async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         task = asyncio.current_task()

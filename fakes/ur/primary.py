@@ -14,6 +14,8 @@ import re
 import time
 from typing import TYPE_CHECKING
 
+from fakes.ur.listener import TcpListener
+
 if TYPE_CHECKING:
     from fakes.ur.controller import FakeURController
 
@@ -65,36 +67,13 @@ class ScriptSplitter:
         return out
 
 
-class ScriptPort:
+class ScriptPort(TcpListener):
     """One of 30001/30002/30003."""
 
     def __init__(self, ctrl: FakeURController, name: str, streams_state: bool) -> None:
-        self.ctrl = ctrl
+        super().__init__(ctrl)
         self.name = name
         self.streams_state = streams_state
-        self.server: asyncio.Server | None = None
-        self.writers: set[asyncio.StreamWriter] = set()
-        self.tasks: set[asyncio.Task[None]] = set()
-        self.stalled_until = 0.0
-        self.corrupt = False
-
-    async def start(self, host: str, port: int) -> int:
-        self.server = await asyncio.start_server(self._client, host, port)
-        return self.server.sockets[0].getsockname()[1]
-
-    async def stop(self) -> None:
-        if self.server is not None:
-            self.server.close()
-        self.drop()
-        for t in list(self.tasks):
-            t.cancel()
-        await asyncio.gather(*self.tasks, return_exceptions=True)
-        if self.server is not None:
-            await self.server.wait_closed()
-
-    def drop(self) -> None:
-        for w in list(self.writers):
-            w.transport.abort()
 
     def broadcast(self, data: bytes) -> None:
         if not self.streams_state:
