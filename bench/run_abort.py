@@ -3,8 +3,9 @@
 Sections (each merged into ``bench/results/run_abort.json``; ``--only NAME`` runs one):
 
 - ``abort``: operator key ``a`` (prompt_toolkit pipe input into the console, as a terminal
-  would deliver it) in moving states, ``r`` to retry between them → the fake controller's
-  ``decel_start`` (its event log, system monotonic clock). Goal: within 50 ms.
+  would deliver it) in every state of the procedure with the arm moving, ``r`` to retry
+  between them where a retry resumes → the fake controller's ``decel_start`` (its event log,
+  system monotonic clock). Goal: within 50 ms; the run record readable after each run.
 - ``scenarios``: one insertion of each Table I scenario: which succeed (executive ``done`` and
   the world says inserted), where the others stop; the expedited card's cycle (contact G →
   release) and regrasp against the paper's 7 s / 2.5 s.
@@ -35,11 +36,24 @@ from bench._machine import machine
 from sdi_hw.cli.run import insert_once
 from sdi_hw.cli.trials import PAPER, run_trials
 from sdi_hw.config import load_scenario, scenario_names
+from sdi_hw.record.reader import read_record
 
 RESULTS = Path(__file__).parent / "results" / "run_abort.json"
 ABORT_GOAL_S = 0.050
-#: States to abort in (the arm moving in each); the run ends after the last.
-ABORT_STATES = ("grasp", "approach", "contact_g", "regrasp")
+#: Runs, and the states to abort in (the arm moving in each), ``r`` between them: every
+#: state of the procedure once. A retry resumes only up to the first tilt (the grasp made at
+#: δ0 still holds there); from the regrasp on, the run ends at the abort, so each of those
+#: states gets a run of its own (the expedited card where its phase is long enough to catch).
+ABORT_RUNS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("card", ("locate_part", "grasp", "locate_hole", "approach", "contact_g", "tilt", "regrasp")),
+    ("expedited", ("tilt2",)),
+    ("card", ("tuck",)),
+    ("expedited", ("release",)),
+)
+#: States whose motion is a servo stream: moving counts only once the state's own stream is
+#: under way (the previous phase's last move may still be settling as the state begins).
+STREAMED = frozenset({"tilt", "regrasp", "tilt2", "tuck"})
+STREAM_UNDER_WAY_S = 0.1
 MOVING_M_S = 0.002
 STEP_TIMEOUT_S = 90.0
 EXPEDITED_CYCLE_GOAL_S = 7.0
@@ -50,26 +64,31 @@ async def _until(ex: Any, cond: Any, timeout_s: float = STEP_TIMEOUT_S) -> None:
     await ex.raw_devices.arm.arm.rtde.wait_for(lambda _s: bool(cond()), timeout_s)
 
 
-async def bench_abort(tmp: Path) -> dict[str, Any]:
+def _moving_in(ex: Any, state: str) -> bool:
+    if ex.state != state:
+        return False
+    if state in STREAMED:
+        p = ex.proc.progress
+        if len(p.seg_t) < 2 or time.monotonic() - p.seg_t0 < STREAM_UNDER_WAY_S:
+            return False
+    return float(np.linalg.norm(ex.raw_devices.arm.arm.tcp_speed()[:3])) > MOVING_M_S
+
+
+async def abort_run(tmp: Path, scenario: str, states: tuple[str, ...]) -> list[dict[str, Any]]:
+    """One run with key presses in ``states``; each press's latency to ``decel_start``."""
     presses: list[tuple[str, float]] = []
     with create_pipe_input() as inp:
 
         async def operator(ex: Any) -> None:
-            arm = ex.raw_devices.arm.arm
-            for i, state in enumerate(ABORT_STATES):
-                await _until(
-                    ex,
-                    lambda st=state: (
-                        ex.state == st and float(np.linalg.norm(arm.tcp_speed()[:3])) > MOVING_M_S
-                    ),
-                )
+            for i, state in enumerate(states):
+                await _until(ex, lambda st=state: _moving_in(ex, st))
                 presses.append((state, time.monotonic()))
                 inp.send_text("a")
                 await _until(ex, lambda: ex.state == "aborted")
-                inp.send_text("r" if i < len(ABORT_STATES) - 1 else "q")
+                inp.send_text("r" if i < len(states) - 1 else "q")
 
         out = await insert_once(
-            load_scenario("card"),
+            load_scenario(scenario),
             out_dir=tmp,
             interactive=True,
             inp=inp,
@@ -82,7 +101,22 @@ async def bench_abort(tmp: Path) -> dict[str, Any]:
     for state, t in presses:
         after = [d for d in decels if d >= t]
         lat = (after[0] - t) if after else None
-        rows.append({"state": state, "key_to_decel_ms": None if lat is None else lat * 1e3})
+        rows.append(
+            {
+                "scenario": scenario,
+                "state": state,
+                "key_to_decel_ms": None if lat is None else lat * 1e3,
+                "run_ended": out.summary.state,
+                "record_complete": read_record(out.record).complete,
+            }
+        )
+    return rows
+
+
+async def bench_abort(tmp: Path) -> dict[str, Any]:
+    rows: list[dict[str, Any]] = []
+    for scenario, states in ABORT_RUNS:
+        rows += await abort_run(tmp, scenario, states)
     lats = [r["key_to_decel_ms"] for r in rows if r["key_to_decel_ms"] is not None]
     return {
         "what": "key 'a' (console pipe input) → decel_start at the fake UR controller",
@@ -90,8 +124,8 @@ async def bench_abort(tmp: Path) -> dict[str, Any]:
         "aborts": rows,
         "max_ms": max(lats) if lats else None,
         "median_ms": statistics.median(lats) if lats else None,
+        "records_readable": all(r["record_complete"] for r in rows),
         "pass": bool(lats) and len(lats) == len(rows) and max(lats) <= ABORT_GOAL_S * 1e3,
-        "run_ended": out.summary.state,
     }
 
 
@@ -138,8 +172,8 @@ async def bench_scenarios(
     }
 
 
-async def bench_trials(tmp: Path, n: int) -> dict[str, Any]:
-    r = await run_trials("card", n, seed=1, out_dir=tmp)
+def bench_trials(tmp: Path, n: int) -> dict[str, Any]:
+    r = run_trials("card", n, seed=1, out_dir=tmp)
     r["trials"] = [{k: v for k, v in t.items() if k != "record"} for t in r["trials"]]
     return r
 
@@ -162,7 +196,7 @@ def main() -> None:
                 bench_scenarios(Path(tmp), args.scenario, results.get("scenarios"))
             )
         if args.only in (None, "trials"):
-            results["trials"] = asyncio.run(bench_trials(Path(tmp), args.trials_n))
+            results["trials"] = bench_trials(Path(tmp), args.trials_n)
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(results, indent=2) + "\n")
     print(json.dumps({k: v for k, v in results.items() if k != "scenarios"}, indent=2)[:3000])

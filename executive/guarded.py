@@ -46,6 +46,11 @@ class GuardTrip:
     elapsed_s: float
 
 
+def _distance_mm(a: Sequence[float], b: Sequence[float]) -> float:
+    d = np.asarray(b, float)[:3] - np.asarray(a, float)[:3]
+    return float(np.linalg.norm(d)) * 1e3
+
+
 @contextlib.contextmanager
 def subscription(ft: ForceSensorPort) -> Iterator[SubscriptionLike]:
     """A wrench subscription that is closed however the block ends."""
@@ -78,11 +83,18 @@ async def guarded_move(
     r_tool_sensor: np.ndarray,
     on_sample: Callable[[WrenchLike], None] | None = None,
     tare: bool = True,
+    fast_mm: float = 0.0,
+    fast_speed_mm_s: float | None = None,
 ) -> GuardTrip:
     """Move along ``move_dir_base`` until ``guard`` trips; return the trip.
 
     ``measure_dir_base`` is the reaction the guard expects (None: against the motion).
     ``tare=False`` keeps the last zero (a second linear move at the same orientation).
+    ``fast_mm`` > 0: the first ``fast_mm`` (free space, short of the expected contact) at
+    ``fast_speed_mm_s``, then the rest at ``speed_mm_s``. The guard watches both stages (one
+    tare, one count): a contact in the fast stage ends the move there, with the larger press
+    of the higher speed. The press after a trip grows with the speed at contact (the guard
+    reacts a few samples late), so only the stretch where no contact is expected goes fast.
     """
     move = unit(move_dir_base)
     measure = -move if measure_dir_base is None else unit(measure_dir_base)
@@ -90,8 +102,9 @@ async def guarded_move(
     fg = ForceGuard.from_config(name, guard, sensor_direction(start_pose, measure, r_tool_sensor))
     if tare:
         await ft.tare()
-    speed = speed_mm_s / 1e3
-    budget_s = max_travel_mm / speed_mm_s + speed / accel_m_s2 + GUARD_SLACK_S
+    fast_mm = min(max(fast_mm, 0.0), max_travel_mm)
+    if fast_speed_mm_s is None or fast_speed_mm_s <= speed_mm_s:
+        fast_mm = 0.0
 
     def condition(s: WrenchLike) -> bool:
         if on_sample is not None:
@@ -103,24 +116,39 @@ async def guarded_move(
     def not_tripped() -> GuardTimeout:
         return GuardTimeout(name, guard.threshold_n, max(fg.max_seen_n, 0.0), time.monotonic() - t0)
 
-    with subscription(ft) as sub:
+    async def stage(sub: SubscriptionLike, mm_s: float, travel_mm: float) -> Any:
+        speed = mm_s / 1e3
+        budget_s = travel_mm / mm_s + speed / accel_m_s2 + GUARD_SLACK_S
         try:
             async with asyncio.timeout(budget_s):
-                res = await arm.move_until(
+                return await arm.move_until(
                     move,
                     speed,
                     sub,
                     condition,
-                    max_distance_m=max_travel_mm / 1e3,
+                    max_distance_m=travel_mm / 1e3,
                     accel_m_s2=accel_m_s2,
                 )
-        except GuardNotTripped:
-            raise not_tripped() from None
         except TimeoutError:
             await arm.stop(GUARD_STOP_DECEL_M_S2)
             raise not_tripped() from None
+
+    with subscription(ft) as sub:
+        res = None
+        if fast_mm > 0:
+            with contextlib.suppress(GuardNotTripped):
+                res = await stage(sub, float(fast_speed_mm_s or speed_mm_s), fast_mm)
+        if res is None:
+            done_mm = _distance_mm(start_pose, arm.tcp_pose())
+            rest_mm = max_travel_mm - done_mm
+            if rest_mm <= 0:
+                raise not_tripped()
+            try:
+                res = await stage(sub, speed_mm_s, rest_mm)
+            except GuardNotTripped:
+                raise not_tripped() from None
     end_pose = [float(v) for v in np.asarray(res.final_pose, float)]
-    travelled = float(np.linalg.norm(np.subtract(end_pose[:3], start_pose[:3]))) * 1e3
+    travelled = _distance_mm(start_pose, end_pose)
     tripped = fg.tripped_at if fg.tripped_at is not None else res.sample
     return GuardTrip(
         guard=name,

@@ -40,13 +40,17 @@ SETTLE_DEADLINE_S = STOP_DEADLINE_S + HOLD_DEADLINE_S + RETREAT_DEADLINE_S + 1.0
 #: States after which moving straight up is safe: nothing of the part touches anything.
 RETREAT_SAFE = frozenset({"locate_part", "locate_hole", "approach"})
 #: Where a retry resumes after a failure in a state; anything else restarts from the start
-#: (the operator puts the part back in its holder first).
+#: (the operator puts the part back in its holder first). Up to the end of the first tilt
+#: the grasp is the one made at δ0 (tilt keeps the contacts at A and B: Section IV), so the
+#: approach, which first lifts the part out of the hole along its normal, can start again;
+#: from the regrasp on, the part has slid in the fingers and only a new grasp is safe.
 RESUME_FROM = {
     "locate_part": "locate_part",
     "grasp": "locate_part",
     "locate_hole": "locate_hole",
     "approach": "approach",
     "contact_g": "approach",
+    "tilt": "approach",
 }
 
 TERMINAL = ("done", "aborted", "fault")

@@ -71,6 +71,16 @@ class CellOptions:
     expedited_approach_offset_mm: float = 4.0
     #: ... and fewer arm/gripper sync points in its fast regrasp.
     expedited_regrasp_chunk_s: float = 0.5
+    #: Its contact searches cross the free stretch (all but the last
+    #: ``expedited_search_margin_mm`` before the expected contact) at this speed, guarded as
+    #: the rest, which goes at the scenario's ``search_mm_s``: the press left by a trip grows
+    #: with the speed at contact (~3.5 N per mm/s on the simulated card), the time of the
+    #: free stretch does not need to. 0 = the whole search at ``search_mm_s``.
+    expedited_search_fast_mm_s: float = 30.0
+    expedited_search_margin_mm: float = 2.0
+    #: ... and its release opens the fingers at this speed (the 2F-85's top speed; the cycle
+    #: ends when they are open).
+    expedited_release_mm_s: float = 150.0
     #: How far past the expected contact a contact search may go.
     contact_extra_mm: float = 10.0
     #: After a contact guard trips, back off at this speed until the reading is down to the
@@ -89,6 +99,9 @@ class CellOptions:
     retreat_mm: float = 40.0
     #: Downward press during the lego push-slide.
     push_press_mm: float = 1.0
+    #: A tuck whose planned openings spread wider than this (mm) opens the gripper along the
+    #: arm's stream (the fixed-grasp tuck); otherwise the opening stays as the regrasp left it.
+    tuck_open_tol_mm: float = 0.5
     #: A regrasp chunk lasts at least this long, so the gripper (Modbus, ~10 ms a request)
     #: gets a new opening at a pace it can follow while the arm streams the chunk.
     regrasp_chunk_s: float = 0.25
@@ -284,9 +297,11 @@ class Procedure:
         frame: TaskFrame | None,
         tare: bool = True,
         relieve_press: bool = False,
+        fast_mm: float = 0.0,
     ) -> GuardTrip:
         """A guarded move along a task-plane direction (or a base one when frame is None);
-        ``relieve_press``: then back off until the reading is down to the threshold."""
+        ``relieve_press``: then back off until the reading is down to the threshold;
+        ``fast_mm``: the first stretch at ``expedited_search_fast_mm_s`` (``guarded_move``)."""
         self._check_safety()
         if frame is not None:
             move = plane_vector(frame, move_plane)
@@ -306,6 +321,8 @@ class Procedure:
             accel_m_s2=self.accel_m_s2,
             r_tool_sensor=self.r_tool_sensor,
             tare=tare,
+            fast_mm=fast_mm,
+            fast_speed_mm_s=self.opt.expedited_search_fast_mm_s,
         )
         if relieve_press and self.opt.relieve_max_mm > 0:
             trip = await relieve(
@@ -542,6 +559,14 @@ class Procedure:
             raise ExecutiveError("contact before the hole was located")
         th, sp, opt = self.sc.thresholds, self.sc.speeds, self.opt
         off_x, off_y = self._approach_offset()
+
+        def free_mm(expected_mm: float) -> float:
+            """The stretch of a search crossed fast (expedited only): short of the contact
+            expected from the located hole by the margin."""
+            if not self.sc.variants.expedited or opt.expedited_search_fast_mm_s <= 0:
+                return 0.0
+            return max(0.0, expected_mm - opt.expedited_search_margin_mm)
+
         await self._guarded(
             "contact_down",
             th.contact_down,
@@ -550,6 +575,7 @@ class Procedure:
             sp.search_mm_s,
             frame,
             relieve_press=True,
+            fast_mm=free_mm(off_y),
         )
         trip = await self._guarded(
             "contact_side",
@@ -562,6 +588,7 @@ class Procedure:
             # zero the floor's reaction away and cost another half second.
             tare=False,
             relieve_press=True,
+            fast_mm=free_mm(off_x),
         )
         # Where G really is: the planned contact pose put where the arm now is, in the plane.
         w = self._nearest("tilt", self.contact_theta_deg)
@@ -585,39 +612,56 @@ class Procedure:
         ws.sort(key=lambda w: -w.theta_deg)
         await self._stream("tilt", ws, "theta", self.sc.speeds.tilt_deg_s, self._frame())
 
-    async def regrasp(self) -> None:
-        """Step 7a: ψ → 90° − ε1 about A, the arm's stream and the opening coordinated.
+    async def _coordinated(
+        self,
+        primitive: str,
+        ws: Sequence[WaypointLike],
+        progress: str,
+        rate_deg_s: float,
+        chunk_s: float,
+    ) -> None:
+        """Stream the arm and open the gripper along the planned openings, together.
 
-        The path is cut into chunks of at least ``regrasp_chunk_s``; in each chunk the arm
-        streams its poses while the gripper opens to the chunk's last planned opening, and both
-        must finish before the next chunk starts, so they never drift further apart than one
-        chunk.
+        The path (in its order) is cut into chunks of at least ``chunk_s``; in each chunk the
+        arm streams its poses while the gripper moves to the chunk's last planned opening, and
+        both must finish before the next chunk starts, so they never drift further apart than
+        one chunk.
         """
-        ws = sorted(self._waypoints("regrasp"), key=lambda w: w.psi_deg)
-        if len(ws) < 2:
-            return
-        frame, rate, opt = self._frame(), self.sc.speeds.regrasp_deg_s, self.opt
-        chunk_s = (
-            opt.expedited_regrasp_chunk_s if self.sc.variants.expedited else opt.regrasp_chunk_s
-        )
-        chunk_deg = max(rate * chunk_s, 1e-6)
+        frame, opt = self._frame(), self.opt
+
+        def prog(w: WaypointLike) -> float:
+            return w.theta_deg if progress == "theta" else w.psi_deg
+
+        chunk_deg = max(rate_deg_s * chunk_s, 1e-6)
         chunks: list[list[WaypointLike]] = [[ws[0]]]
         for w in ws[1:]:
             chunks[-1].append(w)
-            if w.psi_deg - chunks[-1][0].psi_deg >= chunk_deg - 1e-9:
+            if abs(prog(w) - prog(chunks[-1][0])) >= chunk_deg - 1e-9:
                 chunks.append([w])
-        chunks = [c for c in chunks if len(c) >= 2]
-        for chunk in chunks:
-            dt = (chunk[-1].psi_deg - chunk[0].psi_deg) / rate
+        for chunk in (c for c in chunks if len(c) >= 2):
+            dt = abs(prog(chunk[-1]) - prog(chunk[0])) / rate_deg_s
             d_open = abs(chunk[-1].opening_mm - chunk[0].opening_mm)
             speed = max(d_open / max(dt, 1e-3), 1.0)
             grip = self._grip(chunk[-1].opening_mm, speed, opt.regrasp_force_n)
-            _, out = await together(self._stream("regrasp", chunk, "psi", rate, frame), grip)
+            stream = self._stream(primitive, chunk, progress, rate_deg_s, frame)
+            _, out = await together(stream, grip)
             if out.outcome == "stopped":
                 raise ExecutiveError(
-                    f"regrasp: the gripper stopped at {out.width_mm:.1f} mm "
+                    f"{primitive}: the gripper stopped at {out.width_mm:.1f} mm "
                     f"(planned {chunk[-1].opening_mm:.1f} mm)"
                 )
+
+    async def regrasp(self) -> None:
+        """Step 7a: ψ → 90° − ε1 about A, the arm's stream and the opening coordinated
+        (``_coordinated``, in chunks of ``regrasp_chunk_s``)."""
+        ws = sorted(self._waypoints("regrasp"), key=lambda w: w.psi_deg)
+        if len(ws) < 2:
+            return
+        opt = self.opt
+        chunk_s = (
+            opt.expedited_regrasp_chunk_s if self.sc.variants.expedited else opt.regrasp_chunk_s
+        )
+        await self._coordinated("regrasp", ws, "psi", self.sc.speeds.regrasp_deg_s, chunk_s)
 
     async def tilt2(self) -> None:
         """Step 7b: tilt again, θ → ε2 (the dry cell's spring push comes after it)."""
@@ -643,8 +687,15 @@ class Procedure:
     async def tuck(self) -> None:
         """Step 7c: rotate about finger #2's tip until θ = 0 (lego: then the push-slide)."""
         ws = sorted(self._waypoints("tuck"), key=lambda w: -w.theta_deg)
-        frame = self._frame()
-        await self._stream("tuck", ws, "theta", self.sc.speeds.tuck_deg_s, frame)
+        frame, rate, opt = self._frame(), self.sc.speeds.tuck_deg_s, self.opt
+        openings = [w.opening_mm for w in ws]
+        if len(ws) >= 2 and max(openings) - min(openings) > opt.tuck_open_tol_mm:
+            # A tuck that keeps finger #1 where it holds the part (the lego's: the planner's
+            # fixed-grasp tuck) opens the fingers as B slides down finger #2, coordinated with
+            # the arm's stream as in the regrasp.
+            await self._coordinated("tuck", ws, "theta", rate, opt.regrasp_chunk_s)
+        else:
+            await self._stream("tuck", ws, "theta", rate, frame)
         slide = self.sc.variants.push_slide_mm
         if slide > 0:
             self.log("push-slide", slide_mm=slide)
@@ -657,7 +708,9 @@ class Procedure:
         """Open the fingers, then retreat out of the hole."""
         last = self.plan.path[-1].opening_mm if self.plan.path else 0.0
         width = min(last + self.opt.release_margin_mm, self.sc.gripper.max_opening_mm)
-        await self._grip(width, self.opt.grip_speed_mm_s, self.opt.grasp_force_n)
+        fast = self.sc.variants.expedited
+        speed = self.opt.expedited_release_mm_s if fast else self.opt.grip_speed_mm_s
+        await self._grip(width, speed, self.opt.grasp_force_n)
         self.learned.holding = False
         self.learned.released_at = time.monotonic()
         up = np.asarray(self._frame().wall_dir) * self.opt.retreat_mm

@@ -72,10 +72,10 @@ def resample(
     ts = np.linspace(0.0, total, n + 1)[1:]
     slerp = Slerp(t_knots, Rotation.from_matrix(np.stack([m[:3, :3] for m in mats])))
     pos = np.stack([m[:3, 3] for m in mats])
-    out: list[list[float]] = []
-    for t, r in zip(ts, slerp(ts), strict=True):
-        p = [float(np.interp(t, t_knots, pos[:, k])) for k in range(3)]
-        out.append([*p, *(float(v) for v in r.as_rotvec())])
+    # Whole arrays at once (one interp per axis, one slerp call): a 2 s tilt is 1000 poses,
+    # and the per-pose loop cost ~30 ms at the start of every stream.
+    xyz = np.column_stack([np.interp(ts, t_knots, pos[:, k]) for k in range(3)])
+    out: list[list[float]] = np.hstack([xyz, slerp(ts).as_rotvec()]).tolist()
     return ts, out
 
 

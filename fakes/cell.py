@@ -55,6 +55,8 @@ VIEWS: dict[str, tuple[float, float, float]] = {
     "part": (0.35, 20.0, 180.0),
     "hole": (0.4, 30.0, 30.0),
 }
+#: Height the held part's lower tip keeps above the hole's rim at the hole's view pose (m).
+HOLE_VIEW_CLEARANCE_M = 0.01
 #: The FT 300 stream watchdog the simulated cell's configuration asks for (s): 25 frames.
 SIM_FT_STALE_S = 0.25
 #: The UR control program's heartbeat watchdog in the simulated cell's configuration (s).
@@ -270,11 +272,30 @@ class SimCell:
         bodies = {b.name: b for b in self.world.tagged_bodies()}
         out = {}
         for name, (dist, tilt, azimuth) in VIEWS.items():
+            if name == "hole":
+                dist = max(dist, self.hole_view_distance(tilt))
             cam = camera_facing(
                 bodies[name].t_base_tag, dist, tilt_deg=tilt, azimuth_deg=azimuth, roll_deg=10
             )
             out[name] = flange_for_camera(cam, t_flange_cam)
         return out
+
+    def hole_view_distance(self, tilt_deg: float) -> float:
+        """The least camera distance from the hole's tag at which the part held in the hand
+        stays above the rim (m).
+
+        The camera looks along the tool axis, so the held part points at the tag: its lower
+        tip is up to ``flange_to_fingertip - camera z + part length`` ahead of the camera (held
+        anywhere along its length), and off the optical axis by the camera's offset from the
+        tool axis. At 0.4 m the 385 mm container lid went 0.1 m into the cell (a protective
+        stop in locate_hole); the shorter parts keep the 0.4 m of ``VIEWS``.
+        """
+        t_flange_cam = self.world.scene.layout.cam_in_flange
+        ahead = float(self.world.scene.t_flange_tcp[2, 3] - t_flange_cam[2, 3])
+        ahead += float(self.world.scene.part_dims_m[2])
+        side = float(np.linalg.norm(t_flange_cam[:2, 3]))
+        tilt = np.radians(tilt_deg)
+        return ahead + (HOLE_VIEW_CLEARANCE_M + side * np.sin(tilt)) / np.cos(tilt)
 
     def final_report(self) -> dict[str, Any]:
         """Ground truth at the end (for ``sdi run`` on the simulated cell): the world's outcome
@@ -283,7 +304,7 @@ class SimCell:
         s = self.world.snapshot()
         events = [
             {"t": e.t, "kind": e.kind, "detail": {k: v for k, v in e.detail.items() if _plain(v)}}
-            for e in self.ur.log.events
+            for e in self.ur.log.rare
             if e.kind in REPORTED_UR_EVENTS
         ]
         tcp = self.world.tool_pose() @ self.world.scene.t_flange_tcp

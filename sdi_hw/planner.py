@@ -22,6 +22,12 @@ from sdi_hw.mechanics.equilibrium import in_equilibrium
 
 #: Step of the δ0 search (mm) when the planner chooses δ0 or suggests one.
 DELTA_STEP_MM = 0.5
+#: Height of the lip that stands for G where ``hole.corner = "extrusion"`` (mm): a food
+#: container's lip; the simulated cell's (``fakes.world.scene.EXTRUSION_HEIGHT_M``) is the same.
+EXTRUSION_LIP_MM = 3.0
+#: A fixed-opening tuck that would slide finger #1 along the part by more than this share of
+#: δ0 is planned with the fingers opening instead (``primitives.tuck_sliding(fixed_grasp)``).
+TUCK_MAX_A_SLIDE = 0.1
 
 
 @dataclass(frozen=True)
@@ -147,8 +153,14 @@ def build_path(s: Scenario, delta0: float, theta0: float, resolution_deg: float)
     psi_end = r(90.0 - s.plan.eps1_deg)
     t = geom.thickness_mm
 
+    # An extrusion at G (container lid) is a lip, not a wall: once the part's upper corner is
+    # above it (t cos θ > h) the end face rests on its top edge, G is h tan θ from it, not
+    # t sin θ -- i.e. place with thickness min(t, h / cos θ). With t sin θ the tilt from
+    # 15 to 3 deg pushed the lid 1.8 mm into a 3 mm lip (44 N on the simulated cell; 12 N so).
+    lip = EXTRUSION_LIP_MM if s.hole.corner == "extrusion" else np.inf
+
     def placed(states: list[prim.GripperState]) -> list[prim.GripperState]:
-        return [prim.place(st, t) for st in states]
+        return [prim.place(st, min(t, lip / max(np.cos(st.theta), 1e-9))) for st in states]
 
     path = _mark(s, placed(prim.tilt(geom, r(90.0), r(theta0), 0.0, res)), "tilt")
     path += _mark(s, placed(prim.regrasp(geom, r(theta0), 0.0, psi_end, res)[1:]), "regrasp")
@@ -156,7 +168,24 @@ def build_path(s: Scenario, delta0: float, theta0: float, resolution_deg: float)
         s, placed(prim.tilt(geom, r(theta0), r(s.plan.eps2_deg), psi_end, res)[1:]), "tilt2"
     )
     start = prim.place(prim.state(geom, r(s.plan.eps2_deg), psi_end), t)
-    tuck = prim.tuck(geom, start, res, theta_end=r(s.plan.tuck_end_deg))
+    # Finger #2 cannot go down beside the part's end where the pocket leaves it less room than
+    # its thickness (dry cell: 56 - 49 = 7 mm for an 8 mm finger; it hit the far wall at
+    # 150-290 N on the simulated cell): its tip ends above the rim instead, against the end
+    # face of a part that stands proud of the rim (14 mm cell, 10 mm deep receptacle).
+    room = s.hole.floor_mm - s.part.length_mm
+    proud = t > s.hole.depth_mm + 1.0 and room < s.gripper.finger_thickness_mm
+    above_rim = {"end_height": (s.hole.depth_mm + 1.0) / t} if proud else {}
+    tuck = prim.tuck_sliding(geom, start, res, theta_end=r(s.plan.tuck_end_deg), **above_rim)
+    # At a fixed opening finger #1 slides along the upper face towards the part's far end (δ
+    # falls to about the opening). Its rubber drags the part's end off the corner wall on the
+    # frictionless floor when that slide is a large share of δ0 (the lego: 15 → 11.5 mm; its
+    # end 2 mm off the wall and 67 N at θ = 12° on the simulated cell): then the fingers open
+    # instead, finger #1 staying where it holds the part (21 N).
+    slide = delta0 - min(st.delta_mm for st in tuck)
+    if slide > TUCK_MAX_A_SLIDE * delta0:
+        tuck = prim.tuck_sliding(
+            geom, start, res, theta_end=r(s.plan.tuck_end_deg), fixed_grasp=True, **above_rim
+        )
     path += _mark(s, tuck[1:], "tuck")
     return path
 

@@ -132,14 +132,37 @@ async def test_retry_after_a_failed_locate_resumes_there():
     assert cell.commands("arm").count("move_until") == grasps + 2
 
 
-async def test_retry_after_a_fault_in_tilt_restarts_from_the_start():
+async def test_retry_after_a_fault_in_tilt_resumes_at_the_approach():
     _sc, cell, sink, ex = setup("card")
     cell.fail[("arm", "servo_path")] = RuntimeError("RTDE connection dropped")
     summary = await run(ex)
     assert summary.state == "fault" and summary.stopped_in == "tilt"
     assert "RTDE connection dropped" in summary.fault["error"]
+    grasps = cell.commands("gripper").count("move")
     try:
         async with asyncio.timeout(RUN_TIMEOUT_S):
+            summary = await ex.request_retry()
+    finally:
+        await ex.close()
+    assert summary.success
+    entered = states_entered(sink)
+    assert entered[entered.index("retry") + 1] == "approach"
+    # The grasp made at δ0 is kept: the fingers only move again in the regrasp and release.
+    assert "grasp" not in entered[entered.index("retry") :]
+    assert cell.commands("gripper").count("move") > grasps
+
+
+async def test_retry_after_a_fault_in_regrasp_restarts_from_the_start():
+    _sc, cell, sink, ex = setup("card")
+    cell.block_from = "regrasp"
+    task = asyncio.create_task(ex.run())
+    try:
+        async with asyncio.timeout(RUN_TIMEOUT_S):
+            await cell.blocked.wait()
+            assert await ex.request_abort("test")
+            summary = await task
+            assert summary.stopped_in == "regrasp"
+            cell.block_from = None
             summary = await ex.request_retry()
     finally:
         await ex.close()
@@ -317,3 +340,28 @@ async def test_the_configured_guard_direction_is_the_one_measured():
         "card", {"thresholds": {"contact_down": {"threshold_n": 4.0, "direction": [0, 1, 0]}}}
     )
     assert (await run(ex)).success
+
+
+async def test_a_fixed_grasp_tuck_opens_the_gripper_along_the_arm_stream():
+    # The lego's tuck (the real planner: finger #1 stays where it holds the block, the fingers
+    # open as B slides down finger #2): gripper moves interleaved with the tuck's streams.
+    # (10°/s: the chunks are 2.5° of the ~19° tuck; the doubles do not wait for the time)
+    sc = load_scenario("lego", {"speeds": {**FAST["speeds"], "tuck_deg_s": 10}})
+    cell = default_cell(sc)
+    sink = ListSink(cell)
+    ex = Executive(devices_for(cell), sc, None, sink=sink)
+    summary = await run(ex)
+    assert summary.success, summary.fault
+    tuck = [w for w in ex.plan.path if w.primitive == "tuck"]
+    assert max(w.opening_mm for w in tuck) - min(w.opening_mm for w in tuck) > 0.5
+    segs = [m for m in sink.topic("/executive/segment") if m["primitive"] == "tuck"]
+    assert len(segs) >= 2  # more than one chunk
+    t_tuck = next(m["t_s"] for m in sink.topic("/executive/state") if m["to"] == "tuck")
+    t_rel = next(m["t_s"] for m in sink.topic("/executive/state") if m["to"] == "release")
+    grips = [
+        (t, a["width_mm"])
+        for (d, c, t), (_, _, a) in zip(cell.call_times, cell.calls, strict=True)
+        if (d, c) == ("gripper", "move") and t_tuck <= t < t_rel
+    ]
+    assert len(grips) == len(segs)
+    assert grips[-1][1] == pytest.approx(tuck[-1].opening_mm, abs=1e-6)

@@ -97,3 +97,15 @@ async def send_script(port: int, text: str) -> None:
     await w.drain()
     w.close()
     await w.wait_closed()
+
+
+def test_motion_events_outlive_a_flood_of_per_cycle_events() -> None:
+    from fakes.ur.eventlog import MAX_EVENTS, EventLog
+
+    log = EventLog()
+    log.add("decel_start", 0.0, cause="stopl")
+    for k in range(MAX_EVENTS + 10):  # a long servo stream: one input package a cycle
+        log.add("rtde_input", k * 0.002)
+    log.add("at_rest", 1.0, cause="stopl")
+    assert [e.kind for e in log.events if e.kind != "rtde_input"] == ["at_rest"]
+    assert [e.kind for e in log.rare] == ["decel_start", "at_rest"]

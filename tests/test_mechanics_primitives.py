@@ -102,3 +102,48 @@ def test_placing_puts_the_parts_end_against_the_corner_wall() -> None:
         upper_corner = end + g.thickness_mm * np.array([-np.sin(theta), np.cos(theta)])
         assert upper_corner[0] == pytest.approx(0.0, abs=1e-9)  # touching the wall x = 0
         assert end[1] == pytest.approx(0.0)  # lower-face tip on the floor
+
+
+def _tuck_checks(g: prim.PartGeometry, states: list[prim.GripperState]) -> None:
+    thetas = [s.theta for s in states]
+    assert all(b < a for a, b in itertools.pairwise(thetas))
+    for s in states:
+        f = np.array([np.cos(s.tool_angle), np.sin(s.tool_angle)])
+        m = np.array([-f[1], f[0]])
+        n = np.array([-np.sin(s.theta), np.cos(s.theta)])
+        end = prim.corner_offset(s.theta, g.thickness_mm)
+        # finger #1's tip on the upper face, the fingers apart by the opening
+        assert (s.finger1_tip - end) @ n == pytest.approx(g.thickness_mm, abs=1e-6)
+        assert np.linalg.norm(s.finger2_tip - s.finger1_tip) == pytest.approx(s.opening_mm)
+        # B on finger #2's face (not inside it), between its tip and its palm
+        assert (s.contact_b - s.finger2_tip) @ m == pytest.approx(0.0, abs=1e-6)
+        assert (s.contact_b - s.finger2_tip) @ (-f) >= -1e-9
+    last = states[-1]
+    # B ends at finger #2's tip, up the part's end face: the tip clear of the floor
+    assert np.linalg.norm(last.contact_b - last.finger2_tip) == pytest.approx(0.0, abs=1e-6)
+    assert last.finger2_tip[1] > 0.0
+    assert np.degrees(last.psi) < 90.0
+
+
+def test_tuck_sliding_brings_b_to_finger2s_tip_at_a_fixed_opening() -> None:
+    # The lego's tuck: rigidly about finger #2's tip it ended at ψ = 118.6° with B past the
+    # tip (142 N on the simulated cell); sliding B down the face it ends below 90°.
+    g = prim.PartGeometry(48.0, 3.0, 15.0)
+    start = prim.place(prim.state(g, R(20), R(38)), g.thickness_mm)
+    states = prim.tuck_sliding(g, start, R(1), theta_end=R(1))
+    assert states[-1].theta == pytest.approx(R(1))
+    _tuck_checks(g, states)
+    assert all(s.opening_mm == pytest.approx(start.opening_mm) for s in states)
+    # finger #1 slides towards the far end: δ falls from 15 to about the opening
+    assert states[-1].delta_mm == pytest.approx(11.5, abs=0.2)
+
+
+def test_tuck_sliding_with_a_fixed_grasp_keeps_finger1_and_opens() -> None:
+    g = prim.PartGeometry(48.0, 3.0, 15.0)
+    start = prim.place(prim.state(g, R(20), R(38)), g.thickness_mm)
+    states = prim.tuck_sliding(g, start, R(1), theta_end=R(1), fixed_grasp=True)
+    _tuck_checks(g, states)
+    assert all(s.delta_mm == pytest.approx(15.0, abs=1e-6) for s in states)
+    openings = [s.opening_mm for s in states]
+    assert all(b >= a - 1e-9 for a, b in itertools.pairwise(openings))
+    assert openings[-1] == pytest.approx(np.hypot(15.0, 1.5), abs=1e-6)  # δ0 and t/2

@@ -101,3 +101,16 @@ def test_tcp_poses_in_the_base_frame(frame: TaskFrame) -> None:
     assert np.allclose(poses[0][:3, 0], frame.floor_dir, atol=1e-9)
     # and the TCP is midway between the pads: half the card's thickness from the wall
     assert frame.to_plane(poses[0][:3, 3])[0] == pytest.approx(0.0025)
+
+
+def test_lego_tuck_keeps_finger1_on_the_part_and_opens_the_card_tuck_does_not() -> None:
+    # At a fixed opening finger #1 would slide 3.5 mm of the lego's δ0 = 15 mm towards its far
+    # end (its rubber dragging the block off the corner wall): the planner opens the fingers.
+    lego = plan(load_scenario("lego"))
+    tuck = [w for w in lego.path if w.primitive == "tuck"]
+    assert all(w.delta_mm == pytest.approx(lego.delta0_mm, abs=1e-3) for w in tuck)
+    assert tuck[-1].opening_mm > tuck[0].opening_mm + 3.0
+    assert 80.0 < tuck[-1].psi_deg < 90.0  # B at finger #2's tip, not past it (was 118.6°)
+    card = plan(load_scenario("card"))
+    openings = {w.opening_mm for w in card.path if w.primitive == "tuck"}
+    assert len(openings) == 1

@@ -148,3 +148,36 @@ def test_trials_refuses_an_unknown_scenario_and_formats_table_i() -> None:
     text = table([row])
     assert "card" in text and "2/3" in text and "20.1 s" in text
     assert "19/20" in text and "24.0 s" in text  # the paper's Table I beside ours
+
+
+def test_trial_draws_are_seeded_per_trial_and_within_the_stated_bounds() -> None:
+    from sdi_hw.cli import trials as tr
+
+    a = [tr.trial_draw(7, i) for i in range(50)]
+    assert a[3] == tr.trial_draw(7, 3)  # the same trial, whatever order it runs in
+    assert len({d.seed for d in a}) == 50 and a[0] != tr.trial_draw(8, 0)
+    for d in a:
+        assert tr.FT_NOISE_SCALE[0] <= d.ft_noise_scale <= tr.FT_NOISE_SCALE[1]
+        assert tr.CAMERA_NOISE[0] <= d.camera_noise <= tr.CAMERA_NOISE[1]
+        assert all(abs(v) <= tr.OFFSET_MM for v in (*d.part_offset_mm, *d.hole_offset_mm))
+        assert all(tr.FRICTION_SCALE[0] <= v <= tr.FRICTION_SCALE[1] for v in d.friction_scale)
+
+
+def test_the_trials_table_adds_the_overall_rate_and_names_each_failure() -> None:
+    from sdi_hw.cli.trials import PAPER, overall, summarise, table
+
+    ok = {"success": True, "regrasp_s": 20.0, "cycle_s": 33.0}
+    bad = {"success": False, "fault": "ForceLimitExceeded: wrist force 61.0 N", "trial": 2}
+    rows = [
+        summarise("card", 2, 1, [{**ok, "trial": 1}, bad]),
+        summarise("lego", 1, 1, [{**ok, "trial": 1}]),
+    ]
+    o = overall(rows)
+    assert (o["successes"], o["n"]) == (2, 3)
+    assert o["paper"] == {
+        "successes": PAPER["card"]["successes"] + PAPER["lego"]["successes"],
+        "of": 40,
+    }
+    text = table(rows)
+    assert "overall" in text and "2/3" in text and "36/40" in text
+    assert "card trial 2: ForceLimitExceeded: wrist force 61.0 N" in text

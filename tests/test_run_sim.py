@@ -134,3 +134,100 @@ async def test_a_guard_that_never_trips_faults_with_a_clear_error(tmp_path: Path
     assert "guard 'edge_search' never tripped: threshold 3.00 N" in s.fault["error"]
     assert out.sim is not None and out.sim["world"]["part_grasped"] is False
     assert read_record(out.record).complete
+
+
+#: A streamed phase counts as under way this long after its stream began: before that the
+#: arm may still be settling from the previous phase's last move.
+STREAM_UNDER_WAY_S = 0.3
+
+
+def _streaming(ex: Executive) -> bool:
+    """The current state's own servo stream is under way (``Progress`` holds its segment
+    only while it runs)."""
+    p = ex.proc.progress
+    return len(p.seg_t) >= 2 and time.monotonic() - p.seg_t0 > STREAM_UNDER_WAY_S
+
+
+def _decel_latencies(out: Any, aborts: list[tuple[str, float]]) -> None:
+    """Each abort reached the fake controller as a deceleration, within the bound."""
+    assert out.sim is not None
+    decels = [e["t"] for e in out.sim["ur_events"] if e["kind"] == "decel_start"]
+    for state, t_abort in aborts:
+        after = [t for t in decels if t >= t_abort]
+        assert after, f"no deceleration at the controller after the abort in {state}"
+        assert after[0] - t_abort < DECEL_BOUND_S, (state, after[0] - t_abort)
+
+
+def _moving_in(ex: Executive, state: str) -> bool:
+    """In ``state`` with the arm moving by that state's own command."""
+    streamed = state in ("tilt", "regrasp", "tilt2", "tuck")
+    return ex.state == state and (_streaming(ex) or not streamed) and _moving(ex)
+
+
+async def test_abort_in_each_state_up_to_the_tilt_resumes_and_abort_in_tuck_holds_the_part(
+    tmp_path: Path,
+) -> None:
+    aborts: list[tuple[str, float]] = []
+    resumed: list[str] = []
+
+    async def abort_when_moving_in(ex: Executive, state: str) -> None:
+        await _until(ex, lambda: _moving_in(ex, state))
+        aborts.append((state, time.monotonic()))
+        await ex.request_abort(f"test abort in {state}")
+        assert ex.state == "aborted"
+
+    async def operator(ex: Executive) -> None:
+        # Up to the first tilt the grasp made at δ0 still holds: each abort is retried, and
+        # the retry resumes where it is safe (the view moves, the approach, which first lifts
+        # the part out of the hole along its normal).
+        retry: asyncio.Task[Any] | None = None
+        for state in ("locate_part", "locate_hole", "approach", "tilt"):
+            await abort_when_moving_in(ex, state)
+            if retry is not None:
+                await retry
+            retry = asyncio.create_task(ex.request_retry())
+            await _until(ex, lambda: ex.state not in ("aborted", "retry"))
+            resumed.append(ex.state)
+        # The tuck, the last motion with the part in the fingers; the run ends there.
+        await abort_when_moving_in(ex, "tuck")
+        assert retry is not None
+        await retry
+
+    out = await insert_once(
+        load_scenario("card"), out_dir=tmp_path / "runs", on_executive=operator, report=False
+    )
+    s = out.summary
+    assert s.state == "aborted" and s.stopped_in == "tuck", s
+    assert [a[0] for a in aborts] == ["locate_part", "locate_hole", "approach", "tilt", "tuck"]
+    assert resumed == ["locate_part", "locate_hole", "approach", "approach"]
+    _decel_latencies(out, aborts)
+    # The gripper held through the abort in the tuck: the part is still in the fingers.
+    assert out.sim is not None and out.sim["world"]["part_grasped"] is True
+    rec = read_record(out.record)
+    assert rec.complete
+    moves = [(m["from"], m["to"]) for m in rec.topic("/executive/state")]
+    assert ("tilt", "aborted") in moves and ("retry", "approach") in moves
+    assert moves[-1] == ("tuck", "aborted")
+
+
+@pytest.mark.parametrize("state", ["tilt2", "release"])
+async def test_abort_in_the_last_phases_stops_the_arm(tmp_path: Path, state: str) -> None:
+    # The expedited card: the same phases, short enough for a test each.
+    aborts: list[tuple[str, float]] = []
+
+    async def operator(ex: Executive) -> None:
+        await _until(ex, lambda: _moving_in(ex, state))
+        aborts.append((state, time.monotonic()))
+        await ex.request_abort(f"test abort in {state}")
+
+    out = await insert_once(
+        load_scenario("expedited"), out_dir=tmp_path / "runs", on_executive=operator, report=False
+    )
+    assert out.summary.state == "aborted" and out.summary.stopped_in == state, out.summary
+    _decel_latencies(out, aborts)
+    rec = read_record(out.record)
+    assert rec.complete
+    # The abort's stop, then the gripper's hold, and nothing else: it never opens on an abort.
+    cmds = [(c["device"], c["command"]) for c in rec.topic("/commands")]
+    last_stop = len(cmds) - 1 - cmds[::-1].index(("arm", "stop"))
+    assert cmds[last_stop:] == [("arm", "stop"), ("gripper", "stop")], cmds[last_stop:]

@@ -69,6 +69,14 @@ REOPEN_INTERVAL_S = 0.05
 RX_LIMIT = 4096
 #: A subscriber that falls this many samples behind loses the oldest ones.
 SUBSCRIPTION_DEPTH = 256
+#: ``tare()`` without a count averages until the mean's standard error is at most this on
+#: every force axis (N) and torque axis (N·m), after at least ``TARE_MIN_SAMPLES`` readings
+#: (at most ``tare_samples``). 0.05 N is a tenth of the guards' 0.5 N hysteresis; the FT 300's
+#: ~0.1 N noise gets there in the minimum, 10 readings (0.1 s at 100 Hz), where a fixed 50
+#: took 0.5 s before every guarded move.
+TARE_MIN_SAMPLES = 10
+TARE_SEM_N = 0.05
+TARE_SEM_NM = 0.002
 
 EventKind = Literal["stale", "fresh", "link_lost", "reconnected"]
 
@@ -493,17 +501,50 @@ class FT300:
         raise RobotiqTimeout(f"FT 300 kept streaming after {JAM_TRIES} stop jams")
 
     async def tare(self, samples: int | None = None) -> tuple[float, ...]:
-        """Average the next ``samples`` raw readings and use them as the bias (host zeroing,
-        spec §3.7). Returns the bias."""
-        n = samples or self.config.tare_samples
+        """Average raw readings and use the mean as the bias (host zeroing, spec §3.7).
+        Returns the bias.
+
+        With ``samples``: exactly the next ``samples`` readings. Without: until the mean is
+        known well enough — its standard error at most ``TARE_SEM_N`` on every force axis and
+        ``TARE_SEM_NM`` on every torque axis, after at least ``TARE_MIN_SAMPLES`` readings —
+        and at most ``config.tare_samples``. A quiet sensor at rest is zeroed in 0.1 s; a
+        noisy one, or a load still settling after a move (which spreads the readings),
+        averages longer.
+        """
+        fixed = samples is not None
+        n_max = int(samples) if samples is not None else self.config.tare_samples
+        n_min = n_max if fixed else min(TARE_MIN_SAMPLES, n_max)
         if not self.streaming:
             raise FTNotStreaming("tare needs the stream running")
+        # Sums of the readings shifted by the first one (no cancellation in the variance).
+        ref: tuple[float, ...] | None = None
         acc = [0.0] * 6
-        with self.subscribe(depth=n + 16) as sub:
-            async with asyncio.timeout(n * 0.01 * 3 + 0.5):
-                for _ in range(n):
+        acc2 = [0.0] * 6
+        n = 0
+        with self.subscribe(depth=n_max + 16) as sub:
+            async with asyncio.timeout(n_max * 0.01 * 3 + 0.5):
+                while n < n_max:
                     raw = (await sub.get()).raw
+                    if ref is None:
+                        ref = tuple(raw)
                     for i in range(6):
-                        acc[i] += raw[i]
-        self.bias = tuple(a / n for a in acc)
+                        d = raw[i] - ref[i]
+                        acc[i] += d
+                        acc2[i] += d * d
+                    n += 1
+                    if n >= n_min and not fixed and self._tare_settled(acc, acc2, n):
+                        break
+        assert ref is not None
+        self.bias = tuple(r + a / n for r, a in zip(ref, acc, strict=True))
         return self.bias
+
+    @staticmethod
+    def _tare_settled(acc: list[float], acc2: list[float], n: int) -> bool:
+        """The standard error of the mean within ``TARE_SEM_N`` / ``TARE_SEM_NM``."""
+        if n < 2:
+            return False
+        for i in range(6):
+            var = max(acc2[i] - acc[i] * acc[i] / n, 0.0) / (n - 1)
+            if var / n > (TARE_SEM_N if i < 3 else TARE_SEM_NM) ** 2:
+                return False
+        return True

@@ -20,6 +20,12 @@ import numpy as np
 #: about 10 s of history. Kept small: long-lived Python objects make the garbage collector's
 #: full passes slow, and a pause of tens of milliseconds is a missed stream of packages.
 MAX_EVENTS = 5_000
+#: Kinds that come once per cycle (an RTDE input package each 2 ms while a stream runs): they
+#: alone would push every other event out of :data:`MAX_EVENTS` within seconds.
+PER_CYCLE_KINDS = frozenset({"rtde_input"})
+#: The other events (motion starts and stops, faults, programs, messages: a few a second at
+#: most) are also kept apart, this many, so a whole run's motion history survives a stream.
+MAX_RARE_EVENTS = 20_000
 #: Cycle records kept: 20 s at 500 Hz.
 MAX_CYCLES = 10_000
 
@@ -88,6 +94,8 @@ class EventLog:
 
     def __init__(self) -> None:
         self.events: deque[ControllerEvent] = deque(maxlen=MAX_EVENTS)
+        #: Every event but the per-cycle ones, kept longer (see :data:`MAX_RARE_EVENTS`).
+        self.rare: deque[ControllerEvent] = deque(maxlen=MAX_RARE_EVENTS)
         self.cycles = CycleRing()
         self._waiters: list[asyncio.Future[None]] = []
         self._count = 0
@@ -95,6 +103,8 @@ class EventLog:
     def add(self, kind: str, timestamp: float, /, **detail: Any) -> ControllerEvent:
         ev = ControllerEvent(time.monotonic(), timestamp, kind, detail)
         self.events.append(ev)
+        if kind not in PER_CYCLE_KINDS:
+            self.rare.append(ev)
         self._count += 1
         waiters, self._waiters = self._waiters, []
         for w in waiters:

@@ -123,12 +123,15 @@ class MujocoWorld:
         self._b_flange = name(m, mujoco.mjtObj.mjOBJ_BODY, "flange")
         self._b_tool = name(m, mujoco.mjtObj.mjOBJ_BODY, "tool")
         self._b_part = name(m, mujoco.mjtObj.mjOBJ_BODY, "part")
+        self._t_body_part = np.linalg.inv(self.scene.t_part_body)
         self._mocap = int(m.body_mocapid[name(m, mujoco.mjtObj.mjOBJ_BODY, "flange_mocap")])
         self._g_pad1 = name(m, mujoco.mjtObj.mjOBJ_GEOM, "pad1")
         self._g_pad2 = name(m, mujoco.mjtObj.mjOBJ_GEOM, "pad2")
         self._g_part = name(m, mujoco.mjtObj.mjOBJ_GEOM, "part")
         self._q_pad1 = int(m.jnt_qposadr[name(m, mujoco.mjtObj.mjOBJ_JOINT, "pad1")])
         self._q_pad2 = int(m.jnt_qposadr[name(m, mujoco.mjtObj.mjOBJ_JOINT, "pad2")])
+        j_spring = name(m, mujoco.mjtObj.mjOBJ_JOINT, "spring_plate")
+        self._q_spring = None if j_spring < 0 else int(m.jnt_qposadr[j_spring])
         self._s_force = int(m.sensor_adr[name(m, mujoco.mjtObj.mjOBJ_SENSOR, "ft_force")])
         self._s_torque = int(m.sensor_adr[name(m, mujoco.mjtObj.mjOBJ_SENSOR, "ft_torque")])
         self._geom_names = [
@@ -272,6 +275,14 @@ class MujocoWorld:
         """The hole frame: origin at G, x along the floor, z out of the hole."""
         return self.scene.t_base_hole.copy()
 
+    def spring_compression(self) -> float | None:
+        """Ground truth: how far the receptacle's spring terminal is pushed in from its rest
+        stop (m); None when the hole has none (``scene.SpringTerminal``)."""
+        if self._q_spring is None:
+            return None
+        with self._lock:
+            return -float(self.data.qpos[self._q_spring])
+
     def contact_forces(self) -> dict[str, Array]:
         """Ground truth: the summed contact force (base frame, N) on the part per other geom."""
         with self._lock:
@@ -389,9 +400,7 @@ class MujocoWorld:
         tool = np.eye(4)
         tool[:3, :3] = d.xmat[self._b_tool].reshape(3, 3)
         tool[:3, 3] = d.xpos[self._b_tool]
-        part = np.eye(4)
-        part[:3, :3] = d.xmat[self._b_part].reshape(3, 3)
-        part[:3, 3] = d.xpos[self._b_part]
+        part = self._part_frame()
         opening = float(d.qpos[self._q_pad1] + d.qpos[self._q_pad2])
         ncon = d.ncon
         pairs = np.array(d.contact.geom[:ncon], dtype=int).reshape(-1, 2)
@@ -413,6 +422,13 @@ class MujocoWorld:
                 self._step_time_sum += elapsed
                 self._step_time_max = max(self._step_time_max, elapsed)
                 self._stepped.notify_all()
+
+    def _part_frame(self) -> Array:
+        """The part frame (lower tip centre) from its body's (at its centre: see scene.py)."""
+        body = np.eye(4)
+        body[:3, :3] = self.data.xmat[self._b_part].reshape(3, 3)
+        body[:3, 3] = self.data.xpos[self._b_part]
+        return body @ self._t_body_part
 
     def _part_forces_locked(self) -> dict[str, Array]:
         m, d = self.model, self.data
@@ -458,11 +474,32 @@ class MujocoWorld:
             return
         self._grasped_now = False
         released = self._setpoint > self._held_opening + RELEASE_MARGIN_M
-        part = np.eye(4)
-        part[:3, :3] = self.data.xmat[self._b_part].reshape(3, 3)
-        part[:3, 3] = self.data.xpos[self._b_part]
-        placed = self._in_pocket(part, PLACED_TILT_RAD)
+        part = self._part_frame()
+        placed = self._in_pocket(part, PLACED_TILT_RAD) or self._tucking(part)
         self._slipped = not (released or placed)
+
+    def _tucking(self, t_base_part: Array) -> bool:
+        """In the tuck (θ below the plan's ε2) with the part's lower end already in the pocket:
+        a part that leaves the hand there drops the rest of the way into the pocket, which is
+        where the tuck takes it. Measured: the dry cell, its spring pushed, clears the far
+        wall and falls off finger #1 at θ ≈ 19° (< ε2 = 30°) whenever mu_b is 0.85x nominal
+        (2 of 4 trials), and lies in its receptacle. A part lost in the regrasp (at θ0 > ε2)
+        is still a slip."""
+        eps2 = np.radians(self.scene.scenario.plan.eps2_deg)
+        if eps2 <= PLACED_TILT_RAD:
+            return False
+        c = self._corners_in_hole(t_base_part)[[0, 2, 4, 6]]  # the lower end (z = 0)
+        floor, width, depth = self.scene.hole_dims_m
+        top, tol = max(depth, self.scene.part_dims_m[0]), INSERTED_TOL_M
+        lower_in = (
+            (c[:, 0] >= -tol).all()
+            and (c[:, 0] <= floor + tol).all()
+            and (np.abs(c[:, 1]) <= width / 2 + tol).all()
+            and (c[:, 2] >= -tol).all()
+            and (c[:, 2] <= top + tol).all()
+        )
+        axis_out = float(self.scene.t_base_hole[:3, 2] @ t_base_part[:3, 2])
+        return bool(lower_in and abs(axis_out) < np.sin(eps2))
 
     def _corners_in_hole(self, t_base_part: Array) -> Array:
         t, w, length = self.scene.part_dims_m
@@ -474,6 +511,9 @@ class MujocoWorld:
 
     def _in_pocket(self, t_base_part: Array, tilt: float = INSERTED_TILT_RAD) -> bool:
         floor, width, depth = self.scene.hole_dims_m
+        # A part thicker than the hole is deep (the 14 mm dry cell in its 10 mm receptacle)
+        # lies in it when it lies on the floor between the walls; it stands proud of the rim.
+        top = max(depth, self.scene.part_dims_m[0])
         c = self._corners_in_hole(t_base_part)
         tol = INSERTED_TOL_M
         inside = (
@@ -481,7 +521,7 @@ class MujocoWorld:
             and (c[:, 0] <= floor + tol).all()
             and (np.abs(c[:, 1]) <= width / 2 + tol).all()
             and (c[:, 2] >= -tol).all()
-            and (c[:, 2] <= depth + tol).all()
+            and (c[:, 2] <= top + tol).all()
         )
         axis_out = float(self.scene.t_base_hole[:3, 2] @ t_base_part[:3, 2])
         return bool(inside and abs(axis_out) < np.sin(tilt))

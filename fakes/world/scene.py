@@ -10,16 +10,21 @@ What is in it, in the robot base frame (z up):
 - the hole fixture, built in the hole frame (origin at the corner G, x along the floor into the
   hole, z out of the hole): a floor plate, four walls whose tops are the rims, in a level
   surface or in a vertical wall (``TaskFrame.level`` / ``TaskFrame.vertical``);
-- the tool: a mocap body (the commanded flange), a free ``flange`` body welded to it softly,
+- the tool: a mocap body (the commanded flange), a free ``flange`` body welded to it softly
+  (its frame at the TCP, the weld anchored at the flange: see the note on free bodies' frames),
   and under it the ``tool`` body (sensor site ``ft`` at the flange origin, palm, two finger pads
   on slide joints along the tool x axis: finger #1 at −x, finger #2 at +x, fingertips
   ``flange_to_fingertip`` along the tool z axis);
-- AprilTags as thin visual-only plates on the part and beside the hole.
+- AprilTags as thin visual-only plates on the part and beside the hole;
+- the dry cell's receptacle: a spring terminal at G (``SpringTerminal``, a plate on a sprung
+  slide joint) that the cell must compress to lie in the pocket; the container lid's hole: a
+  low lip at G instead of a corner wall (``EXTRUSION_HEIGHT_M``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -27,7 +32,7 @@ from scipy.spatial.transform import Rotation
 from fakes.world.base import Array
 from fakes.world.contact import ContactParams
 from sdi_hw.config import Scenario
-from sdi_hw.geometry import TaskFrame, hole_pose_matrix, se3
+from sdi_hw.geometry import TaskFrame, hole_pose_matrix, invert, se3
 
 #: The table plane lies this far below the working surface: it only catches a dropped part.
 TABLE_DROP_M = 0.05
@@ -51,6 +56,73 @@ FLANGE_MASS_KG = 0.3
 START_CLEARANCE_M = 0.05
 #: Tag plates are this thick (m) and stand this far off the face they are on.
 TAG_THICKNESS_M = 0.0002
+
+# Where the free bodies' frames are (a numerical choice, not a physical one). MuJoCo integrates
+# a free body's position linearly from its origin's velocity, so while the hand turns at ω two
+# free bodies held together by friction alone (friction is a velocity constraint, nothing pulls
+# a position error back) drift apart by |origin1 - origin2| * (ω dt)^2 / 2 per step, along the
+# line between their origins. With the gripper's free body at the flange and the part's at its
+# lower tip (0.29 m apart for the card held at δ0) the view move of ``sdi run`` (140° at up to
+# 5 rad/s) pushed the card 3.0 mm out of the grasp towards the fingertips at any grip force,
+# friction, cone, impratio or noslip (measured: drift rate 8.5 mm/s at 5.4 rad/s, gravity off
+# alike); in a real 2F-85 grasp it would not move (it needs ~0.02 N of ~40 N of friction).
+# So the gripper's free body has its origin at the fingertips (TCP) and the part's at its
+# centre: 3.0 -> 0.34 mm (measured) for the same move, ~ the 32 mm between TCP and the card's
+# centre. The weld keeps its anchor at the flange, so the arm's compliance is unchanged
+# (measured at the TCP: 44.7 N/mm across, 69.3 N/mm along the tool axis, before and after).
+
+
+@dataclass(frozen=True)
+class SpringTerminal:
+    """The spring-loaded terminal of a dry cell receptacle, at the G end of the pocket.
+
+    A plate on a slide joint along the floor (hole x), pushed towards the far wall by a coil
+    spring and held at rest by a stop, so the pocket between its face and the far wall is
+    shorter than the cell: the cell drops in only once it has compressed the spring
+    (Section V-C: "the spring is compressed by pushing the battery horizontally to fully
+    insert the battery"). The numbers are an AA holder's: a conical contact spring of
+    ~0.5 N/mm with a few newtons of preload and 5-10 mm of travel.
+    """
+
+    #: Plate face at rest, from the corner wall (m). The cell (49 mm) lies flat in the
+    #: 56 mm pocket only with its end at <= 7 mm; on its way down (about its lower end at
+    #: the plate) its far corner sweeps l*cos(theta) + t*sin(theta), 51 mm at theta = 16 deg.
+    #: At rest (8 mm) the far end lands on the far wall's rim; pushed 4 mm (to 4 mm) it clears
+    #: the far wall with 1 mm to spare, then the spring pushes it against the far wall.
+    rest_m: float = 0.008
+    #: Plate thickness (m) and the gap to the pocket's side walls (m, each side).
+    thickness_m: float = 0.002
+    side_gap_m: float = 0.0005
+    #: The plate covers the cell's whole end face (an AA terminal meets its centre, 7 mm up):
+    #: as tall as the cell is thick where the pocket is shallower (14 mm vs 10 mm).
+    min_height_m: float = 0.0
+    #: Spring rate (N/m) and preload at rest (N). The preload is above the 3 N side guard of
+    #: the contact search (the search stops on the plate, not in the spring) and the push
+    #: of 4 mm needs 5 + 2 = 7 N, well inside what the grasp's friction holds.
+    stiffness_n_m: float = 500.0
+    preload_n: float = 5.0
+    mass_kg: float = 0.005
+    #: Critically damped for the plate's mass (2*sqrt(k*m) = 3.2 N*s/m), rounded up.
+    damping_n_s_m: float = 4.0
+    #: Reflected inertia on the joint: keeps the light plate's contact stable at 2 ms.
+    armature_kg: float = 0.02
+
+
+#: The pocket between a spring terminal at rest and the far wall is this much shorter than the
+#: cell (m): the cell must compress the spring to lie in it (see ``SpringTerminal.rest_m``).
+SHORT_AT_REST_M = 0.001
+
+
+def spring_terminal_of(scenario: Scenario) -> SpringTerminal | None:
+    """The scenario's spring terminal: the receptacle whose procedure pushes the cell
+    horizontally before the tuck (``variants.spring_push_mm``) has one; other holes none."""
+    if scenario.variants.spring_push_mm <= 0:
+        return None
+    # At rest the pocket is SHORT_AT_REST_M shorter than the cell (8 mm for the dry cell).
+    room = (scenario.hole.floor_mm - scenario.part.length_mm) / 1000
+    return SpringTerminal(
+        rest_m=room + SHORT_AT_REST_M, min_height_m=scenario.part.thickness_mm / 1000
+    )
 
 
 def _tool_down(x: float, y: float, z: float) -> Array:
@@ -112,6 +184,8 @@ class Scene:
     part_dims_m: tuple[float, float, float]  # thickness, width, length
     hole_dims_m: tuple[float, float, float]  # floor, width, depth
     tool_mass_kg: float
+    #: The part body's frame in the part frame (MuJoCo's body sits at the part's centre).
+    t_part_body: Array = field(default_factory=lambda: np.eye(4))
 
 
 def task_frame_of(scenario: Scenario, layout: CellLayout) -> TaskFrame:
@@ -148,6 +222,78 @@ def _tag_geom(name: str, t_body_tag: Array, size: float) -> str:
     )
 
 
+#: The container's extrusion at G (``hole.corner = "extrusion"``, the container lid): no
+#: concave corner, a lip along the container's edge that the lid's rim channel fits over
+#: (Section V-C). A food container's lip: about 3 mm tall and 3 mm wide. Beyond it (away
+#: from the hole) the container's edge is at floor level: there is no wall to find.
+EXTRUSION_HEIGHT_M = 0.003
+EXTRUSION_WIDTH_M = 0.003
+
+
+#: Friction of a vertical hole's ledge (its corner wall, under the pocket) when the scenario's
+#: mu_g is lower: printed plastic on printed plastic, the low end of 0.2-0.4. The ledge carries
+#: the part's weight once it is in the pocket; at mu_g = 0 (the planner's conservative bound on
+#: G, used as every hole surface's friction) the part stands on its 5 mm end on a frictionless
+#: shelf: nothing damps a sideways drift, and the card released flat in the pocket slid out
+#: along the ledge at ~1 mm/s and toppled out to the table (in direct drive and through
+#: ``sdi run``, whatever the opening speed). A level hole's floor carries the weight with the
+#: normal force alone and keeps mu_g.
+VERTICAL_LEDGE_MU = 0.2
+
+
+def _ledge_attr(hole: Any, mu_g: float, fric: Any, attr: str) -> str:
+    """The corner wall's contact attributes: the hole's, but a vertical hole's ledge carries
+    the part's weight and gets at least ``VERTICAL_LEDGE_MU``."""
+    if hole.orientation != "vertical" or mu_g >= VERTICAL_LEDGE_MU:
+        return attr
+    return f'{fric(VERTICAL_LEDGE_MU)} priority="1" rgba="0.55 0.6 0.7 1"'
+
+
+def _corner_geom(kind: str, rim: float, w_h: float, depth: float, attr: str) -> str:
+    """The hole's side at G: a wall as deep as the hole (a concave corner), or the lid's
+    extrusion (a low lip; named ``hole_wall_corner`` too, it is what G is found against)."""
+    if kind == "extrusion":
+        return _box(
+            "hole_wall_corner",
+            (-EXTRUSION_WIDTH_M, -w_h / 2 - rim, 0),
+            (0, w_h / 2 + rim, EXTRUSION_HEIGHT_M),
+            attr,
+        )
+    return _box("hole_wall_corner", (-rim, -w_h / 2 - rim, 0), (0, w_h / 2 + rim, depth), attr)
+
+
+def _spring_terminal_xml(
+    sp: SpringTerminal,
+    w_h: float,
+    depth: float,
+    attr: str,
+    solref: tuple[float, ...],
+    solimp: tuple[float, ...],
+) -> str:
+    """A child body of the hole: the plate on a slide joint along hole x. Range 0 is the rest
+    stop; ``springref`` beyond it gives the preload (k * springref at the stop). MuJoCo
+    filters parent-child contacts, so the plate never touches the hole's own floor/walls.
+    The stop is as stiff as a contact (``[contact]`` solref/solimp): with MuJoCo's default
+    limit softness (20 ms) the 5 N preload pushed the plate 2.9 mm past its stop (measured)."""
+    h = max(depth, sp.min_height_m)
+    travel = sp.rest_m - sp.thickness_m
+    half_w = w_h / 2 - sp.side_gap_m
+    geom = _box(
+        "spring_plate",
+        (-sp.thickness_m, -half_w, 0.0005),
+        (0.0, half_w, h),
+        f'mass="{sp.mass_kg}" {attr}',
+    )
+    return (
+        f'<body name="spring_plate" pos="{_v(sp.rest_m, 0, 0)}">'
+        f'<joint name="spring_plate" type="slide" axis="1 0 0" range="{-travel} 0" '
+        f'stiffness="{sp.stiffness_n_m}" springref="{sp.preload_n / sp.stiffness_n_m}" '
+        f'damping="{sp.damping_n_s_m}" armature="{sp.armature_kg}" limited="true" '
+        f'solreflimit="{_v(*solref)}" solimplimit="{_v(*solimp)}"/>'
+        f"{geom}</body>"
+    )
+
+
 def build_scene(
     scenario: Scenario, params: ContactParams, layout: CellLayout | None = None
 ) -> Scene:
@@ -170,6 +316,8 @@ def build_scene(
     home_z = max(lay.flange_home_z, surface + l_p + tip_z + START_CLEARANCE_M)
     t_flange_home = _tool_down(lay.part_home[0], lay.part_home[1], home_z)
     t_flange_tcp = se3(None, (0.0, 0.0, tip_z))
+    # The part body's frame at the part's centre (see the note on free bodies' frames).
+    t_part_body = se3(None, (0.0, 0.0, l_p / 2))
 
     def fric(mu: float) -> str:
         return f'friction="{_v(max(mu, 1e-6), fx.torsional, fx.rolling)}"'
@@ -186,7 +334,7 @@ def build_scene(
             (floor + r_, w_h / 2 + r_, 0),
             hole_attr,
         ),
-        _box("hole_wall_corner", (-r_, -w_h / 2 - r_, 0), (0, w_h / 2 + r_, depth), hole_attr),
+        _corner_geom(hole.corner, r_, w_h, depth, _ledge_attr(hole, fr.mu_g, fric, hole_attr)),
         _box(
             "hole_wall_far", (floor, -w_h / 2 - r_, 0), (floor + r_, w_h / 2 + r_, depth), hole_attr
         ),
@@ -204,6 +352,9 @@ def build_scene(
         np.array([-t_p / 2, 0.0, 0.7 * l_p]), np.array([-1.0, 0, 0]), np.array([0, -1.0, 0])
     )
     hole_geoms.append(_tag_geom("tag_hole", t_hole_tag, lay.hole_tag_size_m))
+    spring = spring_terminal_of(scenario)
+    if spring is not None:
+        hole_geoms.append(_spring_terminal_xml(spring, w_h, depth, hole_attr, ct.solref, ct.solimp))
 
     jaw_x = t_p / 2 + HOLDER_CLEARANCE_M
     hy = w_p / 2 + 0.005
@@ -255,17 +406,17 @@ def build_scene(
     <body name="hole" pos="{_v(*t_base_hole[:3, 3])}" quat="{_quat(t_base_hole[:3, :3])}">
       {"".join(hole_geoms)}
     </body>
-    <body name="part" pos="{_v(*t_base_part[:3, 3])}" quat="{part_q}">
+    <body name="part" pos="{_v(*(t_base_part @ t_part_body)[:3, 3])}" quat="{part_q}">
       <freejoint name="part_free"/>
-      <geom name="part" type="box" pos="0 0 {l_p / 2}" size="{_v(t_p / 2, w_p / 2, l_p / 2)}"
+      <geom name="part" type="box" pos="0 0 0" size="{_v(t_p / 2, w_p / 2, l_p / 2)}"
             mass="{part.mass_kg}" {fric(fx.part)} rgba="0.9 0.5 0.2 1"/>
-      {_tag_geom("tag_part", t_part_tag, lay.part_tag_size_m)}
+      {_tag_geom("tag_part", invert(t_part_body) @ t_part_tag, lay.part_tag_size_m)}
     </body>
     <body name="flange_mocap" mocap="true" pos="{_v(*tf[:3, 3])}" quat="{_quat(tf[:3, :3])}"/>
-    <body name="flange" pos="{_v(*tf[:3, 3])}" quat="{_quat(tf[:3, :3])}">
+    <body name="flange" pos="{_v(*(tf @ t_flange_tcp)[:3, 3])}" quat="{_quat(tf[:3, :3])}">
       <freejoint name="flange_free"/>
-      <inertial pos="0 0 0.01" mass="{FLANGE_MASS_KG}" diaginertia="3e-4 3e-4 3e-4"/>
-      <body name="tool">
+      <inertial pos="0 0 {0.01 - tip_z}" mass="{FLANGE_MASS_KG}" diaginertia="3e-4 3e-4 3e-4"/>
+      <body name="tool" pos="0 0 {-tip_z}">
         <site name="ft" pos="0 0 0" size="0.005"/>
         <inertial pos="0 0 {TOOL_COM_Z_M}" mass="{m_palm}" diaginertia="2e-3 2e-3 1e-3"/>
         {
@@ -306,6 +457,7 @@ def build_scene(
   </tendon>
   <equality>
     <weld name="flange_weld" body1="flange_mocap" body2="flange" relpose="0 0 0 1 0 0 0"
+          anchor="0 0 {-tip_z}"
           solref="{_v(*wd.solref)}" solimp="{_v(*wd.solimp)}" torquescale="{wd.torquescale}"/>
     <joint name="pads_coupled" joint1="pad1" joint2="pad2"/>
   </equality>
@@ -334,4 +486,5 @@ def build_scene(
         part_dims_m=(t_p, w_p, l_p),
         hole_dims_m=(floor, w_h, depth),
         tool_mass_kg=tool_mass,
+        t_part_body=t_part_body,
     )

@@ -79,6 +79,11 @@ VIEW_SETTLE_S = 0.3
 #: guard (mm): ``CellOptions.grasp_settle_s`` / ``relieve_max_mm`` (off by default there).
 GRASP_SETTLE_S = 0.3
 RELIEVE_MAX_MM = 2.0
+#: Back-off speed (mm/s, ``CellOptions.relieve_mm_s``): 2 rather than 1 halves the back-off
+#: after every contact guard (~0.5 s each on the expedited card: a 31–35 N press on a
+#: ~60 N/mm contact); the guard's reaction then leaves the reading ~3 N further below the
+#: threshold than at 1 mm/s (the contact eased by ~0.05 mm, not lost in any run seen).
+RELIEVE_MM_S = 2.0
 #: Linux prctl option: deliver a signal to the child when its parent dies.
 _PR_SET_PDEATHSIG = 1
 
@@ -336,6 +341,7 @@ def cell_options() -> CellOptions:
         vision_timeout_s=VISION_TIMEOUT_S,
         grasp_settle_s=GRASP_SETTLE_S,
         relieve_max_mm=RELIEVE_MAX_MM,
+        relieve_mm_s=RELIEVE_MM_S,
     )
 
 

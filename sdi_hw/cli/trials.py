@@ -2,17 +2,21 @@
 sensing noise, positioning error and friction, and a success table in the shape of Table I.
 
 Each trial starts a fresh simulated cell (``sdi sim`` with the drawn variation) and runs the
-same code as ``sdi run``. A trial succeeds when the executive reaches ``done`` and the world
-says the part lies inserted (and was not dropped). The bounds are stated in ``docs/run.md``.
+same code as ``sdi run``; ``--jobs`` runs several at once, each in its own worker process (a
+run's drivers keep a 500 Hz stream: two should not share one event loop). A trial succeeds
+when the executive reaches ``done`` and the world says the part lies inserted (and was not
+dropped). The bounds are stated in ``docs/run.md``.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import multiprocessing
 import statistics
 import tempfile
-from dataclasses import dataclass
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +37,8 @@ FT_NOISE_SCALE = (0.5, 3.0)
 CAMERA_NOISE = (0.5, 3.0)
 OFFSET_MM = 3.0
 FRICTION_SCALE = (0.8, 1.2)
+#: The issue's goal for all scenarios together (the paper: 154/160 = 96 %).
+GOAL_RATE = 0.96
 
 #: The paper's Table I (/work/shared/paper): successes of 20 trials and the average regrasp
 #: time (s, ψ = 0 → 90° − ε1), per scenario.
@@ -92,46 +98,97 @@ def draw(rng: np.random.Generator) -> Draw:
     )
 
 
-async def run_trials(name: str, n: int, seed: int, out_dir: Path) -> dict[str, Any]:
+def trial_draw(seed: int, index: int) -> Draw:
+    """Trial ``index``'s draw: seeded by (seed, index), so a trial is the same whatever order
+    or worker it runs in, and one trial can be rerun alone."""
+    return draw(np.random.default_rng([seed, index]))
+
+
+def trial_result(index: int, d: Draw, o: Any) -> dict[str, Any]:
+    """One trial's row from ``insert_once``'s outcome: success needs the executive's ``done``
+    and the world's word that the part lies inserted and was not dropped."""
+    j = o.to_json()
+    ok = bool(j["success"] and j.get("inserted") and not j.get("dropped"))
+    return {
+        "trial": index + 1,
+        "success": ok,
+        "state": j["state"],
+        "stopped_in": j["stopped_in"],
+        "fault": None if not j["fault"] else f"{j['fault']['kind']}: {j['fault']['error']}",
+        "inserted": j.get("inserted"),
+        "regrasp_s": j["regrasp_s"],
+        "cycle_s": j["cycle_s"],
+        "record": j["record"],
+        "draw": asdict(d),
+    }
+
+
+def run_one(name: str, seed: int, index: int, out_dir: str) -> dict[str, Any]:
+    """One trial from start to end (its own event loop: a worker process runs it)."""
+    d = trial_draw(seed, index)
     sc = load_scenario(name)
-    rng = np.random.default_rng(seed)
+    try:
+        o = asyncio.run(insert_once(sc, out_dir=Path(out_dir), sim_args=d.sim_args(), report=False))
+    except (SdiError, OSError, TimeoutError) as exc:  # a failed trial is a result
+        return {
+            "trial": index + 1,
+            "success": False,
+            "error": f"{type(exc).__name__}: {exc}",
+            "draw": asdict(d),
+        }
+    return trial_result(index, d, o)
+
+
+def run_trials(name: str, n: int, seed: int, out_dir: Path, jobs: int = 1) -> dict[str, Any]:
+    """N trials of one scenario, ``jobs`` at a time (each in its own process, with its own
+    simulated cell), and the scenario's row of the table."""
     trials: list[dict[str, Any]] = []
-    for i in range(n):
-        d = draw(rng)
-        progress(f"trial {i + 1}/{n} ({name})")
-        try:
-            o = await insert_once(sc, out_dir=out_dir, sim_args=d.sim_args(), report=False)
-        except (SdiError, OSError, TimeoutError) as exc:  # a failed trial is a result
-            trials.append(
-                {"trial": i + 1, "success": False, "error": f"{type(exc).__name__}: {exc}"}
+    ctx = multiprocessing.get_context("spawn")  # no event loop or threads inherited
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        futures = {pool.submit(run_one, name, seed, i, str(out_dir)): i for i in range(n)}
+        for k, fut in enumerate(as_completed(futures), 1):
+            t = fut.result()
+            trials.append(t)
+            verdict = (
+                "inserted" if t["success"] else (t.get("fault") or t.get("error") or t.get("state"))
             )
-            continue
-        j = o.to_json()
-        ok = bool(j["success"] and j.get("inserted") and not j.get("dropped"))
-        trials.append(
-            {
-                "trial": i + 1,
-                "success": ok,
-                "state": j["state"],
-                "stopped_in": j["stopped_in"],
-                "fault": None if not j["fault"] else f"{j['fault']['kind']}: {j['fault']['error']}",
-                "inserted": j.get("inserted"),
-                "regrasp_s": j["regrasp_s"],
-                "cycle_s": j["cycle_s"],
-                "record": j["record"],
-                "draw": d.__dict__,
-            }
-        )
-    regrasps = [t["regrasp_s"] for t in trials if t.get("regrasp_s")]
-    paper = PAPER.get(name, {})
+            progress(f"{name}: trial {t['trial']} ({k}/{n} done): {verdict}")
+    trials.sort(key=lambda t: t["trial"])
+    return summarise(name, n, seed, trials)
+
+
+def summarise(name: str, n: int, seed: int, trials: list[dict[str, Any]]) -> dict[str, Any]:
+    regrasps = [t["regrasp_s"] for t in trials if t.get("success") and t.get("regrasp_s")]
+    cycles = [t["cycle_s"] for t in trials if t.get("success") and t.get("cycle_s")]
     return {
         "scenario": name,
         "n": n,
         "seed": seed,
         "successes": sum(t["success"] for t in trials),
         "regrasp_s_median": statistics.median(regrasps) if regrasps else None,
-        "paper": paper,
+        "regrasp_s_mean": statistics.fmean(regrasps) if regrasps else None,
+        "cycle_s_mean": statistics.fmean(cycles) if cycles else None,
+        "failures": [
+            {"trial": t["trial"], "why": t.get("fault") or t.get("error") or t.get("state")}
+            for t in trials
+            if not t["success"]
+        ],
+        "paper": PAPER.get(name, {}),
         "trials": trials,
+    }
+
+
+def overall(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """All scenarios together, beside the paper's 154/160."""
+    ok, n = sum(r["successes"] for r in rows), sum(r["n"] for r in rows)
+    p_ok = sum(r["paper"]["successes"] for r in rows if r["paper"])
+    p_n = sum(r["paper"]["of"] for r in rows if r["paper"])
+    return {
+        "successes": ok,
+        "n": n,
+        "rate": ok / n if n else None,
+        "goal_rate": GOAL_RATE,
+        "paper": {"successes": p_ok, "of": p_n},
     }
 
 
@@ -147,6 +204,15 @@ def table(rows: list[dict[str, Any]]) -> str:
         lines.append(
             f"{r['scenario']:<10} {r['successes']:>3}/{r['n']:<3} {reg:>9}   {pok:>7} {preg:>9}"
         )
+    if len(rows) > 1:
+        o = overall(rows)
+        lines.append("-" * len(head))
+        ours = f"{o['successes']}/{o['n']}"
+        paper = f"{o['paper']['successes']}/{o['paper']['of']}"
+        lines.append(f"{'overall':<10} {ours:>7} {'':>9}   {paper:>7}")
+    for r in rows:
+        for f in r.get("failures", []):
+            lines.append(f"  {r['scenario']} trial {f['trial']}: {f['why']}")
     return "\n".join(lines)
 
 
@@ -154,6 +220,12 @@ def add_arguments(p: argparse.ArgumentParser, name: str = "trials") -> None:
     p.add_argument("--scenario", default="card", help="a Table I row, or 'all'")
     p.add_argument("-n", type=int, default=5, help="trials per scenario (default 5)")
     p.add_argument("--seed", type=int, default=1, help="seed of the draws (default 1)")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="trials at a time, each with its own cell (default 1; a trial takes ~0.8 core)",
+    )
     p.add_argument("--out", help="folder for the run records (default: a temporary one)")
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
 
@@ -164,17 +236,19 @@ def run(args: argparse.Namespace) -> int:
         load_scenario(nm)  # a wrong name is a ConfigError before anything starts
     if args.n < 1:
         raise SystemExit("sdi trials: error: -n must be at least 1")
+    if args.jobs < 1:
+        raise SystemExit("sdi trials: error: --jobs must be at least 1")
 
-    async def all_rows(out: Path) -> list[dict[str, Any]]:
-        return [await run_trials(nm, args.n, args.seed, out) for nm in names]
+    def all_rows(out: Path) -> list[dict[str, Any]]:
+        return [run_trials(nm, args.n, args.seed, out, args.jobs) for nm in names]
 
     if args.out:
-        rows = asyncio.run(all_rows(Path(args.out)))
+        rows = all_rows(Path(args.out))
     else:
         with tempfile.TemporaryDirectory(prefix="sdi-trials-") as tmp:
-            rows = asyncio.run(all_rows(Path(tmp)))
+            rows = all_rows(Path(tmp))
     if args.json:
-        emit_json({"bounds": bounds(), "scenarios": rows})
+        emit_json({"bounds": bounds(), "scenarios": rows, "overall": overall(rows)})
     else:
         print(table(rows), flush=True)
     return 0

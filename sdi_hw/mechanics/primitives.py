@@ -231,3 +231,79 @@ def tuck(
         f"tuck cannot bring θ to 0 (stopped at θ = {np.degrees(out[-1].theta):.1f}° after a "
         f"{np.degrees(beta):.0f}° turn of the gripper)"
     )
+
+
+def tuck_sliding(
+    geom: PartGeometry,
+    start: GripperState,
+    res: float,
+    theta_end: float = 0.0,
+    end_height: float = 0.5,
+    fixed_grasp: bool = False,
+) -> list[GripperState]:
+    """The tuck of Section IV-D as the paper states its outcome: θ → ``theta_end`` while
+    contact B slides down finger #2's face to its tip (at a fixed opening by default).
+
+    Rotating rigidly about finger #2's tip cannot bring B to the tip: the tip stays where it
+    was (B is ``s0`` up its face at the start), the part's end swings under it, and for a short
+    part B ends past the tip with finger #2 standing on the part's upper face (the lego: ψ
+    118.6° at θ = 1°, both fingers pressing the part into the floor). Here each step keeps
+    both contacts and moves them as the paper says: with k = (θ − θ_end)/(θ_start − θ_end)
+    going 1 → 0, the contact point on finger #2 is ``k·s0`` from its tip, and on the part it
+    rises from the lower corner of the end (height 0) to ``end_height``·t up its end face
+    (finger #2's tip ends against the end face, clear of the floor). ψ follows from finger
+    #1's tip staying on the upper face: d cos ψ − s sin ψ = t − h.
+
+    At the fixed opening finger #1 slides towards the part's far end (δ = d sin ψ + s cos ψ
+    falls to about d). ``fixed_grasp``: finger #1's tip stays where it holds the part (δ0,
+    rubber sticking, as in the regrasp) and the fingers open instead, d from
+    δ0 = d sin ψ + s cos ψ; only B slides.
+
+    ``start`` is a placed state (hole-corner frame, :func:`place`); the states returned are
+    placed too (the part's end against the corner wall).
+    """
+    l, t = geom.length_mm, geom.thickness_mm
+    d = start.opening_mm
+    th0, ps0 = start.theta, start.psi
+    delta0 = start.delta_mm
+    s0 = delta0 * np.cos(ps0) - t * np.sin(ps0)  # B's distance from finger #2's tip
+    if s0 < 0:
+        raise ValueError("tuck: contact B is already past finger #2's tip at the start")
+    out = [start]
+    for theta in _steps(th0, theta_end, res)[1:]:
+        k = (theta - theta_end) / (th0 - theta_end) if th0 != theta_end else 0.0
+        s = k * s0
+        h = (1.0 - k) * end_height * t
+        if fixed_grasp:
+            # A stays where it is on the part (δ0), the fingers open as B slides:
+            # δ = d sin ψ + s cos ψ and t − h = d cos ψ − s sin ψ.
+            r = float(np.hypot(t - h, delta0))
+            psi = float(np.arctan2(delta0, t - h) - np.arcsin(np.clip(s / r, -1.0, 1.0)))
+            d = float(np.hypot(delta0 - s * np.cos(psi), t - h + s * np.sin(psi)))
+        else:
+            r = float(np.hypot(d, s))
+            psi = float(np.arccos(np.clip((t - h) / r, -1.0, 1.0)) - np.arctan2(s, d))
+        u = np.array([np.cos(theta), np.sin(theta)])
+        n = np.array([-np.sin(theta), np.cos(theta)])
+        c, sn = np.cos(psi), np.sin(psi)
+        rot = np.array([[c, -sn], [sn, c]])
+        f = rot @ (-u)
+        m = -(rot @ n)
+        off = corner_offset(theta, t)
+        b = l * u + h * n  # where finger #2 touches the part's end
+        tip2 = b + s * f
+        tip1 = tip2 - d * m
+        out.append(
+            GripperState(
+                theta=float(theta),
+                psi=psi,
+                delta_mm=l - float(tip1 @ u),
+                opening_mm=d,
+                finger1_tip=tip1 + off,
+                finger2_tip=tip2 + off,
+                tcp=tip2 - 0.5 * d * m + off,
+                tool_angle=float(np.arctan2(f[1], f[0])),
+                contact_b=b + off,
+            )
+        )
+    return out

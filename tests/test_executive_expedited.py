@@ -1,0 +1,263 @@
+"""The expedited insertion's time savers: the contact search that crosses its free stretch
+fast (``guarded_move(fast_mm=...)``, ``contact_g``), the FT 300's tare that stops averaging
+once the mean is known, the vectorised stream resampling, the expedited preset's budget."""
+
+from __future__ import annotations
+
+import asyncio
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation, Slerp
+from test_executive_doubles import (
+    ArmDouble,
+    DoubleCell,
+    FTDouble,
+    ListSink,
+    default_cell,
+    devices_for,
+    plan_for,
+)
+
+from drivers.robotiq.ft300 import FT300, TARE_MIN_SAMPLES
+from executive.errors import GuardTimeout
+from executive.guarded import guarded_move
+from executive.machine import Executive
+from executive.procedure import CellOptions
+from executive.trajectory import knot_times, resample, to_ur
+from fakes.robotiq.ft300_fake import NOISE, FakeFT300
+from sdi_hw.config import load_scenario
+from sdi_hw.config.robotiq import FT300Config
+from sdi_hw.config.task import Guard
+from sdi_hw.geometry import se3
+from sdi_hw.planner import plan as plan_scenario
+
+DOWN = se3(np.diag([1.0, -1.0, -1.0]), (0, 0, 0.5))
+GUARD = Guard(threshold_n=2.0, samples=3, hysteresis_n=0.5)
+RUN_TIMEOUT_S = 30.0
+
+
+# --- resample ------------------------------------------------------------------------------
+
+
+def _resample_per_pose(poses, progress, rate, dt):
+    """The former per-pose loop, as the reference."""
+    t_all = knot_times(progress, rate)
+    total = float(t_all[-1])
+    n = max(1, int(np.ceil(total / dt)))
+    ts = np.linspace(0.0, total, n + 1)[1:]
+    slerp = Slerp(t_all, Rotation.from_matrix(np.stack([m[:3, :3] for m in poses])))
+    pos = np.stack([m[:3, 3] for m in poses])
+    out = []
+    for t, r in zip(ts, slerp(ts), strict=True):
+        out.append([float(np.interp(t, t_all, pos[:, k])) for k in range(3)] + list(r.as_rotvec()))
+    return ts, out
+
+
+def test_resample_matches_the_per_pose_interpolation():
+    rng = np.random.default_rng(3)
+    progress = [90.0, 80.0, 65.0, 50.0, 31.0]
+    poses = [
+        se3(Rotation.from_rotvec(rng.normal(0, 0.4, 3)).as_matrix(), rng.normal(0, 0.1, 3))
+        for _ in progress
+    ]
+    ts, out = resample(poses, progress, 45.0, 0.002)
+    ts_ref, ref = _resample_per_pose(poses, progress, 45.0, 0.002)
+    np.testing.assert_allclose(ts, ts_ref)
+    np.testing.assert_allclose(np.array(out), np.array(ref), atol=1e-12)
+    assert all(type(v) is float for v in out[0])  # plain floats for the drivers and JSON
+    np.testing.assert_allclose(np.array(out[-1]), np.array(to_ur(poses[-1])), atol=1e-9)
+
+
+# --- the two-stage guarded move --------------------------------------------------------------
+
+
+def _arm(contacts: dict[int, float | None]):
+    # Steps of 0.12 mm at 30 mm/s (rate 2 × the 2 ms sample period), a stiff contact.
+    cell = DoubleCell(
+        rate=2.0,
+        stiffness_n_mm=20.0,
+        contacts_mm={("idle", i): c for i, c in contacts.items()},
+    )
+    arm = ArmDouble(cell, to_ur(DOWN))
+    return cell, arm, FTDouble(cell, arm)
+
+
+async def _search(arm, ft, **kw):
+    args = dict(
+        name="down",
+        guard=GUARD,
+        move_dir_base=(0, 0, -1),
+        measure_dir_base=None,
+        speed_mm_s=10.0,
+        max_travel_mm=18.0,
+        accel_m_s2=1.0,
+        r_tool_sensor=np.eye(3),
+    )
+    async with asyncio.timeout(RUN_TIMEOUT_S):
+        return await guarded_move(arm, ft, **(args | kw))
+
+
+def _moves(cell: DoubleCell) -> list[tuple[float, float]]:
+    """(speed mm/s, max distance mm) of each move_until sent."""
+    return [
+        (a["speed_m_s"] * 1e3, a["max_distance_m"] * 1e3)
+        for d, c, a in cell.calls
+        if (d, c) == ("arm", "move_until")
+    ]
+
+
+async def test_the_free_stretch_goes_fast_then_the_search_goes_slow():
+    # No contact within the fast 6 mm; the slow stage meets it 2 mm further on.
+    cell, arm, ft = _arm({0: None, 1: 2.0})
+    trip = await _search(arm, ft, fast_mm=6.0, fast_speed_mm_s=30.0)
+    assert cell.commands() == ["tare", "move_until", "move_until"]
+    (v1, d1), (v2, d2) = _moves(cell)
+    assert (v1, d1) == pytest.approx((30.0, 6.0))
+    # The slow stage may cover what is left of the 18 mm budget.
+    assert v2 == pytest.approx(10.0) and d2 == pytest.approx(18.0 - 6.0, abs=0.2)
+    assert trip.value_n >= GUARD.threshold_n
+    assert 8.0 < trip.travelled_mm < 8.5
+
+
+async def test_a_contact_in_the_fast_stretch_ends_the_search_there():
+    cell, arm, ft = _arm({0: 3.0})
+    trip = await _search(arm, ft, fast_mm=6.0, fast_speed_mm_s=30.0)
+    assert cell.commands() == ["tare", "move_until"]
+    assert _moves(cell) == [pytest.approx((30.0, 6.0))]
+    assert 3.0 < trip.travelled_mm < 4.0
+
+
+async def test_no_contact_in_either_stage_is_a_guard_timeout():
+    cell, arm, ft = _arm({})
+    with pytest.raises(GuardTimeout, match="'down' never tripped"):
+        await _search(arm, ft, fast_mm=6.0, fast_speed_mm_s=30.0, max_travel_mm=10.0)
+    (_, d1), (_, d2) = _moves(cell)
+    assert d1 == pytest.approx(6.0) and d2 == pytest.approx(4.0, abs=0.2)
+
+
+async def test_no_fast_stage_unless_it_is_faster():
+    cell, arm, ft = _arm({0: 5.0})
+    await _search(arm, ft, fast_mm=6.0, fast_speed_mm_s=10.0)
+    assert _moves(cell) == [pytest.approx((10.0, 18.0))]
+
+
+# --- contact G of the expedited preset, on the doubles ------------------------------------------
+
+
+async def _run(name: str):
+    sc = load_scenario(name)
+    cell = default_cell(sc)
+    opt = CellOptions()
+    if sc.variants.expedited:
+        # Each stage is its own guarded move for the doubles (travel counted from its start):
+        # nothing in the fast stretches, the contacts 1 mm into the slow ones.
+        cell.contacts_mm.update(
+            {
+                ("contact_g", 0): None,
+                ("contact_g", 1): opt.expedited_search_margin_mm - 1.0,
+                ("contact_g", 2): None,
+                ("contact_g", 3): opt.expedited_search_margin_mm - 1.0,
+            }
+        )
+    cell.rate = 20.0
+    sink = ListSink(cell)
+    ex = Executive(devices_for(cell), sc, plan_for(sc), options=opt, sink=sink)
+    try:
+        async with asyncio.timeout(RUN_TIMEOUT_S):
+            summary = await ex.run()
+    finally:
+        await ex.close()
+    return sc, opt, cell, summary
+
+
+async def test_expedited_contact_g_crosses_its_free_stretches_fast():
+    sc, opt, cell, summary = await _run("expedited")
+    assert summary.success, summary.fault
+    moves = _moves(cell)[1:]  # after the edge search
+    clear = sc.hole.depth_mm + opt.expedited_clearance_mm
+    along = opt.expedited_approach_offset_mm
+    fast, slow = opt.expedited_search_fast_mm_s, sc.speeds.search_mm_s
+    m = opt.expedited_search_margin_mm
+    assert [v for v, _ in moves] == pytest.approx([fast, slow, fast, slow])
+    assert moves[0][1] == pytest.approx(clear - m)
+    assert moves[2][1] == pytest.approx(along - m)
+    # The release opens at the expedited speed.
+    opens = [a for d, c, a in cell.calls if (d, c) == ("gripper", "move")]
+    assert opens[-1]["speed_mm_s"] == pytest.approx(opt.expedited_release_mm_s)
+
+
+async def test_other_scenarios_search_in_one_stage_at_their_search_speed():
+    sc, opt, cell, summary = await _run("card")
+    assert summary.success, summary.fault
+    moves = _moves(cell)[1:]
+    assert [v for v, _ in moves] == pytest.approx([sc.speeds.search_mm_s] * 2)
+    opens = [a for d, c, a in cell.calls if (d, c) == ("gripper", "move")]
+    assert opens[-1]["speed_mm_s"] == pytest.approx(opt.grip_speed_mm_s)
+
+
+# --- the expedited preset's budget --------------------------------------------------------------
+
+
+def test_expedited_preset_leaves_room_for_the_sync_points():
+    """The planned motion of the cycle (contact G → release) at the preset's speeds: the
+    regrasp well under the paper's 2.5 s (five chunks, each ending in an arm/gripper sync, and
+    a loaded host stretches a servo stream by up to ~10 %), the whole well under 7 s."""
+    sc = load_scenario("expedited")
+    p = plan_scenario(sc)
+    opt = CellOptions()
+    sp = sc.speeds
+
+    def span(prim: str, key: str) -> float:
+        vals = [getattr(w, key) for w in p.path if w.primitive == prim]
+        return max(vals) - min(vals) if vals else 0.0
+
+    regrasp = span("regrasp", "psi_deg") / sp.regrasp_deg_s
+    assert regrasp <= 2.5 * 0.9
+    clear = sc.hole.depth_mm + opt.expedited_clearance_mm
+    along = opt.expedited_approach_offset_mm
+    m = opt.expedited_search_margin_mm
+    search = (clear - m + along - m) / opt.expedited_search_fast_mm_s + 2 * m / sp.search_mm_s
+    motion = (
+        search
+        + (span("tilt", "theta_deg") + span("tilt2", "theta_deg")) / sp.tilt_deg_s
+        + regrasp
+        + span("tuck", "theta_deg") / sp.tuck_deg_s
+    )
+    assert motion <= 5.0, motion
+
+
+# --- the FT 300's tare ----------------------------------------------------------------------------
+
+
+async def _tare_count(noise_scale: float) -> tuple[int, np.ndarray, np.ndarray]:
+    """(readings the default tare took, its bias, the fake's true offset)."""
+    async with FakeFT300(noise=tuple(np.asarray(NOISE) * noise_scale)) as fake:
+        cfg = FT300Config(port=fake.port, stale_after_s=0.5, reconnect_timeout_s=1.0)
+        async with FT300(cfg) as sensor:
+            await sensor.start_stream()
+            seen: list[int] = []
+            with sensor.subscribe() as sub:
+                tare = asyncio.create_task(sensor.tare())
+                async with asyncio.timeout(5.0):
+                    while not tare.done():
+                        s = await sub.get()
+                        if not tare.done():
+                            seen.append(s.seq)
+                bias = np.asarray(await tare, float)
+            truth = np.asarray(fake.world.wrist_wrench()) + fake.bias
+            return len(seen), bias, truth
+
+
+async def test_a_quiet_sensor_is_tared_in_the_minimum_count():
+    n, bias, truth = await _tare_count(1.0)
+    # (counted beside the tare's own subscription: ±2 readings)
+    assert TARE_MIN_SAMPLES - 2 <= n <= 2 * TARE_MIN_SAMPLES
+    assert np.allclose(bias[:3], truth[:3], atol=0.15)
+
+
+async def test_a_noisy_sensor_averages_up_to_tare_samples():
+    # 4 × the fake's noise: a 0.05 N standard error needs more than the 50 readings allowed.
+    n, bias, truth = await _tare_count(4.0)
+    assert n >= FT300Config().tare_samples - 2
+    assert np.allclose(bias[:3], truth[:3], atol=0.25)
