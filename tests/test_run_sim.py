@@ -47,98 +47,10 @@ def _moving(ex: Executive) -> bool:
     return float(np.linalg.norm(arm.tcp_speed()[:3])) > MOVING_M_S
 
 
-def _faults_file(tmp_path: Path) -> Path:
-    # The hole's tag is covered from the start and uncovered 6 s after the grasp, so the
-    # first sighting of the hole fails and a retry (or two) succeeds.
-    p = tmp_path / "faults.toml"
-    p.write_text(
-        '[[fault]]\nat_s = 0.0\ndevice = "webcam"\nhook = "occlude"\n'
-        "args = { tag_id = 2 }\n\n"
-        '[[fault]]\non = "part_grasped"\ndelay_s = 6.0\ndevice = "webcam"\n'
-        'hook = "occlude"\nargs = { tag_id = 2, on = false }\n'
-    )
-    return p
-
-
-async def test_aborts_decelerate_the_arm_and_retries_resume(tmp_path: Path) -> None:
-    aborts: list[tuple[str, float]] = []
-    log: list[str] = []
-
-    async def abort_when_moving_in(ex: Executive, state: str) -> None:
-        await _until(ex, lambda: ex.state == state and _moving(ex))
-        aborts.append((state, time.monotonic()))
-        await ex.request_abort(f"test abort in {state}")
-        assert ex.state == "aborted"
-
-    async def operator(ex: Executive) -> None:
-        # 1. abort mid-motion in grasp; a retry resumes at locate_part.
-        await abort_when_moving_in(ex, "grasp")
-        retry = asyncio.create_task(ex.request_retry())
-        # 2. the hole's tag is covered: locate_hole faults; retry until it is uncovered.
-        for _ in range(5):
-            await _until(ex, lambda: ex.state == "fault" or ex.state == "contact_g")
-            if ex.state != "fault":
-                break
-            s = await retry
-            assert s.stopped_in == "locate_hole", s
-            log.append(s.fault["kind"])
-            retry = asyncio.create_task(ex.request_retry())
-            await _until(ex, lambda: ex.state != "fault")  # the retry has begun
-        # 3. abort while searching for G; a retry resumes at approach (it lifts first).
-        await abort_when_moving_in(ex, "contact_g")
-        await retry
-        retry = asyncio.create_task(ex.request_retry())
-        await _until(ex, lambda: ex.state == "approach")
-        log.append("resumed at approach")
-        # 4. abort in the regrasp (arm stream and opening together); the run ends there.
-        await abort_when_moving_in(ex, "regrasp")
-        await retry
-
-    out = await insert_once(
-        load_scenario("card"),
-        out_dir=tmp_path / "runs",
-        faults=str(_faults_file(tmp_path)),
-        on_executive=operator,
-        report=False,
-    )
-    s = out.summary
-    assert s.state == "aborted" and s.stopped_in == "regrasp", s
-    assert [a[0] for a in aborts] == ["grasp", "contact_g", "regrasp"]
-    assert log and log[0] == "NotSeen" and log[-1] == "resumed at approach", log
-    # The controller decelerated after each abort, promptly.
-    assert out.sim is not None
-    decels = [e["t"] for e in out.sim["ur_events"] if e["kind"] == "decel_start"]
-    for state, t_abort in aborts:
-        after = [t for t in decels if t >= t_abort]
-        assert after, f"no deceleration at the controller after the abort in {state}"
-        assert after[0] - t_abort < DECEL_BOUND_S, (state, after[0] - t_abort)
-    # The record is readable afterwards and tells the story.
-    rec = read_record(out.record)
-    assert rec.complete
-    moves = [(m["from"], m["to"]) for m in rec.topic("/executive/state")]
-    assert ("grasp", "aborted") in moves and ("retry", "locate_part") in moves
-    assert ("locate_hole", "fault") in moves and ("retry", "locate_hole") in moves
-    assert ("contact_g", "aborted") in moves and ("retry", "approach") in moves
-    assert moves[-1] == ("regrasp", "aborted")
-
-
-async def test_a_guard_that_never_trips_faults_with_a_clear_error(tmp_path: Path) -> None:
-    # The edge search starts 60 mm above the card's top edge with only 20 mm to search.
-    opts = dataclasses.replace(cell_options(), edge_clearance_mm=60.0, edge_search_extra_mm=-40.0)
-    out = await insert_once(
-        load_scenario("card"), out_dir=tmp_path / "runs", options=opts, report=False
-    )
-    s = out.summary
-    assert s.state == "fault" and s.stopped_in == "grasp", s
-    assert s.fault["kind"] == "GuardTimeout"
-    assert "guard 'edge_search' never tripped: threshold 3.00 N" in s.fault["error"]
-    assert out.sim is not None and out.sim["world"]["part_grasped"] is False
-    assert read_record(out.record).complete
-
-
 #: A streamed phase counts as under way this long after its stream began: before that the
-#: arm may still be settling from the previous phase's last move.
-STREAM_UNDER_WAY_S = 0.3
+#: arm may still be settling from the previous phase's last move. Shorter than one regrasp
+#: chunk (``CellOptions.regrasp_chunk_s``, 0.25 s): each chunk is a stream of its own.
+STREAM_UNDER_WAY_S = 0.1
 
 
 def _streaming(ex: Executive) -> bool:
@@ -164,17 +76,96 @@ def _moving_in(ex: Executive, state: str) -> bool:
     return ex.state == state and (_streaming(ex) or not streamed) and _moving(ex)
 
 
+async def _abort_when_moving_in(ex: Executive, state: str, aborts: list[tuple[str, float]]) -> None:
+    await _until(ex, lambda: _moving_in(ex, state))
+    aborts.append((state, time.monotonic()))
+    await ex.request_abort(f"test abort in {state}")
+    assert ex.state == "aborted"
+
+
+def _faults_file(tmp_path: Path) -> Path:
+    # The hole's tag is covered from the start and uncovered 6 s after the grasp, so the
+    # first sighting of the hole fails and a retry (or two) succeeds.
+    p = tmp_path / "faults.toml"
+    p.write_text(
+        '[[fault]]\nat_s = 0.0\ndevice = "webcam"\nhook = "occlude"\n'
+        "args = { tag_id = 2 }\n\n"
+        '[[fault]]\non = "part_grasped"\ndelay_s = 6.0\ndevice = "webcam"\n'
+        'hook = "occlude"\nargs = { tag_id = 2, on = false }\n'
+    )
+    return p
+
+
+async def test_aborts_decelerate_the_arm_and_retries_resume(tmp_path: Path) -> None:
+    aborts: list[tuple[str, float]] = []
+    log: list[str] = []
+
+    async def operator(ex: Executive) -> None:
+        # 1. abort mid-motion in grasp; a retry resumes at locate_part.
+        await _abort_when_moving_in(ex, "grasp", aborts)
+        retry = asyncio.create_task(ex.request_retry())
+        # 2. the hole's tag is covered: locate_hole faults; retry until it is uncovered.
+        for _ in range(5):
+            await _until(ex, lambda: ex.state == "fault" or ex.state == "contact_g")
+            if ex.state != "fault":
+                break
+            s = await retry
+            assert s.stopped_in == "locate_hole", s
+            log.append(s.fault["kind"])
+            retry = asyncio.create_task(ex.request_retry())
+            await _until(ex, lambda: ex.state != "fault")  # the retry has begun
+        # 3. abort while searching for G; a retry resumes at approach (it lifts first).
+        await _abort_when_moving_in(ex, "contact_g", aborts)
+        await retry
+        retry = asyncio.create_task(ex.request_retry())
+        await _until(ex, lambda: ex.state == "approach")
+        log.append("resumed at approach")
+        # 4. abort in the regrasp (arm stream and opening together); the run ends there.
+        await _abort_when_moving_in(ex, "regrasp", aborts)
+        await retry
+
+    out = await insert_once(
+        load_scenario("card"),
+        out_dir=tmp_path / "runs",
+        faults=str(_faults_file(tmp_path)),
+        on_executive=operator,
+        report=False,
+    )
+    s = out.summary
+    assert s.state == "aborted" and s.stopped_in == "regrasp", s
+    assert [a[0] for a in aborts] == ["grasp", "contact_g", "regrasp"]
+    assert log and log[0] == "NotSeen" and log[-1] == "resumed at approach", log
+    # The controller decelerated after each abort, promptly.
+    _decel_latencies(out, aborts)
+    # The record is readable afterwards and tells the story.
+    rec = read_record(out.record)
+    assert rec.complete
+    moves = [(m["from"], m["to"]) for m in rec.topic("/executive/state")]
+    assert ("grasp", "aborted") in moves and ("retry", "locate_part") in moves
+    assert ("locate_hole", "fault") in moves and ("retry", "locate_hole") in moves
+    assert ("contact_g", "aborted") in moves and ("retry", "approach") in moves
+    assert moves[-1] == ("regrasp", "aborted")
+
+
+async def test_a_guard_that_never_trips_faults_with_a_clear_error(tmp_path: Path) -> None:
+    # The edge search starts 60 mm above the card's top edge with only 20 mm to search.
+    opts = dataclasses.replace(cell_options(), edge_clearance_mm=60.0, edge_search_extra_mm=-40.0)
+    out = await insert_once(
+        load_scenario("card"), out_dir=tmp_path / "runs", options=opts, report=False
+    )
+    s = out.summary
+    assert s.state == "fault" and s.stopped_in == "grasp", s
+    assert s.fault["kind"] == "GuardTimeout"
+    assert "guard 'edge_search' never tripped: threshold 3.00 N" in s.fault["error"]
+    assert out.sim is not None and out.sim["world"]["part_grasped"] is False
+    assert read_record(out.record).complete
+
+
 async def test_abort_in_each_state_up_to_the_tilt_resumes_and_abort_in_tuck_holds_the_part(
     tmp_path: Path,
 ) -> None:
     aborts: list[tuple[str, float]] = []
     resumed: list[str] = []
-
-    async def abort_when_moving_in(ex: Executive, state: str) -> None:
-        await _until(ex, lambda: _moving_in(ex, state))
-        aborts.append((state, time.monotonic()))
-        await ex.request_abort(f"test abort in {state}")
-        assert ex.state == "aborted"
 
     async def operator(ex: Executive) -> None:
         # Up to the first tilt the grasp made at δ0 still holds: each abort is retried, and
@@ -182,14 +173,14 @@ async def test_abort_in_each_state_up_to_the_tilt_resumes_and_abort_in_tuck_hold
         # the part out of the hole along its normal).
         retry: asyncio.Task[Any] | None = None
         for state in ("locate_part", "locate_hole", "approach", "tilt"):
-            await abort_when_moving_in(ex, state)
+            await _abort_when_moving_in(ex, state, aborts)
             if retry is not None:
                 await retry
             retry = asyncio.create_task(ex.request_retry())
             await _until(ex, lambda: ex.state not in ("aborted", "retry"))
             resumed.append(ex.state)
         # The tuck, the last motion with the part in the fingers; the run ends there.
-        await abort_when_moving_in(ex, "tuck")
+        await _abort_when_moving_in(ex, "tuck", aborts)
         assert retry is not None
         await retry
 
@@ -216,9 +207,7 @@ async def test_abort_in_the_last_phases_stops_the_arm(tmp_path: Path, state: str
     aborts: list[tuple[str, float]] = []
 
     async def operator(ex: Executive) -> None:
-        await _until(ex, lambda: _moving_in(ex, state))
-        aborts.append((state, time.monotonic()))
-        await ex.request_abort(f"test abort in {state}")
+        await _abort_when_moving_in(ex, state, aborts)
 
     out = await insert_once(
         load_scenario("expedited"), out_dir=tmp_path / "runs", on_executive=operator, report=False

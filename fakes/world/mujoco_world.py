@@ -488,18 +488,8 @@ class MujocoWorld:
         eps2 = np.radians(self.scene.scenario.plan.eps2_deg)
         if eps2 <= PLACED_TILT_RAD:
             return False
-        c = self._corners_in_hole(t_base_part)[[0, 2, 4, 6]]  # the lower end (z = 0)
-        floor, width, depth = self.scene.hole_dims_m
-        top, tol = max(depth, self.scene.part_dims_m[0]), INSERTED_TOL_M
-        lower_in = (
-            (c[:, 0] >= -tol).all()
-            and (c[:, 0] <= floor + tol).all()
-            and (np.abs(c[:, 1]) <= width / 2 + tol).all()
-            and (c[:, 2] >= -tol).all()
-            and (c[:, 2] <= top + tol).all()
-        )
-        axis_out = float(self.scene.t_base_hole[:3, 2] @ t_base_part[:3, 2])
-        return bool(lower_in and abs(axis_out) < np.sin(eps2))
+        lower_end = self._corners_in_hole(t_base_part)[[0, 2, 4, 6]]  # z = 0 on the part
+        return self._inside(lower_end) and self._lies_within(t_base_part, eps2)
 
     def _corners_in_hole(self, t_base_part: Array) -> Array:
         t, w, length = self.scene.part_dims_m
@@ -509,22 +499,29 @@ class MujocoWorld:
         local = invert(self.scene.t_base_hole) @ t_base_part
         return xs @ local[:3, :3].T + local[:3, 3]
 
-    def _in_pocket(self, t_base_part: Array, tilt: float = INSERTED_TILT_RAD) -> bool:
+    def _inside(self, corners_in_hole: Array) -> bool:
+        """Every corner between the pocket's walls, on or above its floor, below its rim."""
         floor, width, depth = self.scene.hole_dims_m
         # A part thicker than the hole is deep (the 14 mm dry cell in its 10 mm receptacle)
         # lies in it when it lies on the floor between the walls; it stands proud of the rim.
         top = max(depth, self.scene.part_dims_m[0])
-        c = self._corners_in_hole(t_base_part)
-        tol = INSERTED_TOL_M
-        inside = (
+        c, tol = corners_in_hole, INSERTED_TOL_M
+        return bool(
             (c[:, 0] >= -tol).all()
             and (c[:, 0] <= floor + tol).all()
             and (np.abs(c[:, 1]) <= width / 2 + tol).all()
             and (c[:, 2] >= -tol).all()
             and (c[:, 2] <= top + tol).all()
         )
+
+    def _lies_within(self, t_base_part: Array, tilt: float) -> bool:
+        """The part's long axis within ``tilt`` of the pocket's floor."""
         axis_out = float(self.scene.t_base_hole[:3, 2] @ t_base_part[:3, 2])
-        return bool(inside and abs(axis_out) < np.sin(tilt))
+        return abs(axis_out) < np.sin(tilt)
+
+    def _in_pocket(self, t_base_part: Array, tilt: float = INSERTED_TILT_RAD) -> bool:
+        corners = self._corners_in_hole(t_base_part)
+        return self._inside(corners) and self._lies_within(t_base_part, tilt)
 
     def _at_home(self, t_base_part: Array) -> bool:
         home = self.scene.t_base_part_home
