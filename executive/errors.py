@@ -54,6 +54,10 @@ class StepTimeout(ExecutiveError):
     """A state's work outlived the state's deadline."""
 
 
+class MotionTimeout(StepTimeout):
+    """A motion (a servo stream or a linear move) was not done within its time budget."""
+
+
 @dataclass(frozen=True)
 class Fault:
     """What failed, in which state, with the last readings (for the summary and the record)."""

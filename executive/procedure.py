@@ -20,6 +20,7 @@ from executive.errors import (
     ArmSafetyStop,
     ExecutiveError,
     ForceLimitExceeded,
+    MotionTimeout,
     NoObjectInGripper,
     NotSeen,
 )
@@ -36,6 +37,7 @@ from executive.trajectory import (
 )
 from sdi_hw.config.robotiq import GRIPPER_MODELS
 from sdi_hw.config.task import Guard, Scenario
+from sdi_hw.errors import SdiError
 from sdi_hw.geometry import TaskFrame, invert, se3
 
 
@@ -102,6 +104,16 @@ class CellOptions:
     #: A tuck whose planned openings spread wider than this (mm) opens the gripper along the
     #: arm's stream (the fixed-grasp tuck); otherwise the opening stays as the regrasp left it.
     tuck_open_tol_mm: float = 0.5
+    #: Compliant tuck (a fixed-opening one, when the scenario sets
+    #: ``thresholds.tuck_soft_force_n``): once the wrist force passes that soft limit the
+    #: stream stops, the fingers open ``tuck_relief_mm`` more (the part's end B, no longer
+    #: squeezed against finger #2, can slide towards its tip) and the tuck goes on from
+    #: ``tuck_backoff_deg`` of θ before where it stopped; after ``tuck_relief_max_mm`` in all
+    #: only ``max_force_n`` is left. (A B that sticks on finger #2 -- more pad friction than
+    #: planned -- turns the tuck into a press of the cell into its receptacle.)
+    tuck_relief_mm: float = 1.0
+    tuck_relief_max_mm: float = 4.0
+    tuck_backoff_deg: float = 2.0
     #: A regrasp chunk lasts at least this long, so the gripper (Modbus, ~10 ms a request)
     #: gets a new opening at a pace it can follow while the arm streams the chunk.
     regrasp_chunk_s: float = 0.25
@@ -118,7 +130,14 @@ MOTION_MARGIN_S = 2.0
 #: A servo stream may take this much longer than planned before it counts as stuck: the arm
 #: sends one pose per RTDE state it receives, so late states (a loaded host) stretch it (a
 #: 6 s tilt overran the fixed 2 s margin on the simulated cell with other work running).
-STREAM_TIME_SLACK = 1.5
+#: Measured with two trials' worth of load (2 CPU burners beside one run, load ~3.5 on 2
+#: cores): the vertical tilt planned 4.5 s took 7.3 s (x1.63), tilt2 3.3 s took 5.6 s (x1.7);
+#: at x1.5 a tilt at the bench's load 5-6 ran out (vertical trial #10, a bare TimeoutError).
+#: An arm slower than planned is still on its path (no fault); a stream that stops (no RTDE
+#: states) is caught by the link's silence timeout and by the state's deadline.
+STREAM_TIME_SLACK = 3.0
+
+
 #: A stream whose first pose is further than this from the arm (mm) starts with a short
 #: linear move to it: 0.2 mm is 0.1 m/s over one 2 ms servo period, well inside the arm's limit.
 STREAM_JOIN_MM = 0.2
@@ -158,6 +177,8 @@ class Learned:
     contact_frame: TaskFrame | None = None
     trips: dict[str, GuardTrip] = field(default_factory=dict)
     released_at: float | None = None
+    #: How far the compliant tuck opened the fingers beyond the plan (mm).
+    tuck_relief_mm: float = 0.0
 
 
 def join_poses(here: np.ndarray, there: np.ndarray, step_mm: float) -> list[list[float]]:
@@ -199,6 +220,14 @@ async def together(*aws: Awaitable[Any]) -> list[Any]:
 
 async def _as_coro(a: Awaitable[Any]) -> Any:
     return await a
+
+
+class SoftForceLimit(Exception):
+    """The wrist force passed a phase's soft limit (below ``max_force_n``): the phase eases off."""
+
+    def __init__(self, force_n: float) -> None:
+        super().__init__(f"wrist force {force_n:.1f} N over the soft limit")
+        self.force_n = force_n
 
 
 class Procedure:
@@ -251,20 +280,40 @@ class Procedure:
         here = np.asarray(self.dev.arm.tcp_pose()[:3], float)
         dist_mm = float(np.linalg.norm(t[:3, 3] - here)) * 1e3
         budget = dist_mm / speed_mm_s + 2 * speed_mm_s / 1e3 / self.accel_m_s2 + MOTION_MARGIN_S
-        async with asyncio.timeout(budget):
-            await self.dev.arm.move_l(to_ur(t), speed_mm_s / 1e3, self.accel_m_s2)
+        t0 = time.monotonic()
+        try:
+            async with asyncio.timeout(budget):
+                await self.dev.arm.move_l(to_ur(t), speed_mm_s / 1e3, self.accel_m_s2)
+        except TimeoutError as exc:
+            if isinstance(exc, SdiError):  # a driver's own, typed timeout says more
+                raise
+            raise MotionTimeout(
+                f"linear move of {dist_mm:.1f} mm at {speed_mm_s:g} mm/s not done after "
+                f"{time.monotonic() - t0:.2f} s (budget {budget:.2f} s); {self._where()}"
+            ) from None
+
+    def _where(self) -> str:
+        """Where the arm is, for a timeout's message (the fault adds the last readings)."""
+        try:
+            tcp = np.asarray(self.dev.arm.tcp_pose()[:3], float) * 1e3
+            return "TCP at (" + ", ".join(f"{v:.1f}" for v in tcp) + ") mm"
+        except Exception as exc:  # a dead link must not hide the timeout itself
+            return f"TCP unknown ({type(exc).__name__})"
 
     def _shifted_here(self, d_base_mm: Sequence[float]) -> np.ndarray:
         t = to_matrix(self.dev.arm.tcp_pose())
         t[:3, 3] += np.asarray(d_base_mm, float) / 1e3
         return t
 
-    async def _watch_force(self) -> None:
-        """Raise once the wrist force exceeds the scenario's limit or the arm stops itself."""
+    async def _watch_force(self, soft_n: float | None = None) -> None:
+        """Raise once the wrist force exceeds the scenario's limit or the arm stops itself
+        (``soft_n``: :class:`SoftForceLimit` first, once it exceeds that)."""
         limit = self.sc.thresholds.max_force_n
         with subscription(self.dev.ft) as stream:
             async for s in stream:
                 f = force_norm_n(s)
+                if soft_n is not None and soft_n < f <= limit:
+                    raise SoftForceLimit(f)
                 if f > limit:
                     raise ForceLimitExceeded(
                         f"wrist force {f:.1f} N exceeds max_force_n {limit:.1f} N"
@@ -272,9 +321,9 @@ class Procedure:
                 self._check_safety()
         raise ExecutiveError("the wrench stream ended during a motion")
 
-    async def watched(self, work: Awaitable[Any]) -> Any:
+    async def watched(self, work: Awaitable[Any], soft_n: float | None = None) -> Any:
         """Run ``work`` while watching the force limit and the arm's safety status."""
-        watch = asyncio.ensure_future(self._watch_force())
+        watch = asyncio.ensure_future(self._watch_force(soft_n))
         job = asyncio.ensure_future(work)
         try:
             done, _ = await asyncio.wait({watch, job}, return_when=asyncio.FIRST_COMPLETED)
@@ -367,8 +416,10 @@ class Procedure:
         rate_deg_s: float,
         frame: TaskFrame,
         offset_mm: tuple[float, float] = (0.0, 0.0),
+        soft_n: float | None = None,
     ) -> None:
-        """Stream the arm along waypoints, timed by θ or ψ at ``rate_deg_s``, force-watched."""
+        """Stream the arm along waypoints, timed by θ or ψ at ``rate_deg_s``, force-watched
+        (``soft_n``: see :meth:`_watch_force`)."""
         if len(ws) < 2:
             return
         mats = [shift_in_plane(self.plan.tcp_pose(w, frame), frame, *offset_mm) for w in ws]
@@ -389,9 +440,21 @@ class Procedure:
         # regrasp chunk).
         join = join_poses(to_matrix(self.dev.arm.tcp_pose()), mats[0], STREAM_JOIN_MM)
         poses = join + list(poses)
-        budget = (float(ts[-1]) + len(join) * self.dev.arm.servo_period_s) * STREAM_TIME_SLACK
-        async with asyncio.timeout(budget + MOTION_MARGIN_S):
-            await self.watched(self.dev.arm.servo_path(poses))
+        planned = float(ts[-1]) + len(join) * self.dev.arm.servo_period_s
+        budget = planned * STREAM_TIME_SLACK + MOTION_MARGIN_S
+        t0 = time.monotonic()
+        try:
+            async with asyncio.timeout(budget):
+                await self.watched(self.dev.arm.servo_path(poses), soft_n)
+        except TimeoutError as exc:
+            if isinstance(exc, SdiError):  # a driver's own, typed timeout says more
+                raise
+            raise MotionTimeout(
+                f"{primitive}: servo stream of {len(poses)} poses ({planned:.2f} s planned at "
+                f"{rate_deg_s:g} deg/s) not done after {time.monotonic() - t0:.2f} s (budget "
+                f"{budget:.2f} s = x{STREAM_TIME_SLACK:g} + {MOTION_MARGIN_S:g} s); "
+                f"{self._where()}"
+            ) from None
         self.progress.theta_deg, self.progress.psi_deg = thetas[-1], psis[-1]
         self.progress.seg_t = ()
 
@@ -685,7 +748,8 @@ class Procedure:
             )
 
     async def tuck(self) -> None:
-        """Step 7c: rotate about finger #2's tip until θ = 0 (lego: then the push-slide)."""
+        """Step 7c: rotate about finger #2's tip until θ = 0 (lego: then the push-slide; a
+        fixed-opening tuck with ``thresholds.tuck_soft_force_n`` is compliant: the dry cell's)."""
         ws = sorted(self._waypoints("tuck"), key=lambda w: -w.theta_deg)
         frame, rate, opt = self._frame(), self.sc.speeds.tuck_deg_s, self.opt
         openings = [w.opening_mm for w in ws]
@@ -694,6 +758,8 @@ class Procedure:
             # fixed-grasp tuck) opens the fingers as B slides down finger #2, coordinated with
             # the arm's stream as in the regrasp.
             await self._coordinated("tuck", ws, "theta", rate, opt.regrasp_chunk_s)
+        elif 0 < self.sc.thresholds.tuck_soft_force_n < self.sc.thresholds.max_force_n:
+            await self._compliant_tuck(ws, frame)
         else:
             await self._stream("tuck", ws, "theta", rate, frame)
         slide = self.sc.variants.push_slide_mm
@@ -703,6 +769,45 @@ class Procedure:
                 frame.wall_dir
             )
             await self.watched(self._move_l(self._shifted_here(d), self.sc.speeds.search_mm_s))
+
+    async def _compliant_tuck(self, ws: Sequence[WaypointLike], frame: TaskFrame) -> None:
+        """The fixed-opening tuck watched at ``thresholds.tuck_soft_force_n``: past it, stop,
+        open the fingers ``tuck_relief_mm`` more and go on from ``tuck_backoff_deg`` before
+        where the arm was (see ``CellOptions.tuck_relief_mm``)."""
+        opt, rate = self.opt, self.sc.speeds.tuck_deg_s
+        soft = self.sc.thresholds.tuck_soft_force_n
+        rest, relief = list(ws), 0.0
+        while len(rest) >= 2:
+            last_try = relief + opt.tuck_relief_mm > opt.tuck_relief_max_mm + 1e-9
+            try:
+                await self._stream(
+                    "tuck", rest, "theta", rate, frame, soft_n=None if last_try else soft
+                )
+                break
+            except SoftForceLimit as e:
+                # Where the stream had got to (its timing runs a little ahead of the arm).
+                theta_now, _ = self.progress.angles(time.monotonic())
+                self.progress.seg_t = ()
+                await self.dev.arm.stop(self.accel_m_s2)
+                back = theta_now + opt.tuck_backoff_deg
+                k = max([i for i, w in enumerate(rest) if w.theta_deg >= back - 1e-9] or [0])
+                rest = rest[k:]
+                relief += opt.tuck_relief_mm
+                width = ws[0].opening_mm + relief
+                self.log(
+                    "tuck: force relief",
+                    force_n=e.force_n,
+                    theta_deg=theta_now,
+                    resume_theta_deg=rest[0].theta_deg,
+                    opening_mm=width,
+                )
+                out = await self._grip(width, opt.grip_speed_mm_s, opt.regrasp_force_n)
+                if out.outcome == "stopped" and out.width_mm < width - 1.0:
+                    raise ExecutiveError(
+                        f"tuck: the gripper stopped at {out.width_mm:.1f} mm "
+                        f"(relief to {width:.1f} mm)"
+                    ) from e
+        self.learned.tuck_relief_mm = relief
 
     async def release(self) -> None:
         """Open the fingers, then retreat out of the hole."""

@@ -302,6 +302,7 @@ class SimCell:
         flags and the UR controller's motion events, ``t`` on the system's monotonic clock (the
         same clock in every process, so a client can compare its own times with them)."""
         s = self.world.snapshot()
+        stats = self.world.stats()
         events = [
             {"t": e.t, "kind": e.kind, "detail": {k: v for k, v in e.detail.items() if _plain(v)}}
             for e in self.ur.log.rare
@@ -320,6 +321,16 @@ class SimCell:
                 "part_in_tcp": [float(v) for v in matrix_to_pose(invert(tcp) @ part)],
             },
             "ur_events": events,
+            # How well the simulated cell kept real time on this host (a real cell's devices
+            # run on their own CPUs): the FT 300's longest gap between frames, the controller's
+            # longest stall (cycles it could not run in time), the world's re-anchorings.
+            "host": {
+                "ft300_longest_gap_s": float(self.ft300.longest_gap_s),
+                "ur_longest_stall_s": float(self.ur.longest_stall_s),
+                "ur_skipped_cycles": int(self.ur.skipped_cycles),
+                "world_overruns": int(stats.overruns),
+                "world_max_step_s": float(stats.max_step_s),
+            },
         }
 
     def camera_config(self) -> CameraConfig:

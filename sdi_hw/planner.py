@@ -22,9 +22,6 @@ from sdi_hw.mechanics.equilibrium import in_equilibrium
 
 #: Step of the δ0 search (mm) when the planner chooses δ0 or suggests one.
 DELTA_STEP_MM = 0.5
-#: Height of the lip that stands for G where ``hole.corner = "extrusion"`` (mm): a food
-#: container's lip; the simulated cell's (``fakes.world.scene.EXTRUSION_HEIGHT_M``) is the same.
-EXTRUSION_LIP_MM = 3.0
 #: A fixed-opening tuck that would slide finger #1 along the part by more than this share of
 #: δ0 is planned with the fingers opening instead (``primitives.tuck_sliding(fixed_grasp)``).
 TUCK_MAX_A_SLIDE = 0.1
@@ -157,7 +154,7 @@ def build_path(s: Scenario, delta0: float, theta0: float, resolution_deg: float)
     # above it (t cos θ > h) the end face rests on its top edge, G is h tan θ from it, not
     # t sin θ -- i.e. place with thickness min(t, h / cos θ). With t sin θ the tilt from
     # 15 to 3 deg pushed the lid 1.8 mm into a 3 mm lip (44 N on the simulated cell; 12 N so).
-    lip = EXTRUSION_LIP_MM if s.hole.corner == "extrusion" else np.inf
+    lip = s.hole.lip_mm if s.hole.corner == "extrusion" else np.inf
 
     def placed(states: list[prim.GripperState]) -> list[prim.GripperState]:
         return [prim.place(st, min(t, lip / max(np.cos(st.theta), 1e-9))) for st in states]

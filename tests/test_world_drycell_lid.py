@@ -16,7 +16,7 @@ import pytest
 from fakes.cell import SimCell
 from fakes.world import drive
 from fakes.world.mujoco_world import MujocoWorld
-from fakes.world.scene import EXTRUSION_HEIGHT_M, SpringTerminal
+from fakes.world.scene import SpringTerminal
 from sdi_hw.config import load_scenario
 from sdi_hw.geometry import TaskFrame
 from sdi_hw.planner import plan as make_plan
@@ -140,7 +140,7 @@ def test_extrusion_is_a_lip_and_other_corners_are_walls() -> None:
         g = mujoco.mj_name2id(w.model, mujoco.mjtObj.mjOBJ_GEOM, "hole_wall_corner")
         return 2 * float(w.model.geom_size[g][2])
 
-    assert corner_height("lid") == pytest.approx(EXTRUSION_HEIGHT_M)
+    assert corner_height("lid") == pytest.approx(load_scenario("lid").hole.lip_mm / 1000)
     assert corner_height("card") == pytest.approx(load_scenario("card").hole.depth_mm / 1000)
 
 

@@ -22,7 +22,10 @@ from sdi_hw.geometry import angle_between_rotations, invert, matrix_to_pose
 MAX_MM = 1.0
 MAX_DEG = 0.5
 #: Long enough for the soft weld to settle the camera after the aim (s of simulated time).
-SETTLE_S = 0.5
+#: Long enough for the tool to follow the jump of the command from home to the view pose: the
+#: world's set-point moves no faster than the arm's top rate (``MOCAP_MAX_RATE_RAD_S``: half
+#: a turn in 1 s), then settles.
+SETTLE_S = 1.5
 
 
 def _config(world: MujocoWorld, url: str) -> CameraConfig:

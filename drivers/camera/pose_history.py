@@ -22,8 +22,12 @@ from sdi_hw.geometry import pose_to_matrix
 Array = NDArray[np.float64]
 FlangePoseAt = Callable[[float], Array]
 
-#: 2 s of history at the RTDE rate (500 Hz on e-Series, 125 Hz on CB3).
-DEFAULT_CAPACITY = 1000
+#: 10 s of history at the RTDE rate (500 Hz on e-Series, 40 s at 125 Hz on CB3). A frame is
+#: matched with the flange pose at its capture stamp, however late it is decoded; with 2 s a
+#: busy host (two simulated cells at once) located hole frames 2.3 and 3.1 s after capture and
+#: ``locate_hole`` faulted ("older than the pose history"), the arm standing still at its view
+#: pose all along. How old a sighting may be is the executive's check (``vision_max_age_s``).
+DEFAULT_CAPACITY = 5000
 #: A frame up to this much newer than the newest pose takes the newest pose (s): one RTDE
 #: period at 125 Hz is 8 ms, so 50 ms tolerates a few late packets but not a stopped stream.
 DEFAULT_HOLD_S = 0.05

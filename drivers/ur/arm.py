@@ -750,17 +750,27 @@ class Arm:
         await self._ready()
         seq = 0
         i = 0
-        async with asyncio.timeout(len(path) * dt * 20 + self.config.limits.move_timeout_s):
-            # depth 1: after a hiccup, answer only the newest state (the path slows down
-            # rather than skipping points, which would exceed the speed limit)
-            async for s in self.rtde.states(depth=1):
-                fault = self._fault_in(s)
-                if fault is not None:
-                    raise fault
-                if i >= len(path):
-                    break
-                seq = self._send(mb.servo(path[i], dt, look, g))
-                i += 1
+        limit = len(path) * dt * 20 + self.config.limits.move_timeout_s
+        t0 = time.monotonic()
+        try:
+            async with asyncio.timeout(limit):
+                # depth 1: after a hiccup, answer only the newest state (the path slows down
+                # rather than skipping points, which would exceed the speed limit)
+                async for s in self.rtde.states(depth=1):
+                    fault = self._fault_in(s)
+                    if fault is not None:
+                        raise fault
+                    if i >= len(path):
+                        break
+                    seq = self._send(mb.servo(path[i], dt, look, g))
+                    i += 1
+        except TimeoutError as exc:
+            if isinstance(exc, URError):
+                raise
+            raise CommandTimeout(
+                f"servo path: {i} of {len(path)} poses sent in {time.monotonic() - t0:.2f} s "
+                f"(limit {limit:.2f} s: 20 periods a pose + limits.move_timeout_s)"
+            ) from None
         await self._wait_seq(seq, ACK_TIMEOUT_S, done=True)
         return await self.stop(decel_m_s2)
 
@@ -791,6 +801,17 @@ class Arm:
             raise EmergencyStop("an e-stop needs a person: release it, then power on")
         if not self.dashboard.connected:
             await self.dashboard.connect()
+        try:
+            await self._recover(timeout_s)
+        except TimeoutError as exc:
+            if isinstance(exc, URError):
+                raise
+            raise CommandTimeout(
+                f"protective-stop recovery not done within {timeout_s:g} s "
+                f"(safety mode {self.rtde.latest and self.rtde.latest['safety_mode']})"
+            ) from None
+
+    async def _recover(self, timeout_s: float) -> None:
         async with asyncio.timeout(timeout_s):
             if self.last_stop_at is not None:
                 wait = self.last_stop_at + self.config.unlock_delay_s - time.monotonic()

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import asyncio
 import struct
+import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -114,7 +116,8 @@ class FakeFT300:
         #: Set each time a run of 0xFF stops the stream (tests wait on it).
         self.stopped_by_jam = asyncio.Event()
         self._ff_run = 0
-        self._task: asyncio.Task[None] | None = None
+        self._thread: threading.Thread | None = None
+        self._stop_stream = threading.Event()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._slave: RtuSlave | None = None
         self._pending: set[asyncio.TimerHandle] = set()
@@ -126,6 +129,10 @@ class FakeFT300:
         #: Called as ``on_frame(seq, wrench, t_after_write)`` for each frame written (benchmarks).
         self.on_frame: Callable[[int, np.ndarray, float], None] | None = None
         self.wrench_override: Callable[[int], np.ndarray] | None = None
+        #: The longest time between two frames of one stream (s): a real FT 300 keeps its
+        #: 10 ms; here a starved host shows as gaps (the driver's stale watchdog sees them).
+        self.longest_gap_s = 0.0
+        self._last_frame_t: float | None = None
 
     # --- lifecycle ----------------------------------------------------------------------
     async def start(self) -> str:
@@ -133,16 +140,20 @@ class FakeFT300:
         self._slave = RtuSlave(FT300Registers(self), self.device_id, self._reply, self._loop.time)
         self._slave.skip_leading = 0xFF
         path = self.port_io.open()
-        self._task = asyncio.create_task(self._stream_loop(), name="fake-ft300-stream")
+        self._stop_stream.clear()
+        self._thread = threading.Thread(
+            target=self._stream_loop, name="fake-ft300-stream", daemon=True
+        )
+        self._thread.start()
         if self.boot_stream:
             self.streaming = True
         return path
 
     async def stop(self) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            await asyncio.gather(self._task, return_exceptions=True)
-            self._task = None
+        if self._thread is not None:
+            self._stop_stream.set()
+            await asyncio.to_thread(self._thread.join, 1.0)
+            self._thread = None
         for handle in self._pending:
             handle.cancel()
         self._pending.clear()
@@ -214,18 +225,35 @@ class FakeFT300:
         if start:
             self.streaming = True  # acknowledge, then stream (spec §3.9)
 
-    async def _stream_loop(self) -> None:
-        loop = asyncio.get_running_loop()
-        next_t = loop.time()
-        while True:
+    def _stream_loop(self) -> None:
+        """The 100 Hz stream on its own thread, on absolute deadlines (as the sensor's own MCU
+        keeps them), not on the event loop: the simulated cell's loop also runs the UR
+        controller's 500 Hz cycles and the gripper, and on a loaded host it stalled for 0.3 s
+        at a time (lid trial #5 at two trials' load: the controller's longest stall 308 ms,
+        the frames' longest gap 309 ms, the driver's 250 ms stale watchdog tripped) while the
+        world's stepping thread kept every deadline (0 overruns). A write is one os.write on
+        the pty (the GIL is released), the same bytes as before."""
+        next_t = time.monotonic()
+        while not self._stop_stream.is_set():
             next_t += PERIOD_S
-            delay = next_t - loop.time()
+            delay = next_t - time.monotonic()
             if delay < -PERIOD_S:
-                next_t = loop.time()  # fell far behind (busy machine): restart the schedule
-            await asyncio.sleep(max(delay, 0.0))
-            if not self.streaming or not self.port_io.is_open or loop.time() < self._stall_until:
+                next_t = time.monotonic()  # fell far behind (busy machine): restart the schedule
+            if delay > 0 and self._stop_stream.wait(delay):
+                return
+            if not self.streaming or not self.port_io.is_open:
+                self._last_frame_t = None  # a new stream starts a new gap count
                 continue
-            self._send_frame()
+            if time.monotonic() < self._stall_until:
+                continue
+            try:
+                self._send_frame()
+            except OSError:  # the pty closed under us (unplug, stop): the next round sees it
+                continue
+            now = time.monotonic()
+            if self._last_frame_t is not None:
+                self.longest_gap_s = max(self.longest_gap_s, now - self._last_frame_t)
+            self._last_frame_t = now
 
     def _send_frame(self) -> None:
         seq = self.frames_sent

@@ -56,6 +56,20 @@ RELEASE_MARGIN_M = 0.003
 SLIP_FRICTION = 1e-4
 #: A commanded flange pose whose rotation is this far from orthonormal is rejected.
 ROTATION_TOL = 1e-6
+#: How fast the mocap body (the physical flange's set-point) may move per unit of *world*
+#: time: the UR10's top TCP speed (1 m/s) and its fastest joints' top rate (the wrist's
+#: 180 deg/s). A real arm runs its 500 Hz control loop on its own CPU and never jumps; here the
+#: controller fake and this world share a busy host's CPU, and after a host stall the command
+#: has moved on (the controller fake catches up its clock, the world re-anchors its
+#: deadlines) while the physics has not: applied in one step, a 45 deg/s tilt stalled for
+#: 0.2 s put the set-point 9 deg away at once, the soft weld yanked the tool after it and the
+#: wrist read 50-130 N (protective stops in unwatched moves). Rate-limited (the TCP and the
+#: rotation by the same fraction, like a linear move), the tool catches up along a path the
+#: arm could have moved; every move within these limits is applied unchanged. Measured
+#: (expedited card, direct drive, the command jumping 70.3 -> 61.5 deg in one step): peak
+#: wrist force 121 N unlimited, 44 N rate-limited (5 N when tilting without a stall).
+MOCAP_MAX_SPEED_M_S = 1.0
+MOCAP_MAX_RATE_RAD_S = np.pi
 
 
 class WorldError(SdiError):
@@ -95,6 +109,29 @@ def _check_pose(t: Array) -> Array:
     ):
         raise WorldInputError("flange pose is not a rigid transform (rotation not orthonormal)")
     return a.copy()
+
+
+def _toward(current: Array, target: Array, max_m: float, max_rad: float, t_tcp: Array) -> Array:
+    """The flange pose ``current`` moved toward ``target`` by at most ``max_m`` (the TCP's
+    travel, ``t_tcp`` = TCP in flange) and ``max_rad``, both by the same fraction of the way: the
+    TCP straight, the rotation about the fixed axis of the remaining turn (as a linear move)."""
+    a, b = current @ t_tcp, target @ t_tcp
+    dp = b[:3, 3] - a[:3, 3]
+    dist = float(np.linalg.norm(dp))
+    r_err = b[:3, :3] @ a[:3, :3].T
+    angle = float(np.arccos(np.clip((np.trace(r_err) - 1.0) / 2.0, -1.0, 1.0)))
+    frac = min(1.0, max_m / max(dist, 1e-12), max_rad / max(angle, 1e-12))
+    if frac >= 1.0:
+        return target.copy()
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(r_err).reshape(9))
+    axis = q[1:] / max(float(np.linalg.norm(q[1:])), 1e-12)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    turn = frac * angle
+    out = np.eye(4)
+    out[:3, :3] = (np.eye(3) + np.sin(turn) * k + (1 - np.cos(turn)) * (k @ k)) @ a[:3, :3]
+    out[:3, 3] = a[:3, 3] + frac * dp
+    return out @ np.linalg.inv(t_tcp)
 
 
 def _mat_quat(r: Array) -> Array:
@@ -146,6 +183,8 @@ class MujocoWorld:
         self._lock = threading.Lock()
         self._stepped = threading.Condition(self._lock)
         self._cmd_flange = self.scene.t_base_flange_home.copy()
+        #: Where the mocap body is (stepping thread only): the command, rate-limited.
+        self._mocap_flange = self._cmd_flange.copy()
         self._cmd_opening = self._max_open
         self._cmd_speed = fingers.default_speed_m_s
         self._cmd_force = fingers.max_force_n
@@ -154,6 +193,8 @@ class MujocoWorld:
         d = self.data
         d.qpos[self._q_pad1] = d.qpos[self._q_pad2] = self._max_open / 2
         d.ctrl[0] = self._max_open
+        d.mocap_pos[self._mocap] = self._mocap_flange[:3, 3]
+        d.mocap_quat[self._mocap] = _mat_quat(self._mocap_flange[:3, :3])
         mujoco.mj_forward(m, d)
 
         # Published state (written after each step under the lock).
@@ -374,8 +415,17 @@ class MujocoWorld:
             elif self._slipping is not None and not self._grasped_now:
                 m.geom_friction[self._g_pad1, 0], m.geom_friction[self._g_pad2, 0] = self._slipping
                 self._slipping = None
-        d.mocap_pos[self._mocap] = cmd[:3, 3]
-        d.mocap_quat[self._mocap] = _mat_quat(cmd[:3, :3])
+        if cmd is not self._mocap_flange and not np.array_equal(cmd, self._mocap_flange):
+            # the set-point follows the command no faster than the arm can (MOCAP_MAX_*)
+            self._mocap_flange = _toward(
+                self._mocap_flange,
+                cmd,
+                MOCAP_MAX_SPEED_M_S * self._dt,
+                MOCAP_MAX_RATE_RAD_S * self._dt,
+                self.scene.t_flange_tcp,
+            )
+            d.mocap_pos[self._mocap] = self._mocap_flange[:3, 3]
+            d.mocap_quat[self._mocap] = _mat_quat(self._mocap_flange[:3, :3])
         step = speed * self._dt
         self._setpoint += float(np.clip(target - self._setpoint, -step, step))
         d.ctrl[0] = self._setpoint
@@ -475,8 +525,31 @@ class MujocoWorld:
         self._grasped_now = False
         released = self._setpoint > self._held_opening + RELEASE_MARGIN_M
         part = self._part_frame()
-        placed = self._in_pocket(part, PLACED_TILT_RAD) or self._tucking(part)
+        placed = self._placed(part) or self._tucking(part)
         self._slipped = not (released or placed)
+
+    def _placed(self, t_base_part: Array) -> bool:
+        """Within ``PLACED_TILT_RAD`` of the floor with its lower end in the pocket and its
+        whole box over the pocket (between the walls, on or above the floor): a part that
+        leaves the hand there falls the rest of the way flat into it. Its raised end may stand
+        above the rim while it is tilted: the 385 mm container lid let go at θ = 0.5° (finger #2
+        off its tip before the release opened the hand; on a busy machine, 3 of 4 trials
+        through ``sdi run``) has its far end 3.2 mm up, its top 15.2 mm above the floor of a
+        10 mm pocket, and then lay in the pocket -- it was judged a slip (dropped) because the
+        whole-box test ``_in_pocket`` was applied to the tilted part."""
+        if not self._lies_within(t_base_part, PLACED_TILT_RAD):
+            return False
+        corners = self._corners_in_hole(t_base_part)
+        if not self._inside(corners[[0, 2, 4, 6]]):  # z = 0 on the part: its lower end
+            return False
+        floor, width, _ = self.scene.hole_dims_m
+        c, tol = corners, INSERTED_TOL_M
+        return bool(
+            (c[:, 0] >= -tol).all()
+            and (c[:, 0] <= floor + tol).all()
+            and (np.abs(c[:, 1]) <= width / 2 + tol).all()
+            and (c[:, 2] >= -tol).all()
+        )
 
     def _tucking(self, t_base_part: Array) -> bool:
         """In the tuck (θ below the plan's ε2) with the part's lower end already in the pocket:

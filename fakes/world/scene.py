@@ -18,7 +18,7 @@ What is in it, in the robot base frame (z up):
 - AprilTags as thin visual-only plates on the part and beside the hole;
 - the dry cell's receptacle: a spring terminal at G (``SpringTerminal``, a plate on a sprung
   slide joint) that the cell must compress to lie in the pocket; the container lid's hole: a
-  low lip at G instead of a corner wall (``EXTRUSION_HEIGHT_M``).
+  low lip at G instead of a corner wall (``hole.lip_mm`` tall).
 """
 
 from __future__ import annotations
@@ -224,9 +224,9 @@ def _tag_geom(name: str, t_body_tag: Array, size: float) -> str:
 
 #: The container's extrusion at G (``hole.corner = "extrusion"``, the container lid): no
 #: concave corner, a lip along the container's edge that the lid's rim channel fits over
-#: (Section V-C). A food container's lip: about 3 mm tall and 3 mm wide. Beyond it (away
-#: from the hole) the container's edge is at floor level: there is no wall to find.
-EXTRUSION_HEIGHT_M = 0.003
+#: (Section V-C). A food container's lip: about 3 mm wide and ``hole.lip_mm`` tall (3 mm, the
+#: scenario's: the planner places G against the same top edge). Beyond it (away from the hole)
+#: the container's edge is at floor level: there is no wall to find.
 EXTRUSION_WIDTH_M = 0.003
 
 
@@ -249,14 +249,17 @@ def _ledge_attr(hole: Any, mu_g: float, fric: Any, attr: str) -> str:
     return f'{fric(VERTICAL_LEDGE_MU)} priority="1" rgba="0.55 0.6 0.7 1"'
 
 
-def _corner_geom(kind: str, rim: float, w_h: float, depth: float, attr: str) -> str:
+def _corner_geom(
+    kind: str, rim: float, w_h: float, depth: float, attr: str, lip: float = 0.0
+) -> str:
     """The hole's side at G: a wall as deep as the hole (a concave corner), or the lid's
-    extrusion (a low lip; named ``hole_wall_corner`` too, it is what G is found against)."""
+    extrusion (a low lip ``lip`` m tall; named ``hole_wall_corner`` too, it is what G is found
+    against)."""
     if kind == "extrusion":
         return _box(
             "hole_wall_corner",
             (-EXTRUSION_WIDTH_M, -w_h / 2 - rim, 0),
-            (0, w_h / 2 + rim, EXTRUSION_HEIGHT_M),
+            (0, w_h / 2 + rim, lip),
             attr,
         )
     return _box("hole_wall_corner", (-rim, -w_h / 2 - rim, 0), (0, w_h / 2 + rim, depth), attr)
@@ -334,7 +337,14 @@ def build_scene(
             (floor + r_, w_h / 2 + r_, 0),
             hole_attr,
         ),
-        _corner_geom(hole.corner, r_, w_h, depth, _ledge_attr(hole, fr.mu_g, fric, hole_attr)),
+        _corner_geom(
+            hole.corner,
+            r_,
+            w_h,
+            depth,
+            _ledge_attr(hole, fr.mu_g, fric, hole_attr),
+            lip=hole.lip_mm / 1000,
+        ),
         _box(
             "hole_wall_far", (floor, -w_h / 2 - r_, 0), (floor + r_, w_h / 2 + r_, depth), hole_attr
         ),

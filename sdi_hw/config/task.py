@@ -61,6 +61,9 @@ class Hole(_Strict, kw_only=True):
     width_mm: Pos = 45.0
     #: The corner G is "concave" (a real corner) or an "extrusion" (container lid).
     corner: Literal["concave", "extrusion"] = "concave"
+    #: Height of the lip that stands for G when ``corner = "extrusion"`` (mm): the planner
+    #: places G against its top edge, the simulated cell builds it this tall.
+    lip_mm: Pos = 3.0
 
 
 class Friction(_Strict, kw_only=True):
@@ -96,6 +99,10 @@ class Thresholds(_Strict, kw_only=True):
     contact_side: Guard = Guard(threshold_n=3.0)
     #: Abort if the wrist force ever exceeds this during a primitive.
     max_force_n: Pos = 60.0
+    #: A fixed-opening tuck is compliant when this is above 0 (and below ``max_force_n``):
+    #: past it the executive eases off -- opens the fingers a little so that contact B can
+    #: slide down finger #2 -- instead of pushing on to the limit (``CellOptions.tuck_relief_mm``).
+    tuck_soft_force_n: Annotated[float, msgspec.Meta(ge=0)] = 0.0
 
 
 class Speeds(_Strict, kw_only=True):

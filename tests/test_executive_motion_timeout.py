@@ -1,0 +1,33 @@
+"""A motion that outruns its time budget is a typed fault naming the motion, not a bare
+``TimeoutError`` (vertical trial #10 of session 2 ended ``fault: TimeoutError:`` in tilt)."""
+
+from __future__ import annotations
+
+import asyncio
+
+from test_executive_doubles import ListSink, default_cell, devices_for, plan_for
+
+import executive.procedure as procedure
+from executive.machine import Executive
+from sdi_hw.config import load_scenario
+
+
+async def test_a_servo_stream_past_its_budget_is_a_motion_timeout_naming_it(monkeypatch):
+    sc = load_scenario("card")
+    cell = default_cell(sc)
+    # the arm double streams 10x faster than planned: a budget of 1/100 of the plan runs out
+    # (the linear moves keep their own budgets)
+    monkeypatch.setattr(procedure, "STREAM_TIME_SLACK", 0.01)
+    monkeypatch.setattr(procedure, "MOTION_MARGIN_S", 0.0)
+    ex = Executive(devices_for(cell), sc, plan_for(sc), sink=ListSink(cell))
+    try:
+        async with asyncio.timeout(60.0):
+            summary = await ex.run()
+    finally:
+        await ex.close()
+    assert not summary.success
+    assert summary.stopped_in == "tilt"
+    assert summary.fault["kind"] == "MotionTimeout"
+    err = summary.fault["error"]
+    assert err.startswith("tilt: servo stream of ") and "not done after" in err
+    assert "planned at" in err and "TCP at (" in err
