@@ -29,6 +29,7 @@ from executive.guards import require_object, require_sighting
 from executive.ports import Devices, PlanLike, WaypointLike, force_norm_n
 from executive.telemetry import NullSink, RecordSink
 from executive.trajectory import (
+    path_progress,
     plane_vector,
     resample,
     shift_in_plane,
@@ -280,16 +281,24 @@ class Procedure:
         here = np.asarray(self.dev.arm.tcp_pose()[:3], float)
         dist_mm = float(np.linalg.norm(t[:3, 3] - here)) * 1e3
         budget = dist_mm / speed_mm_s + 2 * speed_mm_s / 1e3 / self.accel_m_s2 + MOTION_MARGIN_S
+        await self._within(
+            self.dev.arm.move_l(to_ur(t), speed_mm_s / 1e3, self.accel_m_s2),
+            budget,
+            f"linear move of {dist_mm:.1f} mm at {speed_mm_s:g} mm/s",
+        )
+
+    async def _within(self, motion: Awaitable[Any], budget_s: float, what: str) -> Any:
+        """``motion`` within ``budget_s``, else :class:`MotionTimeout` naming it and the arm."""
         t0 = time.monotonic()
         try:
-            async with asyncio.timeout(budget):
-                await self.dev.arm.move_l(to_ur(t), speed_mm_s / 1e3, self.accel_m_s2)
+            async with asyncio.timeout(budget_s):
+                return await motion
         except TimeoutError as exc:
             if isinstance(exc, SdiError):  # a driver's own, typed timeout says more
                 raise
             raise MotionTimeout(
-                f"linear move of {dist_mm:.1f} mm at {speed_mm_s:g} mm/s not done after "
-                f"{time.monotonic() - t0:.2f} s (budget {budget:.2f} s); {self._where()}"
+                f"{what} not done after {time.monotonic() - t0:.2f} s (budget {budget_s:.2f} s); "
+                f"{self._where()}"
             ) from None
 
     def _where(self) -> str:
@@ -412,18 +421,17 @@ class Procedure:
         self,
         primitive: str,
         ws: Sequence[WaypointLike],
-        progress: str,
         rate_deg_s: float,
         frame: TaskFrame,
         offset_mm: tuple[float, float] = (0.0, 0.0),
         soft_n: float | None = None,
     ) -> None:
-        """Stream the arm along waypoints, timed by θ or ψ at ``rate_deg_s``, force-watched
-        (``soft_n``: see :meth:`_watch_force`)."""
+        """Stream the arm along waypoints, neither θ nor ψ faster than ``rate_deg_s``
+        (``path_progress``), force-watched (``soft_n``: see :meth:`_watch_force`)."""
         if len(ws) < 2:
             return
         mats = [shift_in_plane(self.plan.tcp_pose(w, frame), frame, *offset_mm) for w in ws]
-        prog = [w.theta_deg if progress == "theta" else w.psi_deg for w in ws]
+        prog = path_progress([w.theta_deg for w in ws], [w.psi_deg for w in ws])
         ts, poses = resample(mats, prog, rate_deg_s, self.dev.arm.servo_period_s)
         if not poses:
             return
@@ -441,20 +449,12 @@ class Procedure:
         join = join_poses(to_matrix(self.dev.arm.tcp_pose()), mats[0], STREAM_JOIN_MM)
         poses = join + list(poses)
         planned = float(ts[-1]) + len(join) * self.dev.arm.servo_period_s
-        budget = planned * STREAM_TIME_SLACK + MOTION_MARGIN_S
-        t0 = time.monotonic()
-        try:
-            async with asyncio.timeout(budget):
-                await self.watched(self.dev.arm.servo_path(poses), soft_n)
-        except TimeoutError as exc:
-            if isinstance(exc, SdiError):  # a driver's own, typed timeout says more
-                raise
-            raise MotionTimeout(
-                f"{primitive}: servo stream of {len(poses)} poses ({planned:.2f} s planned at "
-                f"{rate_deg_s:g} deg/s) not done after {time.monotonic() - t0:.2f} s (budget "
-                f"{budget:.2f} s = x{STREAM_TIME_SLACK:g} + {MOTION_MARGIN_S:g} s); "
-                f"{self._where()}"
-            ) from None
+        await self._within(
+            self.watched(self.dev.arm.servo_path(poses), soft_n),
+            planned * STREAM_TIME_SLACK + MOTION_MARGIN_S,
+            f"{primitive}: servo stream of {len(poses)} poses ({planned:.2f} s planned at "
+            f"{rate_deg_s:g} deg/s; budget x{STREAM_TIME_SLACK:g} + {MOTION_MARGIN_S:g} s)",
+        )
         self.progress.theta_deg, self.progress.psi_deg = thetas[-1], psis[-1]
         self.progress.seg_t = ()
 
@@ -613,7 +613,7 @@ class Procedure:
             ws = [w for w in self._waypoints("tilt") if w.theta_deg >= theta_c - 1e-9]
             ws.sort(key=lambda w: -w.theta_deg)
             self.log("pre-tilt before contact", theta_deg=theta_c)
-            await self._stream("pre_tilt", ws, "theta", sp.tilt_deg_s, frame, off)
+            await self._stream("pre_tilt", ws, sp.tilt_deg_s, frame, off)
 
     async def contact_g(self) -> None:
         """Step 5: down until the vertical threshold, then along the floor until the side one."""
@@ -673,40 +673,42 @@ class Procedure:
         theta_c = self.contact_theta_deg
         ws = [w for w in self._waypoints("tilt") if w.theta_deg <= theta_c + 1e-9]
         ws.sort(key=lambda w: -w.theta_deg)
-        await self._stream("tilt", ws, "theta", self.sc.speeds.tilt_deg_s, self._frame())
+        await self._stream("tilt", ws, self.sc.speeds.tilt_deg_s, self._frame())
 
     async def _coordinated(
         self,
         primitive: str,
         ws: Sequence[WaypointLike],
-        progress: str,
         rate_deg_s: float,
         chunk_s: float,
     ) -> None:
         """Stream the arm and open the gripper along the planned openings, together.
 
-        The path (in its order) is cut into chunks of at least ``chunk_s``; in each chunk the
-        arm streams its poses while the gripper moves to the chunk's last planned opening, and
-        both must finish before the next chunk starts, so they never drift further apart than
-        one chunk.
+        The path (in its order) is cut into chunks of at least ``chunk_s`` (timed as
+        ``_stream`` times them: ``path_progress``); in each chunk the arm streams its poses
+        while the gripper moves to the chunk's last planned opening, and both must finish
+        before the next chunk starts, so they never drift further apart than one chunk.
         """
         frame, opt = self._frame(), self.opt
-
-        def prog(w: WaypointLike) -> float:
-            return w.theta_deg if progress == "theta" else w.psi_deg
-
+        prog = path_progress([w.theta_deg for w in ws], [w.psi_deg for w in ws])
         chunk_deg = max(rate_deg_s * chunk_s, 1e-6)
         chunks: list[list[WaypointLike]] = [[ws[0]]]
-        for w in ws[1:]:
+        starts, ends = [0.0], []
+        for w, p in zip(ws[1:], prog[1:], strict=True):
             chunks[-1].append(w)
-            if abs(prog(w) - prog(chunks[-1][0])) >= chunk_deg - 1e-9:
+            if p - starts[-1] >= chunk_deg - 1e-9:
+                ends.append(float(p))
                 chunks.append([w])
-        for chunk in (c for c in chunks if len(c) >= 2):
-            dt = abs(prog(chunk[-1]) - prog(chunk[0])) / rate_deg_s
+                starts.append(float(p))
+        ends.append(float(prog[-1]))
+        for chunk, p0, p1 in zip(chunks, starts, ends, strict=True):
+            if len(chunk) < 2:
+                continue
+            dt = (p1 - p0) / rate_deg_s
             d_open = abs(chunk[-1].opening_mm - chunk[0].opening_mm)
             speed = max(d_open / max(dt, 1e-3), 1.0)
             grip = self._grip(chunk[-1].opening_mm, speed, opt.regrasp_force_n)
-            stream = self._stream(primitive, chunk, progress, rate_deg_s, frame)
+            stream = self._stream(primitive, chunk, rate_deg_s, frame)
             _, out = await together(stream, grip)
             if out.outcome == "stopped":
                 raise ExecutiveError(
@@ -724,12 +726,12 @@ class Procedure:
         chunk_s = (
             opt.expedited_regrasp_chunk_s if self.sc.variants.expedited else opt.regrasp_chunk_s
         )
-        await self._coordinated("regrasp", ws, "psi", self.sc.speeds.regrasp_deg_s, chunk_s)
+        await self._coordinated("regrasp", ws, self.sc.speeds.regrasp_deg_s, chunk_s)
 
     async def tilt2(self) -> None:
         """Step 7b: tilt again, θ → ε2 (the dry cell's spring push comes after it)."""
         ws = sorted(self._waypoints("tilt2"), key=lambda w: -w.theta_deg)
-        await self._stream("tilt2", ws, "theta", self.sc.speeds.tilt_deg_s, self._frame())
+        await self._stream("tilt2", ws, self.sc.speeds.tilt_deg_s, self._frame())
         push = self.sc.variants.spring_push_mm
         if push > 0:
             # Push along the floor towards G to compress the spring; G moves with the part.
@@ -757,11 +759,11 @@ class Procedure:
             # A tuck that keeps finger #1 where it holds the part (the lego's: the planner's
             # fixed-grasp tuck) opens the fingers as B slides down finger #2, coordinated with
             # the arm's stream as in the regrasp.
-            await self._coordinated("tuck", ws, "theta", rate, opt.regrasp_chunk_s)
+            await self._coordinated("tuck", ws, rate, opt.regrasp_chunk_s)
         elif 0 < self.sc.thresholds.tuck_soft_force_n < self.sc.thresholds.max_force_n:
             await self._compliant_tuck(ws, frame)
         else:
-            await self._stream("tuck", ws, "theta", rate, frame)
+            await self._stream("tuck", ws, rate, frame)
         slide = self.sc.variants.push_slide_mm
         if slide > 0:
             self.log("push-slide", slide_mm=slide)
@@ -780,9 +782,7 @@ class Procedure:
         while len(rest) >= 2:
             last_try = relief + opt.tuck_relief_mm > opt.tuck_relief_max_mm + 1e-9
             try:
-                await self._stream(
-                    "tuck", rest, "theta", rate, frame, soft_n=None if last_try else soft
-                )
+                await self._stream("tuck", rest, rate, frame, soft_n=None if last_try else soft)
                 break
             except SoftForceLimit as e:
                 # Where the stream had got to (its timing runs a little ahead of the arm).

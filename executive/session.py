@@ -8,6 +8,7 @@ report over the scenario's grasp map. The report is drawn in a thread so the loo
 from __future__ import annotations
 
 import asyncio
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,8 +44,20 @@ def scenario_grasp_map(sc: Scenario) -> Any:
 
 
 def run_paths(out_dir: Path, sc: Scenario) -> tuple[Path, Path]:
+    """A new run's record and report paths, named by the time and scenario; the record file is
+    created here, exclusively, so that two runs started in the same second (``sdi trials
+    --jobs``) never write one file (they did: two battery trials, one torn record)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
     stem = time.strftime("%Y%m%d-%H%M%S") + f"-{sc.name}"
-    return out_dir / f"{stem}.mcap", out_dir / f"{stem}.png"
+    name, k = stem, 1
+    while True:
+        try:
+            os.close(os.open(out_dir / f"{name}.mcap", os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            k += 1
+            name = f"{stem}-{k}"
+            continue
+        return out_dir / f"{name}.mcap", out_dir / f"{name}.png"
 
 
 async def run_recorded(

@@ -1,9 +1,10 @@
 """Pose arithmetic for the procedure: shifting planned poses in the task plane, timing paths.
 
 Planned poses are 4×4 base-frame transforms (the planner's ``tcp_pose``); the arm takes UR poses.
-A path of waypoints is timed by its progress angle (θ for tilts and tuck, ψ for regrasp) at the
-scenario's angular speed and resampled at the servo period with linear position and spherical
-rotation interpolation, so the arm sees a smooth stream whatever the planner's resolution.
+A path of waypoints is timed by its progress (each step's larger change of θ and ψ, so neither
+angle outruns the scenario's angular speed) and resampled at the servo period with linear
+position and spherical rotation interpolation, so the arm sees a smooth stream whatever the
+planner's resolution.
 """
 
 from __future__ import annotations
@@ -43,6 +44,15 @@ def plane_vector(frame: TaskFrame, v_xyz: Sequence[float]) -> Matrix:
         + y * np.asarray(frame.wall_dir)
         + z * np.asarray(frame.normal)
     )
+
+
+def path_progress(thetas_deg: Sequence[float], psis_deg: Sequence[float]) -> NDArray[np.float64]:
+    """Progress (deg) at each waypoint: the sum of each step's larger change of θ or ψ. A path
+    timed by it at a rate keeps both angles at or below that rate: timed by θ alone, the
+    container lid's tuck (ψ 66.8 → 80.7° while θ goes 2.3 → 1°) turned the tool at 95°/s for a
+    10°/s tuck, and two trials of twenty ended in a protective stop at its start."""
+    th, ps = np.asarray(thetas_deg, float), np.asarray(psis_deg, float)
+    return np.concatenate([[0.0], np.cumsum(np.maximum(np.abs(np.diff(th)), np.abs(np.diff(ps))))])
 
 
 def knot_times(progress_deg: Sequence[float], rate_deg_s: float) -> NDArray[np.float64]:

@@ -84,6 +84,28 @@ async def test_regrasp_coordinates_the_arm_stream_and_the_opening():
     assert seg[-1]["psi_deg"][-1] == pytest.approx(90 - sc.plan.eps1_deg)
 
 
+async def test_streams_keep_theta_and_psi_within_the_rate():
+    # The container lid's tuck turns ψ 14° over 1.3° of θ: timed by θ alone, the tool turned
+    # at 95°/s for a 10°/s tuck (protective stops at its start in the Table I trials).
+    sc = load_scenario("lid", {"speeds": {**FAST["speeds"], "tuck_deg_s": 10}})
+    cell = default_cell(sc)
+    sink = ListSink(cell)
+    ex = Executive(devices_for(cell), sc, None, sink=sink)  # the real planner's path
+    summary = await run(ex)
+    assert summary.success, summary.fault
+    sp = sc.speeds
+    rate = {"regrasp": sp.regrasp_deg_s, "tuck": sp.tuck_deg_s}
+    segs = sink.topic("/executive/segment")
+    for m in segs:
+        dt = np.diff(m["t_s"])
+        step = np.maximum(np.abs(np.diff(m["theta_deg"])), np.abs(np.diff(m["psi_deg"])))
+        assert (step <= rate.get(m["primitive"], sp.tilt_deg_s) * dt + 1e-6).all(), m
+    tuck = [m for m in segs if m["primitive"] == "tuck"]
+    span = [abs(m[k][-1] - m[k][0]) for m in tuck[-1:] for k in ("theta_deg", "psi_deg")]
+    assert span[1] > 5 * span[0]  # the case that matters: ψ leads
+    assert tuck[-1]["t_s"][-1] >= span[1] / sp.tuck_deg_s - 1e-6
+
+
 @pytest.mark.parametrize("state", PHASES)
 async def test_abort_in_each_state(state):
     _sc, cell, sink, ex = setup("card")

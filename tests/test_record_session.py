@@ -8,7 +8,7 @@ from test_executive_doubles import ListSink, default_cell, devices_for, plan_for
 from test_executive_machine import FAST
 
 from executive.errors import ScenarioRefused
-from executive.session import run_recorded
+from executive.session import run_paths, run_recorded
 from sdi_hw.config import load_scenario
 from sdi_hw.record import read_record
 
@@ -33,3 +33,14 @@ async def test_refused_scenario_moves_nothing(tmp_path):
     with pytest.raises(ScenarioRefused):
         await run_recorded(devices_for(cell), sc, tmp_path, plan=plan_for(sc), interactive=False)
     assert cell.calls == []
+
+
+def test_runs_started_in_one_second_get_their_own_files(tmp_path, monkeypatch):
+    # Two trials of `sdi trials --jobs 2` start together: one file each, never one shared.
+    monkeypatch.setattr("executive.session.time.strftime", lambda fmt: "20261215-021016")
+    sc = load_scenario("battery")
+    first, second, third = (run_paths(tmp_path, sc) for _ in range(3))
+    assert len({first[0], second[0], third[0]}) == 3
+    assert len({first[1], second[1], third[1]}) == 3
+    assert second[0].name == "20261215-021016-battery-2.mcap"
+    assert all(p[0].exists() for p in (first, second, third))

@@ -309,3 +309,37 @@ async def test_stroke_calibration_from_config(fake):
         r = await g.move(41.0)
         assert r.position_count == round(3 + 227 * (80 - 41) / 78)
         assert r.width_mm == pytest.approx(41.0, abs=0.4)
+
+
+class LateWorld(KinematicWorld):
+    """A world whose time stands still while ``frozen`` (a host stall in the simulated cell):
+    its fingers and their servo set-point stay where they were, then catch up."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.frozen: float | None = None
+
+    def finger_opening(self) -> float:
+        return super().finger_opening() if self.frozen is None else self.frozen
+
+    def finger_setpoint(self) -> float:
+        return super().finger_setpoint() if self.frozen is None else self.frozen
+
+
+async def test_late_fingers_are_not_an_object():
+    # A stalled world is not a blocked finger: the close goes on to 'reached' once the world
+    # catches up (before: "object detected" at the pre-grasp opening, then 'reached' there).
+    world = LateWorld()
+    async with FakeGripper(world, activation_s=0.2) as f, Gripper(cfg(f.port)) as g:
+        await g.activate()
+        r = await g.move(40.0)
+        assert r.outcome == "reached"
+        world.frozen = world.finger_opening()
+        move = asyncio.create_task(g.move(0.0))
+        st = await wait_status(
+            g, lambda s: s.gPR > r.position_count and s.gPO > r.position_count + 20
+        )
+        assert st.gOBJ == 0  # still moving, not "object detected"
+        world.frozen = None
+        r = await asyncio.wait_for(move, WAIT_S)
+        assert r.outcome == "reached" and r.width_mm == pytest.approx(0.0, abs=0.5)

@@ -257,7 +257,13 @@ class GripperModel(RegisterHandler):
             return
         self.world.set_finger_target(want_mm / 1000.0)
         got_mm = self.world.finger_opening() * 1000.0
-        if closing and got_mm > want_mm + CONTACT_TOLERANCE_MM:
+        # Blocked = behind the world's own servo set-point, not behind ``want_mm``: the world
+        # only starts on ``want_mm`` at its next step, and this ramp moves once per request --
+        # at 50 mm/s and a 100 Hz poll that is 0.5 mm, the tolerance itself, and more when the
+        # polls come late on a busy host. Then fingers that were merely late read as stopped: a
+        # battery trial's grasp "found" an object at its 15.4 mm pre-grasp opening, lost it
+        # (gOBJ 3) as the fingers moved on, and ended 'reached' at 15.4 mm without the part.
+        if closing and got_mm > self.world.finger_setpoint() * 1000.0 + CONTACT_TOLERANCE_MM:
             # The motor keeps pushing towards rPR; the world says where the fingers stay.
             self.world.set_finger_target(self.opening_mm(self._target) / 1000.0)
             self.pos = self.count_at(self.world.finger_opening() * 1000.0)

@@ -65,6 +65,11 @@ class CellWorld(Protocol):
     def finger_opening(self) -> float:
         """The opening the fingers actually have (stopped by an object while closing)."""
 
+    def finger_setpoint(self) -> float:
+        """Where the finger servo drives the fingers now: the target, ramped at the finger
+        speed in the world's own time. Fingers that lag it are blocked; fingers that lag only
+        the target may just be late (a host stall that the world's time has not yet made up)."""
+
     # --- the wrist sensor (FT 300 fake, UR fake's protective stop) ----------------------
     def wrist_wrench(self) -> Array:
         """[Fx, Fy, Fz, Mx, My, Mz] the tool puts on the sensor, in the sensor (= flange) frame.

@@ -114,6 +114,10 @@ class KinematicWorld:
         with self._lock:
             return self._opening
 
+    def finger_setpoint(self) -> float:
+        with self._lock:  # the fingers are where they are told at once (or blocked)
+            return self._target_opening
+
     # --- CellWorld: outputs ---------------------------------------------------------------
     def wrist_wrench(self) -> Array:
         with self._lock:

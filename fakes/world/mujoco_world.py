@@ -235,6 +235,10 @@ class MujocoWorld:
         with self._lock:
             return self._pub_opening
 
+    def finger_setpoint(self) -> float:
+        with self._lock:
+            return self._pub_setpoint
+
     # --- CellWorld: outputs ------------------------------------------------------------------
     def wrist_wrench(self) -> Array:
         with self._lock:
@@ -462,6 +466,7 @@ class MujocoWorld:
             self._pub_tool = tool
             self._pub_part = part
             self._pub_opening = opening
+            self._pub_setpoint = self._setpoint
             self._pub_pairs = pairs
             self._pub_grasped = self._grasped_now
             self._pub_slipped = self._slipped

@@ -375,7 +375,6 @@ async def record_run(
     ``on_executive(ex)`` runs beside the run, e.g. a test aborting in a chosen state and
     retrying; the run is over when both the first ``run()`` and the hook are)."""
 
-    await asyncio.to_thread(out_dir.mkdir, parents=True, exist_ok=True)
     record_path, png_path = run_paths(out_dir, sc)
     rec = RunRecorder(record_path, metadata={"scenario": sc.name})
     try:

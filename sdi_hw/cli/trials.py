@@ -120,6 +120,10 @@ def trial_result(index: int, d: Draw, o: Any) -> dict[str, Any]:
         "cycle_s": j["cycle_s"],
         "record": j["record"],
         "draw": asdict(d),
+        # The simulated cell's own word, for finding out why: how well it kept real time on
+        # this host, and (a failed trial) its arm's last events (a protective stop's cause).
+        "host": (o.sim or {}).get("host"),
+        "arm_events": None if ok else (o.sim or {}).get("ur_events", [])[-8:],
     }
 
 
