@@ -152,6 +152,39 @@ async def test_capture_1080p_from_the_fake_url() -> None:
         fake.stop()
 
 
+async def test_a_stopped_camera_costs_nothing_and_restarts_with_newer_frames() -> None:
+    fake = start_fake()
+    try:
+        cam = Camera(camera_config(fake.url))
+        await cam.start()
+        f1 = await cam.next_frame(0)
+        await cam.stop()
+        assert not cam.streaming
+        # nobody watches: the fake renders nothing (as a UVC camera with no client streams
+        # nothing)
+        assert await asyncio.to_thread(_wait, lambda: fake.server.clients == 0)
+        rendered = fake.truth()[0]
+        assert fake.board.wait_newer(rendered, 0.5) is None
+        await cam.start()
+        assert cam.streaming and cam.latest() is None  # no stale frame from before the stop
+        f2 = await cam.next_frame(0)
+        assert f2.seq > f1.seq and fake.truth()[0] > rendered
+        await cam.stop()
+    finally:
+        fake.stop()
+
+
+def _wait(predicate, timeout_s: float = WAIT_S) -> bool:
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
 async def test_slow_consumer_gets_the_newest_frame_over_http() -> None:
     fake = start_fake(stamp_frames=True)
     try:

@@ -101,7 +101,8 @@ def test_drop_closes_open_streams() -> None:
 def test_truth_is_kept_per_frame_and_faults_change_the_picture() -> None:
     fake = start_fake("hole", 0.4)
     try:
-        fake.board.wait_newer(0, WAIT_S)
+        with urllib.request.urlopen(fake.url, timeout=WAIT_S):  # somebody watches: it renders
+            assert fake.board.wait_newer(0, WAIT_S) is not None
         seq, _, truth = fake.truth()
         assert set(truth) == {2} and fake.truth(seq)[0] == seq
         img, _ = fake.render_once()

@@ -17,6 +17,7 @@ from sdi_hw.geometry import (
     pose_to_matrix,
     pose_trans,
     rotate_about,
+    rotvec_matrix,
     se2,
 )
 
@@ -32,6 +33,16 @@ def test_ur_pose_round_trip(x, y, z, rx, ry, rz) -> None:
     back = pose_to_matrix(matrix_to_pose(t))
     assert np.allclose(t, back, atol=1e-9)
     assert np.allclose(invert(t) @ t, np.eye(4), atol=1e-9)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(-4, 4), st.floats(-4, 4), st.floats(-4, 4), st.sampled_from([1.0, 1e-7, 1e-13]))
+def test_rotvec_matrix_is_scipys(rx, ry, rz, scale) -> None:
+    from scipy.spatial.transform import Rotation
+
+    r = np.array([rx, ry, rz]) * scale
+    expected = Rotation.from_rotvec(r).as_matrix()
+    assert np.allclose(rotvec_matrix(*r), expected, atol=1e-12, rtol=0)
 
 
 def test_known_ur_pose() -> None:

@@ -210,6 +210,17 @@ async def test_crc_errors_retry_then_no_response(fake, gripper):
     assert (await gripper.read_status()).gACT == 0
 
 
+async def test_empty_status_reply_is_asked_again_then_a_protocol_error(fake, gripper):
+    fake.empty_read_replies = 1  # well framed, good CRC, byte count 0
+    assert (await gripper.read_status()).gACT == 0
+    assert gripper.short_replies == 1 and fake.empty_read_replies == 0
+    tries = gripper.config.retries + 1
+    fake.empty_read_replies = 10
+    with pytest.raises(E.RobotiqProtocolError, match=rf"returned 0 registers \({tries} tries\)"):
+        await gripper.read_status()
+    assert fake.empty_read_replies == 10 - tries
+
+
 async def test_wrong_device_id_is_silence(fake):
     async with Gripper(cfg(fake.port, device_id=5)) as g:
         with pytest.raises(E.RobotiqNoResponse):

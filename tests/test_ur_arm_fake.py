@@ -42,6 +42,11 @@ WAIT = 10.0  # generous: the other core may be busy
 
 
 def config_for(ports: dict[str, int], **kw) -> URConfig:
+    # The arm and the fake share one event loop here: a 0.1 s stall of this process (a loaded
+    # CI host) silences the heartbeat and runs the controller's backlog in one go, and the
+    # watchdog (rightly) stops a move that a test meant to stop otherwise. 0.5 s keeps those
+    # tests about what they test; the watchdog's own test reads the value from the config.
+    kw.setdefault("watchdog_s", 0.5)
     return URConfig(
         rtde_port=ports["rtde"],
         primary_port=ports["primary"],
@@ -384,7 +389,7 @@ async def test_cb3_controller_at_125_hz() -> None:
     ctrl = FakeURController(version="3.x", unlock_delay_s=0.2)
     ports = await ctrl.start()
     try:
-        async with Arm(config_for(ports)) as arm:
+        async with Arm(config_for(ports, watchdog_s=0.1)) as arm:
             assert arm.rtde.frequency_hz == 125.0
             assert arm.cycle_s == pytest.approx(0.008)
             assert "global watchdog_cycles = 12\n" in arm.program_text(1)

@@ -40,7 +40,14 @@ class Camera:
         """How long :meth:`next_frame` waits by default: one stall plus one reopen."""
         return self.cfg.stall_timeout_s + self.cfg.open_timeout_s + self.cfg.reconnect_max_s
 
+    @property
+    def streaming(self) -> bool:
+        """Started and not stopped (the capture thread runs, opening or reading)."""
+        return self._grabber.running
+
     async def start(self) -> None:
+        """Start streaming (again): a camera that is only needed now and then is stopped in
+        between, so that neither it nor the host decodes frames nobody looks at."""
         self._loop = asyncio.get_running_loop()
         self._grabber.start()
 

@@ -146,10 +146,18 @@ class FrameGrabber:
         self._thread: threading.Thread | None = None
         self.stats = CaptureStats()
         self.backend = ""
+        self._seq = 0  # frames keep counting up across stop/start: "newer" stays meaningful
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None
 
     def start(self) -> None:
+        """Start streaming; a restarted stream begins with no frame (the last one is old)."""
         if self._thread is not None:
             return
+        with self._cond:
+            self._frame = None
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="camera-capture", daemon=True)
         self._thread.start()
@@ -189,7 +197,6 @@ class FrameGrabber:
     # --- thread ---------------------------------------------------------------------------
     def _run(self) -> None:
         backoff = self.cfg.reconnect_min_s
-        seq = 0
         while not self._stop.is_set():
             try:
                 cap = self._opener(self.cfg, self.source)
@@ -213,10 +220,10 @@ class FrameGrabber:
                         self._changed()
                         break
                     backoff = self.cfg.reconnect_min_s
-                    seq += 1
+                    self._seq += 1
                     if image.ndim == 2:
                         image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
-                    frame = Frame(seq, arrived - self.cfg.latency_offset_s, image)
+                    frame = Frame(self._seq, arrived - self.cfg.latency_offset_s, image)
                     with self._cond:
                         self._frame = frame
                         self.stats.frames += 1

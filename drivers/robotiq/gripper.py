@@ -85,6 +85,8 @@ class Gripper:
         self._stop_requested = asyncio.Event()
         self.last_status: GripperStatus | None = None
         self.reconnects = 0
+        #: Status reads that came back well framed but of the wrong length (then retried).
+        self.short_replies = 0
 
     # --- link ---------------------------------------------------------------------------
     async def connect(self) -> None:
@@ -175,10 +177,22 @@ class Gripper:
 
     # --- raw register access ----------------------------------------------------------
     async def read_status(self) -> GripperStatus:
-        """One FC04 read of the three status registers."""
-        reply = await self._exchange("read_input_registers", STATUS_ADDRESS, count=STATUS_COUNT)
-        if len(reply.registers) != STATUS_COUNT:
-            raise RobotiqProtocolError(f"status read returned {len(reply.registers)} registers")
+        """One FC04 read of the three status registers. A well-framed reply of the wrong
+        length (seen once in 160 trials on a loaded host: 0 registers) is retried like a CRC
+        error, up to ``retries`` more times: the read changes nothing on the gripper."""
+        for _attempt in range(self.config.retries + 1):
+            reply = await self._exchange("read_input_registers", STATUS_ADDRESS, count=STATUS_COUNT)
+            if len(reply.registers) == STATUS_COUNT:
+                break
+            self.short_replies += 1
+            log.warning(
+                "gripper status read returned %d registers, asking again", len(reply.registers)
+            )
+        else:
+            raise RobotiqProtocolError(
+                f"status read returned {len(reply.registers)} registers "
+                f"({self.config.retries + 1} tries)"
+            )
         status = decode_status(reply.registers)
         self.last_status = status
         return status

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from fakes.robotiq.gripper_model import GripperModel
 from fakes.robotiq.pty_port import PtyPort, wire_time_s, write_at
-from fakes.robotiq.rtu_slave import RtuSlave
+from fakes.robotiq.rtu_slave import RtuSlave, with_crc
 from fakes.world.base import CellWorld
 from fakes.world.kinematic import KinematicWorld
 from sdi_hw.config.robotiq import GRIPPER_MODELS
@@ -52,6 +52,9 @@ class FakeGripper:
         # fault hooks
         self.corrupt_replies = 0
         self.drop_reply_bytes = 0
+        #: The next N register-read replies come back well framed (good CRC) but empty
+        #: (byte count 0): a reply the client can decode but not use.
+        self.empty_read_replies = 0
         self.stalled = False
         self.replies = 0
         self._rx_time = 0.0
@@ -93,6 +96,9 @@ class FakeGripper:
         assert self._loop is not None
         if self.stalled:
             return
+        if self.empty_read_replies > 0 and reply[1] in (0x03, 0x04):
+            self.empty_read_replies -= 1
+            reply = with_crc(reply[:2] + b"\x00")
         if self.corrupt_replies > 0:
             self.corrupt_replies -= 1
             reply = reply[:-1] + bytes([reply[-1] ^ 0xFF])

@@ -27,7 +27,8 @@ TRUTH_HISTORY = 256
 
 
 class WebcamFake:
-    """Renders ``world``'s tags at ``fps`` and serves them at :attr:`url`.
+    """Renders ``world``'s tags at ``fps`` and serves them at :attr:`url`, while somebody
+    watches (a stream or a snapshot is open: no client, no rendering).
 
     With ``stamp_frames`` the frame's sequence number is drawn as a strip of black and white
     16-px blocks along the top-left edge, so a client can tell which rendered frame it got
@@ -123,6 +124,11 @@ class WebcamFake:
         period = 1.0 / self.fps
         next_t = time.monotonic()
         while not self._stop.is_set():
+            if not self.server.watched:
+                # like a UVC camera, streams only while a client has the stream open
+                self._stop.wait(period / 4)
+                next_t = time.monotonic()
+                continue
             if not self.faults.stalled:
                 rendered_at = time.monotonic()
                 img, truth = self.render_once()

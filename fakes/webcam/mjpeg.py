@@ -144,7 +144,8 @@ class MjpegServer:
         h.send_header("Connection", "close")
         h.end_headers()
         generation = self._drop_generation()
-        seq = -1
+        newest = self.board.newest()
+        seq = newest.seq if newest is not None else -1  # a new stream starts with a new frame
         with self._clients_lock:
             self.clients += 1
         try:
@@ -180,8 +181,23 @@ class MjpegServer:
         h.end_headers()
         h.wfile.write(body)
 
+    @property
+    def watched(self) -> bool:
+        """Somebody streams or waits for a snapshot (the render loop renders only then)."""
+        with self._clients_lock:
+            return self.clients > 0
+
     def _snapshot(self, h: BaseHTTPRequestHandler) -> None:
-        frame = self.board.wait_newer(-1, 2.0) if self._may_send() else None
+        frame = None
+        if self._may_send():
+            newest = self.board.newest()
+            with self._clients_lock:
+                self.clients += 1
+            try:  # a fresh frame: the newest may be from before an idle spell
+                frame = self.board.wait_newer(newest.seq if newest else -1, 2.0)
+            finally:
+                with self._clients_lock:
+                    self.clients -= 1
         if frame is None:
             h.send_error(503, "no frame")
             return

@@ -230,22 +230,37 @@ class ViewingVision:
     frame), waits for it to settle, locates, and goes back where it was, so the executive's
     next move starts from the same place as without a view. With no view pose for a body the
     camera is assumed to see it from where the arm is.
+
+    The camera streams only while a look is on (it starts as the arm sets off for the view and
+    stops once the sighting is in): between looks nobody needs its frames, and decoding 1080p
+    at 15 fps cost the host a tenth of a core for the whole run.
     """
 
-    def __init__(self, arm: Any, locator: Any, tcp_in_flange: np.ndarray, views: dict) -> None:
-
-        self.arm, self.locator = arm, locator
+    def __init__(
+        self,
+        arm: Any,
+        locator: Any,
+        tcp_in_flange: np.ndarray,
+        views: dict,
+        camera: Camera | None = None,
+    ) -> None:
+        self.arm, self.locator, self.camera = arm, locator, camera
         self.views = {k: pose_to_matrix(v) @ tcp_in_flange for k, v in views.items()}
 
     async def _look(self, name: str, locate: Callable[[], Awaitable[Any]]) -> Any:
-
-        view = self.views.get(name)
-        if view is None:
-            return await locate()
-        back = np.asarray(self.arm.tcp_pose(), float).copy()
-        await self.arm.move_l(matrix_to_pose(view), VIEW_SPEED_M_S, VIEW_ACCEL_M_S2)
-        await asyncio.sleep(VIEW_SETTLE_S)
-        seen = await locate()
+        if self.camera is not None:
+            await self.camera.start()
+        try:
+            view = self.views.get(name)
+            if view is None:
+                return await locate()
+            back = np.asarray(self.arm.tcp_pose(), float).copy()
+            await self.arm.move_l(matrix_to_pose(view), VIEW_SPEED_M_S, VIEW_ACCEL_M_S2)
+            await asyncio.sleep(VIEW_SETTLE_S)
+            seen = await locate()
+        finally:
+            if self.camera is not None:
+                await self.camera.stop()
         await self.arm.move_l(back, VIEW_SPEED_M_S, VIEW_ACCEL_M_S2)
         return seen
 
@@ -301,7 +316,7 @@ async def connect_cell(
     stack.push_async_callback(camera.stop)
     locator = TagLocator(camera, flange_pose_at=history.at)
     stack.push_async_callback(locator.close)
-    vision = ViewingVision(arm, locator, tcp_in_flange, views)
+    vision = ViewingVision(arm, locator, tcp_in_flange, views, camera)
     return Cell(devices_from_drivers(arm, gripper, ft, vision), arm, gripper, ft, camera, locator)
 
 
