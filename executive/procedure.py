@@ -39,7 +39,7 @@ from executive.trajectory import (
 from sdi_hw.config.robotiq import GRIPPER_MODELS
 from sdi_hw.config.task import Guard, Scenario
 from sdi_hw.errors import SdiError
-from sdi_hw.geometry import TaskFrame, invert, se3
+from sdi_hw.geometry import TaskFrame, angle_between_rotations, invert, se3
 
 
 @dataclass(frozen=True)
@@ -182,15 +182,19 @@ class Learned:
     tuck_relief_mm: float = 0.0
 
 
-def join_poses(here: np.ndarray, there: np.ndarray, step_mm: float) -> list[list[float]]:
-    """UR poses from ``here`` to ``there`` (4×4), at most ``step_mm`` apart, ``there``
-    included; none when they are within ``step_mm`` already. Position linear, rotation slerp."""
+def join_poses(
+    here: np.ndarray, there: np.ndarray, step_mm: float, step_deg: float = np.inf
+) -> list[list[float]]:
+    """UR poses from ``here`` to ``there`` (4×4), at most ``step_mm`` and ``step_deg`` (the
+    tool's turn) apart, ``there`` included; none when they are within both already. Position
+    linear, rotation slerp."""
     from scipy.spatial.transform import Rotation, Slerp
 
     gap_mm = float(np.linalg.norm(there[:3, 3] - here[:3, 3])) * 1e3
-    if gap_mm <= step_mm:
+    gap_deg = float(np.degrees(angle_between_rotations(here[:3, :3], there[:3, :3])))
+    if gap_mm <= step_mm and gap_deg <= step_deg:
         return []
-    n = int(np.ceil(gap_mm / step_mm))
+    n = max(int(np.ceil(gap_mm / step_mm)), int(np.ceil(gap_deg / step_deg)))
     slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([here[:3, :3], there[:3, :3]])))
     out = []
     for k in range(1, n + 1):
@@ -444,11 +448,16 @@ class Procedure:
         # controller's tracking lag; 1.1 mm after the simulated regrasp), and the arm refuses
         # a first pose that would need more than its top speed in one period.
         # The stream then starts with a few poses from here to its first pose, at most
-        # STREAM_JOIN_MM apart (a linear move there would cost a command round trip per
-        # regrasp chunk).
-        join = join_poses(to_matrix(self.dev.arm.tcp_pose()), mats[0], STREAM_JOIN_MM)
+        # STREAM_JOIN_MM apart and turning the tool no faster than the stream's own rate (a
+        # linear move there would cost a command round trip per regrasp chunk). Unbounded in
+        # rotation, a first pose 1 deg on from the arm but within 0.2 mm was one servo period
+        # away: 500 deg/s into a contact (the dry cell's tuck: 6 -> 89 N in 30 ms).
+        period = self.dev.arm.servo_period_s
+        join = join_poses(
+            to_matrix(self.dev.arm.tcp_pose()), mats[0], STREAM_JOIN_MM, rate_deg_s * period
+        )
         poses = join + list(poses)
-        planned = float(ts[-1]) + len(join) * self.dev.arm.servo_period_s
+        planned = float(ts[-1]) + len(join) * period
         await self._within(
             self.watched(self.dev.arm.servo_path(poses), soft_n),
             planned * STREAM_TIME_SLACK + MOTION_MARGIN_S,
@@ -752,7 +761,7 @@ class Procedure:
     async def tuck(self) -> None:
         """Step 7c: rotate about finger #2's tip until θ = 0 (lego: then the push-slide; a
         fixed-opening tuck with ``thresholds.tuck_soft_force_n`` is compliant: the dry cell's)."""
-        ws = sorted(self._waypoints("tuck"), key=lambda w: -w.theta_deg)
+        ws = self._tuck_waypoints()
         frame, rate, opt = self._frame(), self.sc.speeds.tuck_deg_s, self.opt
         openings = [w.opening_mm for w in ws]
         if len(ws) >= 2 and max(openings) - min(openings) > opt.tuck_open_tol_mm:
@@ -771,6 +780,26 @@ class Procedure:
                 frame.wall_dir
             )
             await self.watched(self._move_l(self._shifted_here(d), self.sc.speeds.search_mm_s))
+
+    def _tuck_waypoints(self) -> list[WaypointLike]:
+        """The tuck's waypoints (θ going down), from the path's waypoint before them: where
+        tilt2 (or the regrasp) left the arm, the push along the floor included (it shifts the
+        frame with the arm).
+
+        The planner's tuck starts one step past that pose (the dry cell's at θ = 29°, ψ 41.5°,
+        from 30°, 40°). Streamed from the first tuck waypoint, the stream's join crossed that
+        first degree in two servo periods (0.34 mm, ~0.5° of the tool in 4 ms, where the tuck
+        rate gives it 0.1-0.15 s): on the simulated dry cell with finger #2's friction at
+        x1.1+ (mu_b >= 0.22) the wrist force went 6 -> 89 N within 30 ms, mostly along the
+        fingers (B held on finger #2 instead of sliding down it), past max_force_n before the
+        compliant tuck could act. From the previous waypoint the first degree goes at the
+        tuck's rate (seed-1 drycell trials 1, 5, 9, 10, 14, 18, 20: tuck peak 26-30 N)."""
+        ws = sorted(self._waypoints("tuck"), key=lambda w: -w.theta_deg)
+        path = list(self.plan.path)
+        first = next((i for i, w in enumerate(path) if w.primitive == "tuck"), 0)
+        if ws and first > 0:
+            ws.insert(0, path[first - 1])
+        return ws
 
     async def _compliant_tuck(self, ws: Sequence[WaypointLike], frame: TaskFrame) -> None:
         """The fixed-opening tuck watched at ``thresholds.tuck_soft_force_n``: past it, stop,

@@ -65,23 +65,27 @@ def invert(t: ArrayLike) -> Array:
     return out
 
 
+def axis_angle_rows(axis: Sequence[float], angle: float) -> list[list[float]]:
+    """Rows of the rotation by ``angle`` (rad) about the unit ``axis``: Rodrigues' formula in
+    scalars, for per-cycle code where numpy's per-call overhead would dominate."""
+    x, y, z = axis
+    c, s = math.cos(angle), math.sin(angle)
+    v = 1.0 - c
+    return [
+        [c + x * x * v, x * y * v - z * s, x * z * v + y * s],
+        [y * x * v + z * s, c + y * y * v, y * z * v - x * s],
+        [z * x * v - y * s, z * y * v + x * s, c + z * z * v],
+    ]
+
+
 def rotvec_matrix(rx: float, ry: float, rz: float) -> Array:
-    """3×3 rotation of the axis-angle vector (rad), by Rodrigues' formula in scalars: the
-    same matrix as scipy's ``Rotation.from_rotvec`` to 1e-15, at a tenth of its cost (the
-    state stream converts a pose 500 times a second)."""
+    """3×3 rotation of the axis-angle vector (rad): the same matrix as scipy's
+    ``Rotation.from_rotvec`` to 1e-15, at a tenth of its cost (the state stream converts a
+    pose 500 times a second)."""
     th = math.sqrt(rx * rx + ry * ry + rz * rz)
     if th < 1e-12:  # second order: I + [r]x
         return np.array([[1.0, -rz, ry], [rz, 1.0, -rx], [-ry, rx, 1.0]])
-    x, y, z = rx / th, ry / th, rz / th
-    c, s = math.cos(th), math.sin(th)
-    v = 1.0 - c
-    return np.array(
-        [
-            [c + x * x * v, x * y * v - z * s, x * z * v + y * s],
-            [y * x * v + z * s, c + y * y * v, y * z * v - x * s],
-            [z * x * v - y * s, z * y * v + x * s, c + z * z * v],
-        ]
-    )
+    return np.array(axis_angle_rows((rx / th, ry / th, rz / th), th))
 
 
 def pose_to_matrix(pose: Sequence[float] | ArrayLike) -> Array:

@@ -35,3 +35,15 @@ def test_join_steps_are_short_and_end_at_the_target() -> None:
     steps_mm = [float(np.linalg.norm(b - a)) * 1e3 for a, b in itertools.pairwise(pts)]
     assert max(steps_mm) <= 0.2 + 1e-9
     np.testing.assert_allclose(pose_to_matrix(poses[-1]), there, atol=1e-9)
+
+
+def test_join_turns_no_faster_than_its_step() -> None:
+    here = _t((0.4, 0.1, 0.05), (np.pi, 0, 0))
+    there = _t((0.40015, 0.1, 0.05), (np.pi - np.radians(1.0), 0.0, 0.0))  # 0.15 mm, 1 deg
+    assert join_poses(here, there, 0.2) == []  # in translation alone: no join at all
+    poses = join_poses(here, there, 0.2, step_deg=0.02)  # 10 deg/s over 2 ms servo periods
+    assert len(poses) == 50
+    rots = [Rotation.from_matrix(here[:3, :3])] + [Rotation.from_rotvec(p[3:]) for p in poses]
+    turns = [np.degrees((a.inv() * b).magnitude()) for a, b in itertools.pairwise(rots)]
+    assert max(turns) <= 0.02 + 1e-9
+    np.testing.assert_allclose(pose_to_matrix(poses[-1]), there, atol=1e-9)

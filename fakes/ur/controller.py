@@ -305,15 +305,30 @@ class FakeURController:
             self.motion = Idle()
 
     def _publish_world(self) -> None:
+        # forward kinematics, the twist and the world's (validating) pose push only when q moved
         if self._published_q is None or not np.array_equal(self._published_q, self.q):
             flange = kinematics.forward(self.q)
             tcp = flange @ self.tcp_matrix
             prev = self.flange_matrix @ self.tcp_matrix
-            lin = (tcp[:3, 3] - prev[:3, 3]) / self._dt_step
-            ang = kinematics.rotvec(tcp[:3, :3] @ prev[:3, :3].T) / self._dt_step
-            self.tcp_twist = np.concatenate([lin, ang])
+            inv_dt = 1.0 / self._dt_step
+            (a0, a1, a2, ax), (b0, b1, b2, bx), (c0, c1, c2, cx), _ = tcp.tolist()
+            dx, ex, fx = prev[:3, 3].tolist()
+            # the turn since the last cycle, R_tcp · R_prevᵀ
+            turn = (tcp[:3, :3] @ prev[:3, :3].T).tolist()
+            wx, wy, wz = kinematics.rotvec_list(turn)
+            self.tcp_twist = np.array(
+                [
+                    (ax - dx) * inv_dt,
+                    (bx - ex) * inv_dt,
+                    (cx - fx) * inv_dt,
+                    wx * inv_dt,
+                    wy * inv_dt,
+                    wz * inv_dt,
+                ]
+            )
             self.flange_matrix = flange
-            self.tcp_pose = kinematics.matrix_to_pose(tcp)
+            rx, ry, rz = kinematics.rotvec_list([[a0, a1, a2], [b0, b1, b2], [c0, c1, c2]])
+            self.tcp_pose = np.array([ax, bx, cx, rx, ry, rz])
             self.world.set_flange_pose(flange)
             self._published_q = self.q.copy()
         elif self.tcp_twist.any():
@@ -321,9 +336,10 @@ class FakeURController:
         flange = self.flange_matrix
         self.raw_wrench = np.asarray(self.world.wrist_wrench(), float)
         self.tcp_force = sf.tcp_force_base(self.raw_wrench, flange[:3, :3], self.payload_kg)
+        fx_, fy_, fz_ = self.tcp_force[:3].tolist()
         if (
             self.safety_mode == sf.NORMAL
-            and float(np.linalg.norm(self.tcp_force[:3])) > self.force_limit_n
+            and math.sqrt(fx_ * fx_ + fy_ * fy_ + fz_ * fz_) > self.force_limit_n
         ):
             self.protective_stop("force limit")
 

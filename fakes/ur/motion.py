@@ -10,10 +10,11 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 from fakes.ur import kinematics
 from fakes.ur.kinematics import QD_MAX, Array
+from sdi_hw.geometry import axis_angle_rows
 
 
 class MotionError(ValueError):
@@ -102,8 +103,13 @@ class LinearMove(Motion):
         self.p0, self.p1 = t0[:3, 3].copy(), t1[:3, 3].copy()
         self.t1 = t1
         rots = Rotation.from_matrix(np.stack([t0[:3, :3], t1[:3, :3]]))
-        self.slerp = Slerp([0.0, 1.0], rots)
-        self.angle = float((rots[0].inv() * rots[1]).magnitude())
+        # The slerp R(u) = R0·exp(u·w), w the turn from R0 to R1 (as scipy's ``Slerp`` does it),
+        # evaluated each cycle in closed form (Rodrigues on floats): axis and angle once here.
+        w = (rots[0].inv() * rots[1]).as_rotvec()
+        self.angle = float(np.linalg.norm(w))
+        self.axis = (w / self.angle).tolist() if self.angle > 0 else [0.0, 0.0, 1.0]
+        self.r0 = rots[0].as_matrix().tolist()
+        self.dp = (self.p1 - self.p0).tolist()
         self.length = float(np.linalg.norm(self.p1 - self.p0))
         # The rotation rides along; a pure rotation uses a and v as rad/s² and rad/s.
         dist = self.length if self.length > 1e-6 else self.angle
@@ -119,10 +125,30 @@ class LinearMove(Motion):
             return kinematics.inverse(self.t1, q)
         s, _ = self.prof.at(self.t)
         u = s / self.dist
-        pose = np.eye(4)
-        pose[:3, :3] = self.slerp([u]).as_matrix()[0]
-        pose[:3, 3] = self.p0 + (self.p1 - self.p0) * u
-        return kinematics.inverse(pose, q)
+        return kinematics.inverse(self.pose_at(u), q)
+
+    def pose_at(self, u: float) -> Array:
+        """The pose a fraction ``u`` of the way: position straight, rotation slerped."""
+        r = _mat_mul3(self.r0, axis_angle_rows(self.axis, u * self.angle))
+        p0, dp = self.p0, self.dp
+        return np.array(
+            [
+                [r[0][0], r[0][1], r[0][2], p0[0] + dp[0] * u],
+                [r[1][0], r[1][1], r[1][2], p0[1] + dp[1] * u],
+                [r[2][0], r[2][1], r[2][2], p0[2] + dp[2] * u],
+                [0.0, 0.0, 0.0, 1.0],
+            ]
+        )
+
+
+def _mat_mul3(a: list[list[float]], b: list[list[float]]) -> list[list[float]]:
+    (a0, a1, a2), (a3, a4, a5), (a6, a7, a8) = a
+    (b0, b1, b2), (b3, b4, b5), (b6, b7, b8) = b
+    return [
+        [a0 * b0 + a1 * b3 + a2 * b6, a0 * b1 + a1 * b4 + a2 * b7, a0 * b2 + a1 * b5 + a2 * b8],
+        [a3 * b0 + a4 * b3 + a5 * b6, a3 * b1 + a4 * b4 + a5 * b7, a3 * b2 + a4 * b5 + a5 * b8],
+        [a6 * b0 + a7 * b3 + a8 * b6, a6 * b1 + a7 * b4 + a8 * b7, a6 * b2 + a7 * b5 + a8 * b8],
+    ]
 
 
 def _ramp(cur: Array, target: Array, step: float) -> Array:
@@ -156,6 +182,7 @@ class SpeedL(Motion):
 
     def __init__(self, flange: Array, tcp: Array, twist_now: Array, twist: Array, a: float):
         self.tcp = tcp  # 4×4 TCP in flange
+        self.tcp_inv = np.linalg.inv(tcp)  # once per motion, not every cycle
         self.pose = flange @ tcp  # TCP in base, integrated
         self.vel = twist_now.copy()
         self.target = twist.copy()
@@ -169,10 +196,12 @@ class SpeedL(Motion):
         self.vel = _ramp(self.vel, self.target, self.a * dt)
         nxt = self.pose.copy()
         nxt[:3, 3] += self.vel[:3] * dt
-        w = self.vel[3:] * dt
-        if np.linalg.norm(w) > 0:
-            nxt[:3, :3] = Rotation.from_rotvec(w).as_matrix() @ nxt[:3, :3]
-        qn = kinematics.inverse(nxt @ np.linalg.inv(self.tcp), q)
+        wx, wy, wz = (self.vel[3:] * dt).tolist()
+        angle = math.sqrt(wx * wx + wy * wy + wz * wz)
+        if angle > 0:
+            turn = axis_angle_rows([wx / angle, wy / angle, wz / angle], angle)
+            nxt[:3, :3] = _mat_mul3(turn, nxt[:3, :3].tolist())
+        qn = kinematics.inverse(nxt @ self.tcp_inv, q)
         self.pose = nxt
         return qn
 

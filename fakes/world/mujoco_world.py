@@ -101,12 +101,19 @@ def _check_pose(t: Array) -> Array:
         raise WorldInputError(f"flange pose must be a 4x4 matrix, got shape {a.shape}")
     if not np.all(np.isfinite(a)):
         raise WorldInputError("flange pose has non-finite entries")
-    r = a[:3, :3]
-    if (
-        np.abs(r.T @ r - np.eye(3)).max() > ROTATION_TOL
-        or np.linalg.det(r) < 0
-        or np.abs(a[3] - (0, 0, 0, 1)).max() > 0
-    ):
+    # Checked on floats: this runs every cycle of the arm's 500 Hz controller, where a numpy
+    # call on a 3×3 costs more than the arithmetic (|RᵀR − I|max, det R, last row 0 0 0 1).
+    (x0, y0, z0, _), (x1, y1, z1, _), (x2, y2, z2, _), last = a.tolist()
+    ortho = max(
+        abs(x0 * x0 + x1 * x1 + x2 * x2 - 1.0),
+        abs(y0 * y0 + y1 * y1 + y2 * y2 - 1.0),
+        abs(z0 * z0 + z1 * z1 + z2 * z2 - 1.0),
+        abs(x0 * y0 + x1 * y1 + x2 * y2),
+        abs(x0 * z0 + x1 * z1 + x2 * z2),
+        abs(y0 * z0 + y1 * z1 + y2 * z2),
+    )
+    det = x0 * (y1 * z2 - z1 * y2) - y0 * (x1 * z2 - z1 * x2) + z0 * (x1 * y2 - y1 * x2)
+    if ortho > ROTATION_TOL or det < 0 or last != [0.0, 0.0, 0.0, 1.0]:
         raise WorldInputError("flange pose is not a rigid transform (rotation not orthonormal)")
     return a.copy()
 

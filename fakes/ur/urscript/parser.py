@@ -92,6 +92,10 @@ def _collect(body: list[Tree], prog: Program) -> None:
 def compile_program(text: str, known: frozenset[str] | set[str]) -> Program:
     """Parse ``text`` and check every called name against ``known`` built-ins and its defs."""
     tree = parse(text)
+    # Rule names as plain ``str``: lark makes them ``Token``s, whose Python-level ``__eq__``
+    # made every ``node.data == "..."`` of the interpreter's 500 Hz loop cost a function call.
+    for sub in tree.iter_subtrees():
+        sub.data = str(sub.data)
     items = [c for c in tree.children if isinstance(c, Tree)]
     defs = [c for c in items if c.data in ("funcdef", "secdef")]
     stmts = [c for c in items if c.data not in ("funcdef", "secdef", "threaddef")]
