@@ -787,13 +787,15 @@ class Procedure:
         frame with the arm).
 
         The planner's tuck starts one step past that pose (the dry cell's at θ = 29°, ψ 41.5°,
-        from 30°, 40°). Streamed from the first tuck waypoint, the stream's join crossed that
-        first degree in two servo periods (0.34 mm, ~0.5° of the tool in 4 ms, where the tuck
-        rate gives it 0.1-0.15 s): on the simulated dry cell with finger #2's friction at
+        from 30°, 40°), so streamed from its first waypoint that step is left to the stream's
+        join. Before joins were bounded in rotation it went in two servo periods (0.34 mm,
+        ~0.5° of the tool in 4 ms): on the simulated dry cell with finger #2's friction at
         x1.1+ (mu_b >= 0.22) the wrist force went 6 -> 89 N within 30 ms, mostly along the
-        fingers (B held on finger #2 instead of sliding down it), past max_force_n before the
-        compliant tuck could act. From the previous waypoint the first degree goes at the
-        tuck's rate (seed-1 drycell trials 1, 5, 9, 10, 14, 18, 20: tuck peak 26-30 N)."""
+        fingers (B held on finger #2 instead of sliding down it). The bounded join
+        (``join_poses``, the safety net of every stream) turns the tool at the tuck's rate
+        but moves ψ faster than the plan's timing (1.5° in 0.05 s, not 0.15 s); from the
+        previous waypoint the step is timed like every other (seed-1 dry cell trials 1, 5, 9,
+        10, 14, 18, 20: tuck peak 26-30 N)."""
         ws = sorted(self._waypoints("tuck"), key=lambda w: -w.theta_deg)
         path = list(self.plan.path)
         first = next((i for i, w in enumerate(path) if w.primitive == "tuck"), 0)
