@@ -35,10 +35,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine
+from sdi_hw.drivers.robotiq.ft300 import FT300
+from sdi_hw.drivers.robotiq.ft300_codec import StreamDecoder, encode_frame
+from sdi_hw.drivers.robotiq.gripper import Gripper
 
-from drivers.robotiq.ft300 import FT300
-from drivers.robotiq.ft300_codec import StreamDecoder, encode_frame
-from drivers.robotiq.gripper import Gripper
 from sdi_hw.config.robotiq import FT300Config, GripperLinkConfig
 
 RESULTS = Path(__file__).parent / "results" / "robotiq.json"
@@ -141,7 +141,7 @@ def _mid_p99(rounds: list[dict]) -> float:
 
 # --- FT 300 latency (fake in its own process) -------------------------------------------------
 def _ft_fake_process(conn, nice: int) -> None:
-    from fakes.robotiq.ft300_fake import FakeFT300
+    from sdi_hw.fakes.robotiq.ft300_fake import FakeFT300
 
     if nice:
         os.nice(nice)

@@ -24,11 +24,10 @@ from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
-
-from fakes.ur import kinematics
-from fakes.ur.controller import FakeURController
-from fakes.ur.motion import Idle, JointMove, LinearMove, Servo, SpeedL
-from fakes.world.mujoco_world import MujocoWorld
+from sdi_hw.fakes.ur import kinematics
+from sdi_hw.fakes.ur.controller import FakeURController
+from sdi_hw.fakes.ur.motion import Idle, JointMove, LinearMove, Servo, SpeedL
+from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULT = ROOT / "bench" / "results" / "ur_tick.json"

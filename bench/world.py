@@ -27,10 +27,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine
+from sdi_hw.fakes.world import drive
+from sdi_hw.fakes.world.contact import load_contact_params
+from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 
-from fakes.world import drive
-from fakes.world.contact import load_contact_params
-from fakes.world.mujoco_world import MujocoWorld
 from sdi_hw.config import load_scenario
 from sdi_hw.planner import plan
 
@@ -140,11 +140,12 @@ def _proc_cpu_s(pid: int) -> float:
 
 async def _drive_clients(endpoints: dict, seconds: float) -> dict[str, float]:
     """Our drivers on every endpoint at their real rates; counts what each received."""
-    from drivers.camera.camera import Camera
-    from drivers.robotiq.errors import FTStaleData
-    from drivers.robotiq.ft300 import FT300
-    from drivers.robotiq.gripper import Gripper
-    from drivers.ur.rtde.client import RTDEClient
+    from sdi_hw.drivers.camera.camera import Camera
+    from sdi_hw.drivers.robotiq.errors import FTStaleData
+    from sdi_hw.drivers.robotiq.ft300 import FT300
+    from sdi_hw.drivers.robotiq.gripper import Gripper
+    from sdi_hw.drivers.ur.rtde.client import RTDEClient
+
     from sdi_hw.config.camera import CameraConfig
     from sdi_hw.config.robotiq import FT300Config, GripperLinkConfig
 

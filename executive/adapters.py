@@ -1,7 +1,8 @@
 """The real drivers as the executive's ports.
 
-The 2F gripper (``drivers.robotiq.gripper.Gripper``), the FT 300 (``drivers.robotiq.ft300.FT300``)
-and the tag locator (``drivers.camera.locate.TagLocator``) fit their ports as they are. The arm
+The 2F gripper (``sdi_hw.drivers.robotiq.gripper.Gripper``), the FT 300
+(``sdi_hw.drivers.robotiq.ft300.FT300``) and the tag locator
+(``sdi_hw.drivers.camera.locate.TagLocator``) fit their ports as they are. The arm
 needs this thin wrapper: the port adds ``safety_fault`` and ``servo_period_s``, names the
 acceleration ``accel_m_s2``, and raises the executive's ``GuardNotTripped``.
 """
@@ -11,15 +12,22 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
-from executive.errors import GuardNotTripped
-from executive.ports import Devices, ForceSensorPort, GripperPort, GuardResultLike, Pose, VisionPort
+from sdi_hw.executive.errors import GuardNotTripped
+from sdi_hw.executive.ports import (
+    Devices,
+    ForceSensorPort,
+    GripperPort,
+    GuardResultLike,
+    Pose,
+    VisionPort,
+)
 
 if TYPE_CHECKING:
-    from drivers.ur.arm import Arm
+    from sdi_hw.drivers.ur.arm import Arm
 
 
 class UrArm:
-    """``drivers.ur.arm.Arm`` as an ``ArmPort``."""
+    """``sdi_hw.drivers.ur.arm.Arm`` as an ``ArmPort``."""
 
     def __init__(self, arm: Arm) -> None:
         self.arm = arm
@@ -52,7 +60,7 @@ class UrArm:
         max_distance_m: float,
         accel_m_s2: float,
     ) -> GuardResultLike:
-        from drivers.ur.arm import GuardNotTripped as DriverGuardNotTripped
+        from sdi_hw.drivers.ur.arm import GuardNotTripped as DriverGuardNotTripped
 
         try:
             return await self.arm.move_until(

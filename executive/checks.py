@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from executive.errors import ScenarioRefused
-from executive.ports import PlanLike
-from executive.procedure import CellOptions
+from sdi_hw.executive.errors import ScenarioRefused
+from sdi_hw.executive.ports import PlanLike
+from sdi_hw.executive.procedure import CellOptions
+
 from sdi_hw.config.task import Scenario
 
 #: The primitives a plan's path must contain, in this order.

@@ -15,9 +15,8 @@ from typing import Any, TextIO
 
 from prompt_toolkit.input import Input, create_input
 from prompt_toolkit.keys import Keys
-
-from executive.errors import ExecutiveError
-from executive.machine import Executive, RunSummary
+from sdi_hw.executive.errors import ExecutiveError
+from sdi_hw.executive.machine import Executive, RunSummary
 
 #: Progress line refresh: 5 Hz reads comfortably and costs nothing.
 PROGRESS_PERIOD_S = 0.2

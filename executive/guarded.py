@@ -17,11 +17,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from sdi_hw.executive.errors import ExecutiveError, GuardNotTripped, GuardTimeout
+from sdi_hw.executive.guards import ForceGuard, unit
+from sdi_hw.executive.ports import ArmPort, ForceSensorPort, SubscriptionLike, WrenchLike
+from sdi_hw.executive.trajectory import to_matrix
 
-from executive.errors import ExecutiveError, GuardNotTripped, GuardTimeout
-from executive.guards import ForceGuard, unit
-from executive.ports import ArmPort, ForceSensorPort, SubscriptionLike, WrenchLike
-from executive.trajectory import to_matrix
 from sdi_hw.config.task import Guard
 
 #: Extra time a guarded move may run beyond distance/speed plus its ramp before the executive

@@ -16,14 +16,20 @@ import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from sdi_hw.executive.checks import check_run
+from sdi_hw.executive.errors import (
+    ArmSafetyStop,
+    ExecutiveError,
+    Fault,
+    ScenarioRefused,
+    StepTimeout,
+)
+from sdi_hw.executive.ports import Devices, PlanLike, force_norm_n
+from sdi_hw.executive.procedure import PHASES, CellOptions, Procedure
+from sdi_hw.executive.telemetry import NullSink, RecordSink, logged, tap_pose, tap_wrench
 from transitions.extensions.asyncio import AsyncMachine, AsyncTimeout
 from transitions.extensions.states import add_state_features
 
-from executive.checks import check_run
-from executive.errors import ArmSafetyStop, ExecutiveError, Fault, ScenarioRefused, StepTimeout
-from executive.ports import Devices, PlanLike, force_norm_n
-from executive.procedure import PHASES, CellOptions, Procedure
-from executive.telemetry import NullSink, RecordSink, logged, tap_pose, tap_wrench
 from sdi_hw.config.task import Scenario
 
 #: Deadline for the arm to take a stop command during abort/fault handling. The arm must be

@@ -25,7 +25,7 @@ Pose = Sequence[float]
 
 
 class WrenchLike(Protocol):
-    """One wrist wrench in the sensor frame (``drivers.robotiq.ft300.FTSample`` fits)."""
+    """One wrist wrench in the sensor frame (``sdi_hw.drivers.robotiq.ft300.FTSample`` fits)."""
 
     @property
     def t_host(self) -> float:
@@ -69,7 +69,7 @@ class SubscriptionLike(Protocol):
 
 @runtime_checkable
 class ForceSensorPort(Protocol):
-    """The FT 300 (``drivers.robotiq.ft300.FT300`` fits as it is)."""
+    """The FT 300 (``sdi_hw.drivers.robotiq.ft300.FT300`` fits as it is)."""
 
     @property
     def latest(self) -> WrenchLike | None:
@@ -89,7 +89,7 @@ class ForceSensorPort(Protocol):
 
 
 class GuardResultLike(Protocol):
-    """How a guarded move ended (``drivers.ur.arm.GuardResult`` fits)."""
+    """How a guarded move ended (``sdi_hw.drivers.ur.arm.GuardResult`` fits)."""
 
     @property
     def sample(self) -> Any: ...
@@ -131,7 +131,7 @@ class ArmPort(Protocol):
         accel_m_s2: float,
     ) -> GuardResultLike:
         """Guarded move: along ``direction`` until ``condition(sample)``; the arm is stopped
-        at once when it holds. Raises ``executive.errors.GuardNotTripped`` when the distance
+        at once when it holds. Raises ``sdi_hw.executive.errors.GuardNotTripped`` when the distance
         (or the samples) ran out first, with the arm stopped."""
         ...
 
@@ -150,7 +150,7 @@ GripEnd = Literal["reached", "object_closing", "object_opening", "stopped"]
 
 
 class GripOutcomeLike(Protocol):
-    """How a gripper move ended (``drivers.robotiq.gripper.MoveResult`` fits)."""
+    """How a gripper move ended (``sdi_hw.drivers.robotiq.gripper.MoveResult`` fits)."""
 
     @property
     def outcome(self) -> str: ...
@@ -176,7 +176,7 @@ class GripOutcome:
 
 @runtime_checkable
 class GripperPort(Protocol):
-    """The Robotiq 2F (``drivers.robotiq.gripper.Gripper`` fits as it is)."""
+    """The Robotiq 2F (``sdi_hw.drivers.robotiq.gripper.Gripper`` fits as it is)."""
 
     async def move(self, width_mm: float, speed_mm_s: float, force_n: float) -> GripOutcomeLike:
         """Move the fingers to ``width_mm`` apart; returns how the move ended."""
@@ -191,7 +191,7 @@ class GripperPort(Protocol):
 
 
 class LocatedLike(Protocol):
-    """A camera result (``drivers.camera.locate.Located`` fits): seen or why not."""
+    """A camera result (``sdi_hw.drivers.camera.locate.Located`` fits): seen or why not."""
 
     @property
     def seen(self) -> bool: ...
@@ -220,7 +220,7 @@ class Sighting:
 
 @runtime_checkable
 class VisionPort(Protocol):
-    """The webcam with AprilTags (``drivers.camera.locate.TagLocator`` fits as it is).
+    """The webcam with AprilTags (``sdi_hw.drivers.camera.locate.TagLocator`` fits as it is).
 
     Body frames (base frame, metres; set each tag's ``body_in_tag`` in the camera config to
     match): the *part* frame has its origin at the middle of the part's top edge as it

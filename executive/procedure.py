@@ -1,6 +1,6 @@
 """The work of each phase of the insertion (Section V-C, steps 1–7, and the paper's variants).
 
-Each public coroutine is one state's work; the state machine (``executive.machine``) runs it
+Each public coroutine is one state's work; the state machine (``sdi_hw.executive.machine``) runs it
 in the state's ``on_enter`` so an abort or the state's deadline cancels it between awaits. The
 procedure keeps what earlier phases learned (the part's top edge, the hole's frame corrected at
 contact G) so later phases — and a retry — can use it.
@@ -15,8 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
-from executive.errors import (
+from sdi_hw.executive.errors import (
     ArmSafetyStop,
     ExecutiveError,
     ForceLimitExceeded,
@@ -24,11 +23,11 @@ from executive.errors import (
     NoObjectInGripper,
     NotSeen,
 )
-from executive.guarded import GuardTrip, guarded_move, relieve, subscription
-from executive.guards import require_object, require_sighting
-from executive.ports import Devices, PlanLike, WaypointLike, force_norm_n
-from executive.telemetry import NullSink, RecordSink
-from executive.trajectory import (
+from sdi_hw.executive.guarded import GuardTrip, guarded_move, relieve, subscription
+from sdi_hw.executive.guards import require_object, require_sighting
+from sdi_hw.executive.ports import Devices, PlanLike, WaypointLike, force_norm_n
+from sdi_hw.executive.telemetry import NullSink, RecordSink
+from sdi_hw.executive.trajectory import (
     path_progress,
     plane_vector,
     resample,
@@ -36,6 +35,7 @@ from executive.trajectory import (
     to_matrix,
     to_ur,
 )
+
 from sdi_hw.config.robotiq import GRIPPER_MODELS
 from sdi_hw.config.task import Guard, Scenario
 from sdi_hw.errors import SdiError

@@ -13,8 +13,7 @@ from collections.abc import Awaitable, Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
-
-from executive.ports import (
+from sdi_hw.executive.ports import (
     ArmPort,
     Devices,
     ForceSensorPort,

@@ -29,15 +29,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from sdi_hw.fakes.robotiq.ft300_fake import NOISE, FakeFT300
+from sdi_hw.fakes.robotiq.gripper_fake import FakeGripper
+from sdi_hw.fakes.ur.controller import FakeURController
+from sdi_hw.fakes.webcam.fake import WebcamFake
+from sdi_hw.fakes.webcam.render import RenderSettings
+from sdi_hw.fakes.webcam.scene import camera_facing, flange_for_camera
+from sdi_hw.fakes.world.mujoco_world import MujocoWorld
+from sdi_hw.fakes.world.scene import CellLayout
 
-from fakes.robotiq.ft300_fake import NOISE, FakeFT300
-from fakes.robotiq.gripper_fake import FakeGripper
-from fakes.ur.controller import FakeURController
-from fakes.webcam.fake import WebcamFake
-from fakes.webcam.render import RenderSettings
-from fakes.webcam.scene import camera_facing, flange_for_camera
-from fakes.world.mujoco_world import MujocoWorld
-from fakes.world.scene import CellLayout
 from sdi_hw.config import load_scenario
 from sdi_hw.config.camera import CameraConfig, Intrinsics, TagLayout
 from sdi_hw.errors import ConfigError

@@ -8,12 +8,12 @@ import queue
 import cv2
 import numpy as np
 import pytest
+from sdi_hw.drivers.camera.camera import Camera
+from sdi_hw.drivers.camera.capture import FrameGrabber, _configure_v4l2, parse_source
+from sdi_hw.drivers.camera.errors import CameraOpenError, CameraSourceError, CameraStalled
+from sdi_hw.fakes.webcam.fake import read_stamp
 from test_camera_helpers import WAIT_S, camera_config, start_fake
 
-from drivers.camera.camera import Camera
-from drivers.camera.capture import FrameGrabber, _configure_v4l2, parse_source
-from drivers.camera.errors import CameraOpenError, CameraSourceError, CameraStalled
-from fakes.webcam.fake import read_stamp
 from sdi_hw.config.camera import CameraConfig
 
 # --- sources ------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Edge-fit corner refinement (``drivers.camera.tags.fit_tag_edges``) on rendered frames: the
+"""Edge-fit corner refinement (``sdi_hw.drivers.camera.tags.fit_tag_edges``) on rendered frames: the
 corners it gives against the renderer's truth, the head-on tilt it makes measurable, and the
 cases where it must step aside and leave AprilTag's corners."""
 
@@ -7,19 +7,19 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from test_camera_helpers import LENS
-
-from drivers.camera.averaging import average_poses
-from drivers.camera.tags import (
+from sdi_hw.drivers.camera.averaging import average_poses
+from sdi_hw.drivers.camera.tags import (
     TagDetector,
     camera_matrix,
     estimate_tag_pose,
     fit_tag_edges,
     tag_object_points,
 )
-from fakes.webcam.render import RenderSettings, TagRenderer
-from fakes.webcam.scene import camera_facing
-from fakes.world.base import TaggedBody
+from sdi_hw.fakes.webcam.render import RenderSettings, TagRenderer
+from sdi_hw.fakes.webcam.scene import camera_facing
+from sdi_hw.fakes.world.base import TaggedBody
+from test_camera_helpers import LENS
+
 from sdi_hw.config.camera import CameraConfig
 from sdi_hw.geometry import angle_between_rotations
 

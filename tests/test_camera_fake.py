@@ -15,10 +15,9 @@ import urllib.request
 import cv2
 import numpy as np
 import pytest
+from sdi_hw.fakes.webcam.fake import WebcamFake, draw_stamp, read_stamp
+from sdi_hw.fakes.webcam.mjpeg import BOUNDARY
 from test_camera_helpers import WAIT_S, start_fake
-
-from fakes.webcam.fake import WebcamFake, draw_stamp, read_stamp
-from fakes.webcam.mjpeg import BOUNDARY
 
 
 def _read_until(sock: socket.socket, marker: bytes, buf: bytes) -> bytes:

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from fakes.webcam.fake import WebcamFake
-from fakes.webcam.render import RenderSettings
-from fakes.webcam.scene import aim_at_tag
-from fakes.world import KinematicWorld
+from sdi_hw.fakes.webcam.fake import WebcamFake
+from sdi_hw.fakes.webcam.render import RenderSettings
+from sdi_hw.fakes.webcam.scene import aim_at_tag
+from sdi_hw.fakes.world import KinematicWorld
+
 from sdi_hw.config.camera import CameraConfig, Intrinsics, TagLayout
 
 #: A mildly distorting lens, used on both sides (the fake renders it, the driver models it).

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from sdi_hw.drivers.camera.averaging import average_poses
+from sdi_hw.drivers.camera.camera import Camera
+from sdi_hw.drivers.camera.errors import PoseUnavailable
+from sdi_hw.drivers.camera.locate import FrameTags, TagLocator
+from sdi_hw.drivers.camera.pose_history import PoseHistory
+from sdi_hw.drivers.camera.tags import TagSighting, camera_matrix, tag_object_points
 
-from drivers.camera.averaging import average_poses
-from drivers.camera.camera import Camera
-from drivers.camera.errors import PoseUnavailable
-from drivers.camera.locate import FrameTags, TagLocator
-from drivers.camera.pose_history import PoseHistory
-from drivers.camera.tags import TagSighting, camera_matrix, tag_object_points
 from sdi_hw.config.camera import CameraConfig, TagLayout
 from sdi_hw.geometry import angle_between_rotations, pose_to_matrix
 
@@ -124,7 +124,7 @@ def test_fuse_says_why_a_tag_is_not_seen() -> None:
 
 
 def test_face_along_turns_only_the_tilt() -> None:
-    from drivers.camera.locate import face_along
+    from sdi_hw.drivers.camera.locate import face_along
 
     true = _pose((0.5, 0.1, 0.0), (0.0, 0.0, 0.7))  # a tag flat on the table, yawed 0.7 rad
     tilted = true @ _pose((0, 0, 0), (np.radians(1.5), 0.0, 0.0))

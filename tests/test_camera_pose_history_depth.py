@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-
-from drivers.camera.pose_history import PoseHistory
+from sdi_hw.drivers.camera.pose_history import PoseHistory
 
 RTDE_HZ = 500.0
 

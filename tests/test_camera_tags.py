@@ -6,14 +6,14 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+from sdi_hw.drivers.camera.averaging import average_poses
+from sdi_hw.drivers.camera.errors import BadImage
+from sdi_hw.drivers.camera.tags import TagDetector, estimate_tag_pose, tag_object_points
+from sdi_hw.fakes.webcam.render import RenderSettings, TagRenderer
+from sdi_hw.fakes.webcam.scene import camera_facing
+from sdi_hw.fakes.world.base import TaggedBody
 from test_camera_helpers import LENS
 
-from drivers.camera.averaging import average_poses
-from drivers.camera.errors import BadImage
-from drivers.camera.tags import TagDetector, estimate_tag_pose, tag_object_points
-from fakes.webcam.render import RenderSettings, TagRenderer
-from fakes.webcam.scene import camera_facing
-from fakes.world.base import TaggedBody
 from sdi_hw.config.camera import CameraConfig
 from sdi_hw.geometry import angle_between_rotations, invert
 

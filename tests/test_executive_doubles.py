@@ -19,10 +19,10 @@ from typing import Any
 
 import numpy as np
 import pytest
+from sdi_hw.executive.errors import GuardNotTripped
+from sdi_hw.executive.ports import Devices, GripOutcome, Sighting, WrenchSample
+from sdi_hw.executive.trajectory import to_matrix, to_ur
 
-from executive.errors import GuardNotTripped
-from executive.ports import Devices, GripOutcome, Sighting, WrenchSample
-from executive.trajectory import to_matrix, to_ur
 from sdi_hw.config.task import Scenario
 from sdi_hw.geometry import TaskFrame, rot2, se3
 
@@ -350,7 +350,7 @@ def default_cell(sc: Scenario) -> DoubleCell:
     from sdi_hw.geometry import hole_pose_matrix
 
     cell.hole_pose = hole_pose_matrix(frame)
-    from executive.procedure import CellOptions
+    from sdi_hw.executive.procedure import CellOptions
 
     opt = CellOptions()
     fast = sc.variants.expedited

@@ -7,12 +7,12 @@ import asyncio
 
 import numpy as np
 import pytest
+from sdi_hw.executive.errors import ExecutiveError, ScenarioRefused
+from sdi_hw.executive.machine import RETREAT_SAFE, Executive
+from sdi_hw.executive.procedure import PHASES
+from sdi_hw.executive.trajectory import to_matrix
 from test_executive_doubles import ListSink, default_cell, devices_for, plan_for
 
-from executive.errors import ExecutiveError, ScenarioRefused
-from executive.machine import RETREAT_SAFE, Executive
-from executive.procedure import PHASES
-from executive.trajectory import to_matrix
 from sdi_hw.config import load_scenario, scenario_names
 
 FAST = {
@@ -334,7 +334,7 @@ async def test_retry_is_refused_unless_aborted_or_faulted():
 
 @pytest.mark.parametrize("real", [False, True])
 def test_the_grasp_sits_delta0_below_the_top_edge_with_fingers_down_the_part(real):
-    from executive.procedure import Procedure
+    from sdi_hw.executive.procedure import Procedure
 
     sc = load_scenario("card")
     plan = None if real else plan_for(sc)

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import asyncio
 
+import sdi_hw.executive.procedure as procedure
+from sdi_hw.executive.machine import Executive
 from test_executive_doubles import ListSink, default_cell, devices_for, plan_for
 
-import executive.procedure as procedure
-from executive.machine import Executive
 from sdi_hw.config import load_scenario
 
 

@@ -7,27 +7,27 @@ import asyncio
 import inspect
 
 import pytest
-
-from executive.adapters import UrArm
-from executive.errors import GuardNotTripped
-from executive.ports import ArmPort, ForceSensorPort, GripperPort, VisionPort
+from sdi_hw.executive.adapters import UrArm
+from sdi_hw.executive.errors import GuardNotTripped
+from sdi_hw.executive.ports import ArmPort, ForceSensorPort, GripperPort, VisionPort
 
 
 def test_ft300_fits():
-    from drivers.robotiq.ft300 import FT300
+    from sdi_hw.drivers.robotiq.ft300 import FT300
+
     from sdi_hw.config.robotiq import FT300Config
 
     ft = FT300(FT300Config(port="/dev/null"))
     assert isinstance(ft, ForceSensorPort)
     assert inspect.iscoroutinefunction(FT300.tare)
-    from drivers.robotiq.ft300 import FTSample
+    from sdi_hw.drivers.robotiq.ft300 import FTSample
 
     s = FTSample(1.0, (1, 2, 3, 4, 5, 6), (0,) * 6, 0)
     assert s.force == (1, 2, 3) and s.torque == (4, 5, 6) and s.t_host == 1.0
 
 
 def test_gripper_fits():
-    from drivers.robotiq.gripper import Gripper, MoveResult
+    from sdi_hw.drivers.robotiq.gripper import Gripper, MoveResult
 
     params = inspect.signature(Gripper.move).parameters
     assert list(params)[1:4] == ["width_mm", "speed_mm_s", "force_n"]
@@ -38,7 +38,7 @@ def test_gripper_fits():
 
 
 def test_tag_locator_fits():
-    from drivers.camera.locate import Located, TagLocator
+    from sdi_hw.drivers.camera.locate import Located, TagLocator
 
     assert issubclass(TagLocator, VisionPort)
     assert inspect.iscoroutinefunction(TagLocator.locate_part)
@@ -47,8 +47,8 @@ def test_tag_locator_fits():
 
 
 def test_ur_arm_adapter_fits_and_maps():
-    from drivers.ur.arm import Arm
-    from drivers.ur.arm import GuardNotTripped as DriverGuardNotTripped
+    from sdi_hw.drivers.ur.arm import Arm
+    from sdi_hw.drivers.ur.arm import GuardNotTripped as DriverGuardNotTripped
 
     for name in ("tcp_pose", "move_l", "move_until", "servo_path", "stop"):
         assert hasattr(Arm, name), name

@@ -8,14 +8,14 @@ import asyncio
 import logging
 
 import pytest
+from sdi_hw.drivers.robotiq.gripper import Gripper
+from sdi_hw.executive.errors import NoObjectInGripper
+from sdi_hw.executive.guards import require_object
+from sdi_hw.executive.ports import Devices, GripperPort
+from sdi_hw.executive.procedure import Procedure
+from sdi_hw.fakes.robotiq.gripper_fake import FakeGripper
 from test_executive_doubles import default_cell, devices_for, plan_for
 
-from drivers.robotiq.gripper import Gripper
-from executive.errors import NoObjectInGripper
-from executive.guards import require_object
-from executive.ports import Devices, GripperPort
-from executive.procedure import Procedure
-from fakes.robotiq.gripper_fake import FakeGripper
 from sdi_hw.config import load_scenario
 from sdi_hw.config.robotiq import GripperLinkConfig
 

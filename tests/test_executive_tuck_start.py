@@ -8,9 +8,9 @@ import asyncio
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from sdi_hw.executive.machine import Executive
 from test_executive_doubles import ListSink, default_cell, devices_for
 
-from executive.machine import Executive
 from sdi_hw.config import load_scenario
 
 SPEEDS = {

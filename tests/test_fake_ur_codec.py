@@ -5,9 +5,8 @@ from __future__ import annotations
 import struct
 
 import pytest
-
-from fakes.ur import rtde_codec as rc
-from fakes.ur import variables
+from sdi_hw.fakes.ur import rtde_codec as rc
+from sdi_hw.fakes.ur import variables
 
 
 def test_replies_match_the_spec_bytes():

@@ -11,7 +11,7 @@ import struct
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
-from fakes.ur.controller import FakeURController
+from sdi_hw.fakes.ur.controller import FakeURController
 
 #: Generous wait for anything the fake does within a few cycles (the other core may be busy).
 WAIT = 5.0
@@ -100,7 +100,7 @@ async def send_script(port: int, text: str) -> None:
 
 
 def test_motion_events_outlive_a_flood_of_per_cycle_events() -> None:
-    from fakes.ur.eventlog import MAX_EVENTS, EventLog
+    from sdi_hw.fakes.ur.eventlog import MAX_EVENTS, EventLog
 
     log = EventLog()
     log.add("decel_start", 0.0, cause="stopl")

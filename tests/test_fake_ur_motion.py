@@ -9,11 +9,10 @@ import time
 
 import numpy as np
 import pytest
+from sdi_hw.fakes.ur import kinematics
+from sdi_hw.fakes.ur.motion import Trapezoid
+from sdi_hw.fakes.world.kinematic import KinematicWorld
 from test_fake_ur_helpers import WAIT, RawRTDE, running, send_script
-
-from fakes.ur import kinematics
-from fakes.ur.motion import Trapezoid
-from fakes.world.kinematic import KinematicWorld
 
 
 class PushWorld(KinematicWorld):

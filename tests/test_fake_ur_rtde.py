@@ -8,9 +8,8 @@ import struct
 import time
 
 import pytest
+from sdi_hw.fakes.ur.controller import CATCH_UP_S
 from test_fake_ur_helpers import WAIT, RawRTDE, running
-
-from fakes.ur.controller import CATCH_UP_S
 
 
 async def test_handshake_protocol_version_and_controller_version():

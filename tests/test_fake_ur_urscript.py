@@ -8,11 +8,10 @@ import struct
 import time
 
 import pytest
+from sdi_hw.fakes.ur.urscript.interpreter import Builtin, Interpreter
+from sdi_hw.fakes.ur.urscript.parser import CompileError, compile_program
+from sdi_hw.fakes.ur.urscript.values import Pose, ScriptRuntimeError
 from test_fake_ur_helpers import WAIT, robot_messages, running, send_script
-
-from fakes.ur.urscript.interpreter import Builtin, Interpreter
-from fakes.ur.urscript.parser import CompileError, compile_program
-from fakes.ur.urscript.values import Pose, ScriptRuntimeError
 
 
 def _sync():
@@ -263,7 +262,7 @@ def test_pose_value_prints_like_urscript():
 
 
 def test_script_splitter_waits_for_whole_blocks():
-    from fakes.ur.primary import ScriptSplitter
+    from sdi_hw.fakes.ur.primary import ScriptSplitter
 
     sp = ScriptSplitter()
     prog = "def prog():\n  while True:\n    if x:\n      sync()\n    end\n  end  # loop\nend\n"

@@ -121,10 +121,10 @@ def test_torn_files_at_any_length_read_a_prefix(tmp_path):
 
 async def test_executive_run_record(tmp_path):
     sys.path.insert(0, str(ROOT / "tests"))
+    from sdi_hw.executive.machine import Executive
     from test_executive_doubles import ListSink, default_cell, devices_for, plan_for
     from test_executive_machine import FAST
 
-    from executive.machine import Executive
     from sdi_hw.config import load_scenario
 
     sc = load_scenario("card", FAST)
@@ -163,7 +163,7 @@ async def test_executive_run_record(tmp_path):
 
 
 async def test_pose_tap_survives_a_stale_state_stream():
-    from executive.telemetry import tap_pose
+    from sdi_hw.executive.telemetry import tap_pose
 
     class FlakyArm:
         def __init__(self):

@@ -19,10 +19,10 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 async def record_run(path: Path, name: str = "card") -> None:
     sys.path.insert(0, str(ROOT / "tests"))
+    from sdi_hw.executive.machine import Executive
     from test_executive_doubles import ListSink, default_cell, devices_for, plan_for
     from test_executive_machine import FAST
 
-    from executive.machine import Executive
     from sdi_hw.config import load_scenario
 
     sc = load_scenario(name, FAST)

@@ -4,11 +4,11 @@ that leaves no record behind it moving anything."""
 from __future__ import annotations
 
 import pytest
+from sdi_hw.executive.errors import ScenarioRefused
+from sdi_hw.executive.session import run_paths, run_recorded
 from test_executive_doubles import ListSink, default_cell, devices_for, plan_for
 from test_executive_machine import FAST
 
-from executive.errors import ScenarioRefused
-from executive.session import run_paths, run_recorded
 from sdi_hw.config import load_scenario
 from sdi_hw.record import read_record
 
@@ -37,7 +37,7 @@ async def test_refused_scenario_moves_nothing(tmp_path):
 
 def test_runs_started_in_one_second_get_their_own_files(tmp_path, monkeypatch):
     # Two trials of `sdi trials --jobs 2` start together: one file each, never one shared.
-    monkeypatch.setattr("executive.session.time.strftime", lambda fmt: "20261215-021016")
+    monkeypatch.setattr("sdi_hw.executive.session.time.strftime", lambda fmt: "20261215-021016")
     sc = load_scenario("battery")
     first, second, third = (run_paths(tmp_path, sc) for _ in range(3))
     assert len({first[0], second[0], third[0]}) == 3

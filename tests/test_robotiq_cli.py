@@ -8,9 +8,8 @@ import signal
 import sys
 
 import pytest
-
-from fakes.robotiq.ft300_fake import FakeFT300
-from fakes.robotiq.gripper_fake import FakeGripper
+from sdi_hw.fakes.robotiq.ft300_fake import FakeFT300
+from sdi_hw.fakes.robotiq.gripper_fake import FakeGripper
 
 WAIT_S = 20.0
 SDI = [sys.executable, "-m", "sdi_hw.cli.main"]

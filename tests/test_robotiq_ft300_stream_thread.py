@@ -7,7 +7,7 @@ from __future__ import annotations
 import os
 import time
 
-from fakes.robotiq.ft300_fake import PERIOD_S, FakeFT300
+from sdi_hw.fakes.robotiq.ft300_fake import PERIOD_S, FakeFT300
 
 BLOCK_S = 0.3
 FRAME_BYTES = 16

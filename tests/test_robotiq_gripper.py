@@ -8,12 +8,12 @@ import time
 
 import numpy as np
 import pytest
+from sdi_hw.drivers.robotiq import errors as E
+from sdi_hw.drivers.robotiq.gripper import Gripper
+from sdi_hw.drivers.robotiq.gripper_codec import Activation, ObjectStatus, encode_command
+from sdi_hw.fakes.robotiq.gripper_fake import FakeGripper
+from sdi_hw.fakes.world.kinematic import KinematicWorld
 
-from drivers.robotiq import errors as E
-from drivers.robotiq.gripper import Gripper
-from drivers.robotiq.gripper_codec import Activation, ObjectStatus, encode_command
-from fakes.robotiq.gripper_fake import FakeGripper
-from fakes.world.kinematic import KinematicWorld
 from sdi_hw.config.robotiq import GripperLinkConfig
 
 #: Generous bound for waits on the fake (the other core may be busy).

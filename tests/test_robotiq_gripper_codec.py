@@ -5,9 +5,8 @@ from __future__ import annotations
 import struct
 
 import pytest
-
-from drivers.robotiq import errors as E
-from drivers.robotiq.gripper_codec import (
+from sdi_hw.drivers.robotiq import errors as E
+from sdi_hw.drivers.robotiq.gripper_codec import (
     Activation,
     ObjectStatus,
     StrokeMap,
@@ -16,6 +15,7 @@ from drivers.robotiq.gripper_codec import (
     force_byte,
     speed_byte,
 )
+
 from sdi_hw.config.robotiq import GRIPPER_MODELS
 
 

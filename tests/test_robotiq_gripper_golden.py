@@ -14,10 +14,10 @@ import time
 import tty
 
 import pytest
+from sdi_hw.drivers.robotiq.gripper import Gripper
+from sdi_hw.drivers.robotiq.gripper_codec import ObjectStatus, encode_command
+from sdi_hw.fakes.robotiq.gripper_fake import FakeGripper
 
-from drivers.robotiq.gripper import Gripper
-from drivers.robotiq.gripper_codec import ObjectStatus, encode_command
-from fakes.robotiq.gripper_fake import FakeGripper
 from sdi_hw.config.robotiq import GripperLinkConfig
 
 WAIT_S = 3.0
@@ -159,7 +159,7 @@ async def test_fake_exceptions(line):
 
 
 def crc(text: str) -> str:
-    from fakes.robotiq.rtu_slave import crc16
+    from sdi_hw.fakes.robotiq.rtu_slave import crc16
 
     return crc16(h(text)).to_bytes(2, "little").hex(" ")
 

@@ -19,9 +19,8 @@ import types
 
 import numpy as np
 import pytest
-
-from fakes.robotiq.ft300_fake import FakeFT300
-from fakes.robotiq.gripper_fake import FakeGripper
+from sdi_hw.fakes.robotiq.ft300_fake import FakeFT300
+from sdi_hw.fakes.robotiq.gripper_fake import FakeGripper
 
 pyrobotiqgripper = pytest.importorskip("pyrobotiqgripper")
 

@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from sdi_hw.executive.machine import Executive
 
-from executive.machine import Executive
 from sdi_hw.cli.run import cell_options, insert_once
 from sdi_hw.config import load_scenario
 from sdi_hw.record.reader import read_record
@@ -43,7 +43,7 @@ async def _until(ex: Executive, cond: Any, timeout_s: float = STEP_TIMEOUT_S) ->
 
 
 def _moving(ex: Executive) -> bool:
-    arm = ex.raw_devices.arm.arm  # the UrArm adapter's drivers.ur.arm.Arm
+    arm = ex.raw_devices.arm.arm  # the UrArm adapter's sdi_hw.drivers.ur.arm.Arm
     return float(np.linalg.norm(arm.tcp_speed()[:3])) > MOVING_M_S
 
 

@@ -12,17 +12,16 @@ from collections.abc import AsyncIterator
 
 import numpy as np
 import pytest
-
-from drivers.ur import mailbox as mb
-from drivers.ur import probe
-from drivers.ur.arm import (
+from sdi_hw.drivers.ur import mailbox as mb
+from sdi_hw.drivers.ur import probe
+from sdi_hw.drivers.ur.arm import (
     Arm,
     CommandPreempted,
     GuardNotTripped,
     SafetyEventKind,
     ScriptRefused,
 )
-from drivers.ur.errors import (
+from sdi_hw.drivers.ur.errors import (
     EmergencyStop,
     IllegalRequest,
     InputInUse,
@@ -34,8 +33,9 @@ from drivers.ur.errors import (
     VariableNotFound,
     WatchdogTripped,
 )
-from drivers.ur.rtde.client import RTDEClient
-from fakes.ur.controller import FakeURController
+from sdi_hw.drivers.ur.rtde.client import RTDEClient
+from sdi_hw.fakes.ur.controller import FakeURController
+
 from sdi_hw.config.ur import URConfig
 
 WAIT = 10.0  # generous: the other core may be busy

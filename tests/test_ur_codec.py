@@ -8,10 +8,15 @@ import struct
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from drivers.ur.errors import ProtocolError
-from drivers.ur.rtde import codec
-from drivers.ur.rtde.codec import ControllerVersion, PackageType, Recipe, SetupReply, TextMessage
+from sdi_hw.drivers.ur.errors import ProtocolError
+from sdi_hw.drivers.ur.rtde import codec
+from sdi_hw.drivers.ur.rtde.codec import (
+    ControllerVersion,
+    PackageType,
+    Recipe,
+    SetupReply,
+    TextMessage,
+)
 
 H = bytes.fromhex
 

@@ -7,17 +7,16 @@ import asyncio
 import struct
 
 import pytest
-from test_ur_support import LineServer
-
-from drivers.ur import primary
-from drivers.ur.dashboard import GREETING_PREFIX, DashboardClient
-from drivers.ur.errors import (
+from sdi_hw.drivers.ur import primary
+from sdi_hw.drivers.ur.dashboard import GREETING_PREFIX, DashboardClient
+from sdi_hw.drivers.ur.errors import (
     ControllerRefused,
     IllegalRequest,
     LinkLost,
     ProtocolError,
     ScriptError,
 )
+from test_ur_support import LineServer
 
 WAIT = 5.0
 

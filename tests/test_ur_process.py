@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sdi_hw.drivers.ur import mailbox as mb
+from sdi_hw.drivers.ur.arm import Arm
+from sdi_hw.drivers.ur.errors import WatchdogTripped
 
-from drivers.ur import mailbox as mb
-from drivers.ur.arm import Arm
-from drivers.ur.errors import WatchdogTripped
 from sdi_hw.config.ur import URConfig
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -7,16 +7,15 @@ import asyncio
 import struct
 
 import pytest
-from test_ur_support import RTDEScript, ScriptedRTDE, pkg
-
-from drivers.ur.errors import (
+from sdi_hw.drivers.ur.errors import (
     ControllerRefused,
     InputInUse,
     LinkLost,
     ProtocolError,
     VariableNotFound,
 )
-from drivers.ur.rtde.client import RTDEClient
+from sdi_hw.drivers.ur.rtde.client import RTDEClient
+from test_ur_support import RTDEScript, ScriptedRTDE, pkg
 
 WAIT = 5.0  # generous: the other core may be busy
 OUTS = ["timestamp", "actual_TCP_pose", "runtime_state"]

@@ -9,10 +9,9 @@ import re
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
-
-from drivers.ur import mailbox as mb
-from drivers.ur import script
-from drivers.ur.errors import IllegalRequest
+from sdi_hw.drivers.ur import mailbox as mb
+from sdi_hw.drivers.ur import script
+from sdi_hw.drivers.ur.errors import IllegalRequest
 
 
 @pytest.mark.parametrize(

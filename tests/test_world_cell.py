@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sdi_hw.drivers.robotiq.ft300 import FT300
+from sdi_hw.fakes.cell import Fault, SimCell, load_faults
 
-from drivers.robotiq.ft300 import FT300
-from fakes.cell import Fault, SimCell, load_faults
 from sdi_hw.config import load_cell_config
 from sdi_hw.errors import ConfigError
 

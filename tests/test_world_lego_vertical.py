@@ -1,6 +1,6 @@
 """The lego block and the vertical hole along the planner's path on the MuJoCo world.
 
-Driven directly (``fakes.world.drive``, no wire): pick at δ0, contact G by force, the planned
+Driven directly (``sdi_hw.fakes.world.drive``, no wire): pick at δ0, contact G by force, the planned
 tilt, regrasp, tilt and tuck, open and back out. Only the outcome is read from ground truth.
 """
 
@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from sdi_hw.fakes.world import drive
+from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 
-from fakes.world import drive
-from fakes.world.mujoco_world import MujocoWorld
 from sdi_hw.config import load_scenario
 from sdi_hw.geometry import invert, se3
 from sdi_hw.planner import plan

@@ -8,15 +8,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from fakes.world import drive
-from fakes.world.base import CellWorld
-from fakes.world.contact import load_contact_params
-from fakes.world.mujoco_world import (
+from sdi_hw.fakes.world import drive
+from sdi_hw.fakes.world.base import CellWorld
+from sdi_hw.fakes.world.contact import load_contact_params
+from sdi_hw.fakes.world.mujoco_world import (
     MujocoWorld,
     WorldError,
     WorldInputError,
 )
+
 from sdi_hw.errors import ConfigError
 from sdi_hw.geometry import invert, rotation_about_axis, se3
 

@@ -1,8 +1,8 @@
 """Wrist webcam: capture thread (OpenCV) → AprilTag poses → base-frame poses of part and hole."""
 
-from drivers.camera.camera import Camera
-from drivers.camera.capture import Frame, FrameGrabber
-from drivers.camera.errors import (
+from sdi_hw.drivers.camera.camera import Camera
+from sdi_hw.drivers.camera.capture import Frame, FrameGrabber
+from sdi_hw.drivers.camera.errors import (
     BadImage,
     CameraError,
     CameraOpenError,
@@ -10,9 +10,9 @@ from drivers.camera.errors import (
     CameraStalled,
     PoseUnavailable,
 )
-from drivers.camera.locate import FrameTags, Located, TagLocator
-from drivers.camera.pose_history import PoseHistory
-from drivers.camera.tags import TagDetector, TagPose, TagSighting, estimate_tag_pose
+from sdi_hw.drivers.camera.locate import FrameTags, Located, TagLocator
+from sdi_hw.drivers.camera.pose_history import PoseHistory
+from sdi_hw.drivers.camera.tags import TagDetector, TagPose, TagSighting, estimate_tag_pose
 
 __all__ = [
     "BadImage",

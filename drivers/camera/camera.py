@@ -6,8 +6,9 @@ import asyncio
 import time
 from collections.abc import Callable
 
-from drivers.camera.capture import CaptureStats, Frame, FrameGrabber
-from drivers.camera.errors import CameraStalled
+from sdi_hw.drivers.camera.capture import CaptureStats, Frame, FrameGrabber
+from sdi_hw.drivers.camera.errors import CameraStalled
+
 from sdi_hw.config.camera import CameraConfig
 
 

@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+from sdi_hw.drivers.camera.errors import CameraOpenError, CameraSourceError
 
-from drivers.camera.errors import CameraOpenError, CameraSourceError
 from sdi_hw.config.camera import CameraConfig
 
 log = logging.getLogger(__name__)

@@ -37,8 +37,8 @@ import numpy as np
 import pyapriltags
 from numpy.typing import NDArray
 from scipy.special import ndtr
+from sdi_hw.drivers.camera.errors import BadImage
 
-from drivers.camera.errors import BadImage
 from sdi_hw.config.camera import CameraConfig, Intrinsics
 
 Array = NDArray[np.float64]

@@ -2,7 +2,7 @@
 
 On connect the driver first listens: a sensor left streaming is stopped with a 0xFF jam
 (spec §3.1, §3.5). It then reads firmware, serial number and production year over Modbus
-(hand-written frames from :mod:`drivers.robotiq.ft300_codec`, since one connection owns the
+(hand-written frames from :mod:`sdi_hw.drivers.robotiq.ft300_codec`, since one connection owns the
 port), starts the stream (FC16 410 ← 0x0200) and feeds every byte to the stream decoder.
 
 Each valid frame becomes an :class:`FTSample` stamped with host time: the latest one is kept,
@@ -22,8 +22,7 @@ from typing import Literal
 
 import serial
 import serial_asyncio_fast
-
-from drivers.robotiq.errors import (
+from sdi_hw.drivers.robotiq.errors import (
     FTLinkLost,
     FTNotStreaming,
     FTStaleData,
@@ -33,7 +32,7 @@ from drivers.robotiq.errors import (
     RobotiqProtocolError,
     RobotiqTimeout,
 )
-from drivers.robotiq.ft300_codec import (
+from sdi_hw.drivers.robotiq.ft300_codec import (
     FIRMWARE_REGISTER,
     SERIAL_REGISTER,
     STOP_JAM,
@@ -49,6 +48,7 @@ from drivers.robotiq.ft300_codec import (
     read_holding_request,
     start_stream_request,
 )
+
 from sdi_hw.config.robotiq import FT300Config
 
 log = logging.getLogger(__name__)

@@ -1,6 +1,6 @@
 """2F-85 / 2F-140 gripper over Modbus RTU (pymodbus asyncio serial client).
 
-Layering: pymodbus does RTU framing and CRC; :mod:`drivers.robotiq.gripper_codec` turns
+Layering: pymodbus does RTU framing and CRC; :mod:`sdi_hw.drivers.robotiq.gripper_codec` turns
 registers into typed status and back; this module is the device API (activate, move, stop,
 poll, reconnect). One lock keeps exactly one exchange on the line at a time (spec §4).
 """
@@ -18,8 +18,7 @@ from typing import Literal
 from pymodbus import FramerType
 from pymodbus.client import AsyncModbusSerialClient
 from pymodbus.exceptions import ConnectionException, ModbusException, ModbusIOException
-
-from drivers.robotiq.errors import (
+from sdi_hw.drivers.robotiq.errors import (
     GripperActivationRequired,
     GripperActivationTimeout,
     GripperMoveTimeout,
@@ -28,7 +27,7 @@ from drivers.robotiq.errors import (
     RobotiqProtocolError,
     controller_fault,
 )
-from drivers.robotiq.gripper_codec import (
+from sdi_hw.drivers.robotiq.gripper_codec import (
     COMMAND_ADDRESS,
     STATUS_ADDRESS,
     STATUS_COUNT,
@@ -41,6 +40,7 @@ from drivers.robotiq.gripper_codec import (
     force_byte,
     speed_byte,
 )
+
 from sdi_hw.config.robotiq import GripperLinkConfig
 
 log = logging.getLogger(__name__)

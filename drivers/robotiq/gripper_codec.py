@@ -10,8 +10,8 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
+from sdi_hw.drivers.robotiq.errors import GripperCommandError, GripperFault, gripper_fault
 
-from drivers.robotiq.errors import GripperCommandError, GripperFault, gripper_fault
 from sdi_hw.config.robotiq import GripperModelSpec
 
 COMMAND_ADDRESS = 1000

@@ -7,8 +7,9 @@ import asyncio
 import time
 from typing import Any
 
-from drivers.robotiq.errors import FTStaleData, RobotiqError
-from drivers.robotiq.ft300 import FT300
+from sdi_hw.drivers.robotiq.errors import FTStaleData, RobotiqError
+from sdi_hw.drivers.robotiq.ft300 import FT300
+
 from sdi_hw.cli.output import emit_json, progress
 from sdi_hw.config.robotiq import FT300Config
 

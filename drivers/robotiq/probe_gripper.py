@@ -9,8 +9,9 @@ import argparse
 import asyncio
 from typing import Any
 
-from drivers.robotiq.errors import RobotiqError
-from drivers.robotiq.gripper import Gripper
+from sdi_hw.drivers.robotiq.errors import RobotiqError
+from sdi_hw.drivers.robotiq.gripper import Gripper
+
 from sdi_hw.cli.output import emit_json, progress
 from sdi_hw.config.robotiq import GripperLinkConfig
 

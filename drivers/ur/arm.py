@@ -21,11 +21,10 @@ from dataclasses import dataclass
 from typing import Any, TypeVar
 
 import numpy as np
-
-from drivers.ur import mailbox as mb
-from drivers.ur import script
-from drivers.ur.dashboard import DashboardClient
-from drivers.ur.errors import (
+from sdi_hw.drivers.ur import mailbox as mb
+from sdi_hw.drivers.ur import script
+from sdi_hw.drivers.ur.dashboard import DashboardClient
+from sdi_hw.drivers.ur.errors import (
     CommandTimeout,
     ControllerFault,
     ControllerRefused,
@@ -37,14 +36,15 @@ from drivers.ur.errors import (
     URError,
     WatchdogTripped,
 )
-from drivers.ur.kinematics import tcp_pose as fk_tcp_pose
-from drivers.ur.primary import (
+from sdi_hw.drivers.ur.kinematics import tcp_pose as fk_tcp_pose
+from sdi_hw.drivers.ur.primary import (
     ErrorCodeMessage,
     PrimaryClient,
     RobotMessage,
     RuntimeExceptionMessage,
 )
-from drivers.ur.rtde.client import RTDEClient, RTDEState
+from sdi_hw.drivers.ur.rtde.client import RTDEClient, RTDEState
+
 from sdi_hw.config.ur import URConfig
 
 log = logging.getLogger(__name__)

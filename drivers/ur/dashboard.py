@@ -11,7 +11,7 @@ import asyncio
 import contextlib
 import re
 
-from drivers.ur.errors import ControllerRefused, IllegalRequest, LinkLost, ProtocolError
+from sdi_hw.drivers.ur.errors import ControllerRefused, IllegalRequest, LinkLost, ProtocolError
 
 GREETING_PREFIX = "Connected: Universal Robots Dashboard Server"
 #: URCL waits up to 10 s for the greeting (the first read after connect can be slow).

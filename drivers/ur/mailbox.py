@@ -13,7 +13,7 @@ import enum
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from drivers.ur.rtde.variables import double_in, int_in, int_out
+from sdi_hw.drivers.ur.rtde.variables import double_in, int_in, int_out
 
 IN_SEQ = 24
 IN_CODE = 25

@@ -17,7 +17,7 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from drivers.ur.errors import LinkLost, ProtocolError, ScriptError
+from sdi_hw.drivers.ur.errors import LinkLost, ProtocolError, ScriptError
 
 log = logging.getLogger(__name__)
 

@@ -11,15 +11,16 @@ import argparse
 import asyncio
 from typing import Any
 
-from drivers.ur.arm import (
+from sdi_hw.drivers.ur.arm import (
     ROBOT_MODE_NAMES,
     RUNTIME_STATE_NAMES,
     SAFETY_MODE_NAMES,
 )
-from drivers.ur.dashboard import DashboardClient
-from drivers.ur.errors import URError
-from drivers.ur.primary import PrimaryClient
-from drivers.ur.rtde.client import RTDEClient
+from sdi_hw.drivers.ur.dashboard import DashboardClient
+from sdi_hw.drivers.ur.errors import URError
+from sdi_hw.drivers.ur.primary import PrimaryClient
+from sdi_hw.drivers.ur.rtde.client import RTDEClient
+
 from sdi_hw.cli.output import emit_json, progress
 
 HELP = "connect to a UR controller and print version, modes, TCP pose and joints"

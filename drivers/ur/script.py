@@ -15,8 +15,7 @@ from collections.abc import Iterable, Mapping
 from importlib import resources
 
 import numpy as np
-
-from drivers.ur.errors import IllegalRequest
+from sdi_hw.drivers.ur.errors import IllegalRequest
 
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,30}$")
 #: Printable ASCII without the quote and backslash.
@@ -126,7 +125,7 @@ _GLOBAL_LINE = r"^(\s*global {name} = )(\S+)$"
 
 def control_template() -> str:
     """The control program as shipped (``drivers/ur/control.script``)."""
-    return resources.files("drivers.ur").joinpath("control.script").read_text("utf-8")
+    return resources.files("sdi_hw.drivers.ur").joinpath("control.script").read_text("utf-8")
 
 
 def render_control_program(settings: Mapping[str, float | int], template: str | None = None) -> str:

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import asyncio
 
-from fakes.robotiq.cli_common import serve
-from fakes.robotiq.ft300_fake import FakeFT300
+from sdi_hw.fakes.robotiq.cli_common import serve
+from sdi_hw.fakes.robotiq.ft300_fake import FakeFT300
 
 HELP = "start a fake Robotiq FT 300 (Modbus registers + 100 Hz stream) on a pseudo-terminal"
 

@@ -19,17 +19,16 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-
-from fakes.robotiq.pty_port import PtyPort, wire_time_s, write_at
-from fakes.robotiq.rtu_slave import (
+from sdi_hw.fakes.robotiq.pty_port import PtyPort, wire_time_s, write_at
+from sdi_hw.fakes.robotiq.rtu_slave import (
     ILLEGAL_ADDRESS,
     ModbusException,
     RegisterHandler,
     RtuSlave,
     crc16,
 )
-from fakes.world.base import CellWorld
-from fakes.world.kinematic import KinematicWorld
+from sdi_hw.fakes.world.base import CellWorld
+from sdi_hw.fakes.world.kinematic import KinematicWorld
 
 PERIOD_S = 0.01  # 100 Hz (spec §3.4)
 #: Consecutive 0xFF bytes that stop the stream (spec §3.5 [ASSUMED] "my fake uses 20").

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import asyncio
 
-from fakes.robotiq.cli_common import serve
-from fakes.robotiq.gripper_fake import DEFAULT_ACTIVATION_S, FakeGripper
+from sdi_hw.fakes.robotiq.cli_common import serve
+from sdi_hw.fakes.robotiq.gripper_fake import DEFAULT_ACTIVATION_S, FakeGripper
 
 HELP = "start a fake Robotiq 2F gripper (Modbus RTU slave) on a pseudo-terminal"
 

@@ -43,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 async def _serve(args: argparse.Namespace) -> int:
-    from fakes.ur.controller import FakeURController
+    from sdi_hw.fakes.ur.controller import FakeURController
 
     ports = {n: 0 if args.ephemeral else getattr(args, f"{n}_port") for n in STANDARD}
     ctrl = FakeURController(

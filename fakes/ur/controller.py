@@ -14,24 +14,24 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from sdi_hw.fakes.ur import kinematics
+from sdi_hw.fakes.ur import primary_codec as pc
+from sdi_hw.fakes.ur import safety as sf
+from sdi_hw.fakes.ur.clock import CycleClock
+from sdi_hw.fakes.ur.dashboard import DashboardServer
+from sdi_hw.fakes.ur.eventlog import EventLog
+from sdi_hw.fakes.ur.faults import Faults
+from sdi_hw.fakes.ur.kinematics import IKError
+from sdi_hw.fakes.ur.motion import Idle, Motion, SpeedJ, SpeedL, Stop
+from sdi_hw.fakes.ur.primary import ScriptPort
+from sdi_hw.fakes.ur.rtde_server import RTDEServer
+from sdi_hw.fakes.ur.urscript.builtins import make_builtins
+from sdi_hw.fakes.ur.urscript.interpreter import Halt, Interpreter
+from sdi_hw.fakes.ur.urscript.parser import CompileError, compile_program, warm_up_parser
+from sdi_hw.fakes.ur.urscript.values import ScriptRuntimeError
+from sdi_hw.fakes.world.base import CellWorld
+from sdi_hw.fakes.world.kinematic import KinematicWorld
 
-from fakes.ur import kinematics
-from fakes.ur import primary_codec as pc
-from fakes.ur import safety as sf
-from fakes.ur.clock import CycleClock
-from fakes.ur.dashboard import DashboardServer
-from fakes.ur.eventlog import EventLog
-from fakes.ur.faults import Faults
-from fakes.ur.kinematics import IKError
-from fakes.ur.motion import Idle, Motion, SpeedJ, SpeedL, Stop
-from fakes.ur.primary import ScriptPort
-from fakes.ur.rtde_server import RTDEServer
-from fakes.ur.urscript.builtins import make_builtins
-from fakes.ur.urscript.interpreter import Halt, Interpreter
-from fakes.ur.urscript.parser import CompileError, compile_program, warm_up_parser
-from fakes.ur.urscript.values import ScriptRuntimeError
-from fakes.world.base import CellWorld
-from fakes.world.kinematic import KinematicWorld
 from sdi_hw.geometry import pose_to_matrix
 
 VERSIONS: dict[str, tuple[int, int, int, int]] = {
@@ -396,7 +396,7 @@ class FakeURController:
         self.watchdogs[name] = (freq, action, time.monotonic())
 
     def _known_inputs(self) -> set[str]:
-        from fakes.ur.variables import INPUTS
+        from sdi_hw.fakes.ur.variables import INPUTS
 
         return set(INPUTS)
 
@@ -615,7 +615,7 @@ class FakeURController:
             if name.startswith(prefix):
                 idx = int(name[len(prefix) :])
                 return lambda arr=arr, idx=idx: arr[idx]
-        from fakes.ur.variables import OUTPUTS
+        from sdi_hw.fakes.ur.variables import OUTPUTS
 
         t = OUTPUTS[name]
         zero: Any = (

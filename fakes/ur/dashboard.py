@@ -6,10 +6,10 @@ import asyncio
 import time
 from typing import TYPE_CHECKING
 
-from fakes.ur.listener import TcpListener
+from sdi_hw.fakes.ur.listener import TcpListener
 
 if TYPE_CHECKING:
-    from fakes.ur.controller import FakeURController
+    from sdi_hw.fakes.ur.controller import FakeURController
 
 GREETING = "Connected: Universal Robots Dashboard Server"
 NOT_REMOTE = (

@@ -6,7 +6,7 @@ import time
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from fakes.ur.controller import FakeURController
+    from sdi_hw.fakes.ur.controller import FakeURController
 
 INTERFACES = ("rtde", "primary", "secondary", "realtime", "dashboard")
 

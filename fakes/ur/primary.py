@@ -14,10 +14,10 @@ import re
 import time
 from typing import TYPE_CHECKING
 
-from fakes.ur.listener import TcpListener
+from sdi_hw.fakes.ur.listener import TcpListener
 
 if TYPE_CHECKING:
-    from fakes.ur.controller import FakeURController
+    from sdi_hw.fakes.ur.controller import FakeURController
 
 #: ROBOT_STATE period on primary/secondary (10 Hz, spec §3.2).
 STATE_PERIOD_S = 0.1

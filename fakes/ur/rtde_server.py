@@ -14,11 +14,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from fakes.ur import rtde_codec as rc
-from fakes.ur import variables
+from sdi_hw.fakes.ur import rtde_codec as rc
+from sdi_hw.fakes.ur import variables
 
 if TYPE_CHECKING:
-    from fakes.ur.controller import FakeURController
+    from sdi_hw.fakes.ur.controller import FakeURController
 
 #: Bytes queued for a client that does not read before it is dropped (the real controller drops
 #: a client that stops draining its socket, spec §1.10).

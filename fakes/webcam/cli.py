@@ -6,10 +6,11 @@ import argparse
 import signal
 import threading
 
-from fakes.webcam.fake import DEFAULT_FPS, WebcamFake
-from fakes.webcam.render import RenderSettings
-from fakes.webcam.scene import aim_at_tag
-from fakes.world.kinematic import KinematicWorld
+from sdi_hw.fakes.webcam.fake import DEFAULT_FPS, WebcamFake
+from sdi_hw.fakes.webcam.render import RenderSettings
+from sdi_hw.fakes.webcam.scene import aim_at_tag
+from sdi_hw.fakes.world.kinematic import KinematicWorld
+
 from sdi_hw.cli.output import emit_json, progress
 from sdi_hw.config.camera import CameraConfig
 from sdi_hw.config.cell import load_cell_config

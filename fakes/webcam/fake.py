@@ -10,12 +10,11 @@ from collections import deque
 
 import cv2
 import numpy as np
-
-from fakes.webcam.faults import WebcamFaults
-from fakes.webcam.mjpeg import EncodedFrame, FrameBoard, MjpegServer
-from fakes.webcam.render import Image, RenderSettings, TagRenderer
-from fakes.world.base import Array, CellWorld
-from fakes.world.kinematic import KinematicWorld
+from sdi_hw.fakes.webcam.faults import WebcamFaults
+from sdi_hw.fakes.webcam.mjpeg import EncodedFrame, FrameBoard, MjpegServer
+from sdi_hw.fakes.webcam.render import Image, RenderSettings, TagRenderer
+from sdi_hw.fakes.world.base import Array, CellWorld
+from sdi_hw.fakes.world.kinematic import KinematicWorld
 
 DEFAULT_FPS = 15.0
 JPEG_QUALITY = 90

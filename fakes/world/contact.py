@@ -108,7 +108,7 @@ class ContactParams(_Strict):
 def load_contact_params(path: str | Path | None = None) -> ContactParams:
     """Load ``contact.toml`` (the packaged one unless ``path`` is given)."""
     if path is None:
-        text = resources.files("fakes.world").joinpath("contact.toml").read_text()
+        text = resources.files("sdi_hw.fakes.world").joinpath("contact.toml").read_text()
         source = "fakes/world/contact.toml"
     else:
         try:

@@ -14,8 +14,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from fakes.world.base import Array, TaggedBody, WorldSnapshot
+from sdi_hw.fakes.world.base import Array, TaggedBody, WorldSnapshot
 
 G = 9.81
 
@@ -64,7 +63,7 @@ class KinematicWorldParams:
 
 
 class KinematicWorld:
-    """Thread-safe kinematic world implementing :class:`fakes.world.base.CellWorld`."""
+    """Thread-safe kinematic world implementing :class:`sdi_hw.fakes.world.base.CellWorld`."""
 
     def __init__(self, params: KinematicWorldParams | None = None) -> None:
         self.p = params or KinematicWorldParams()

@@ -24,10 +24,10 @@ from typing import Self
 
 import mujoco
 import numpy as np
+from sdi_hw.fakes.world.base import Array, TaggedBody, WorldSnapshot
+from sdi_hw.fakes.world.contact import ContactParams, load_contact_params
+from sdi_hw.fakes.world.scene import CellLayout, Scene, build_scene
 
-from fakes.world.base import Array, TaggedBody, WorldSnapshot
-from fakes.world.contact import ContactParams, load_contact_params
-from fakes.world.scene import CellLayout, Scene, build_scene
 from sdi_hw.config import Scenario, load_scenario
 from sdi_hw.errors import SdiError
 from sdi_hw.geometry import invert
@@ -148,7 +148,7 @@ def _mat_quat(r: Array) -> Array:
 
 
 class MujocoWorld:
-    """The simulated cell's physics; thread-safe, implements :class:`fakes.world.base.CellWorld`."""
+    """The simulated cell's physics; thread-safe, implements :class:`..base.CellWorld`."""
 
     def __init__(
         self,

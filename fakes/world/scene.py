@@ -28,9 +28,9 @@ from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+from sdi_hw.fakes.world.base import Array
+from sdi_hw.fakes.world.contact import ContactParams
 
-from fakes.world.base import Array
-from fakes.world.contact import ContactParams
 from sdi_hw.config import Scenario
 from sdi_hw.geometry import TaskFrame, hole_pose_matrix, invert, se3
 

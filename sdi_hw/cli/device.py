@@ -6,17 +6,17 @@ import argparse
 import importlib
 
 FAKES: dict[str, str] = {
-    "ur": "fakes.ur.cli",
-    "gripper": "fakes.robotiq.gripper_cli",
-    "ft300": "fakes.robotiq.ft300_cli",
-    "webcam": "fakes.webcam.cli",
+    "ur": "sdi_hw.fakes.ur.cli",
+    "gripper": "sdi_hw.fakes.robotiq.gripper_cli",
+    "ft300": "sdi_hw.fakes.robotiq.ft300_cli",
+    "webcam": "sdi_hw.fakes.webcam.cli",
 }
 
 PROBES: dict[str, str] = {
-    "ur": "drivers.ur.probe",
-    "gripper": "drivers.robotiq.probe_gripper",
-    "ft": "drivers.robotiq.probe_ft",
-    "camera": "drivers.camera.probe",
+    "ur": "sdi_hw.drivers.ur.probe",
+    "gripper": "sdi_hw.drivers.robotiq.probe_gripper",
+    "ft": "sdi_hw.drivers.robotiq.probe_ft",
+    "camera": "sdi_hw.drivers.camera.probe",
 }
 
 

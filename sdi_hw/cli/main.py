@@ -21,7 +21,7 @@ COMMANDS: dict[str, str] = {
     "map": "sdi_hw.cli.map",
     "fake": "sdi_hw.cli.device",
     "probe": "sdi_hw.cli.device",
-    "sim": "fakes.cell_cli",
+    "sim": "sdi_hw.fakes.cell_cli",
     "trials": "sdi_hw.cli.trials",
 }
 

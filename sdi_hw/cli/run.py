@@ -30,25 +30,25 @@ from typing import Any
 import numpy as np
 from prompt_toolkit.input import Input
 
-from drivers.camera.camera import Camera
-from drivers.camera.locate import TagLocator
-from drivers.camera.pose_history import PoseHistory
-from drivers.robotiq.ft300 import FT300
-from drivers.robotiq.gripper import Gripper
-from drivers.ur.arm import Arm
-from executive.adapters import devices_from_drivers
-from executive.checks import check_run
-from executive.console import operate, progress_line
-from executive.errors import ScenarioRefused
-from executive.machine import Executive, RunSummary
-from executive.ports import Devices, PlanLike
-from executive.procedure import CellOptions
-from executive.session import run_paths, scenario_grasp_map
 from sdi_hw.cli.output import emit_json, progress
 from sdi_hw.cli.scenario_args import add_scenario_arguments, scenario_from_args
 from sdi_hw.config.cell import CellConfig, load_cell_config
 from sdi_hw.config.task import Scenario
+from sdi_hw.drivers.camera.camera import Camera
+from sdi_hw.drivers.camera.locate import TagLocator
+from sdi_hw.drivers.camera.pose_history import PoseHistory
+from sdi_hw.drivers.robotiq.ft300 import FT300
+from sdi_hw.drivers.robotiq.gripper import Gripper
+from sdi_hw.drivers.ur.arm import Arm
 from sdi_hw.errors import SdiError
+from sdi_hw.executive.adapters import devices_from_drivers
+from sdi_hw.executive.checks import check_run
+from sdi_hw.executive.console import operate, progress_line
+from sdi_hw.executive.errors import ScenarioRefused
+from sdi_hw.executive.machine import Executive, RunSummary
+from sdi_hw.executive.ports import Devices, PlanLike
+from sdi_hw.executive.procedure import CellOptions
+from sdi_hw.executive.session import run_paths, scenario_grasp_map
 from sdi_hw.geometry import invert, matrix_to_pose, pose_to_matrix
 from sdi_hw.planner import plan as plan_scenario
 from sdi_hw.record import RunRecorder
@@ -348,7 +348,7 @@ class RunOutcome:
 def cell_options() -> CellOptions:
     """The executive's cell options for ``sdi run``: a camera on the hand (see
     ``VISION_MAX_AGE_S``), a dwell before lifting a grasped part and a back-off after each
-    contact guard (``executive.procedure.CellOptions``; both found needed on the simulated
+    contact guard (``sdi_hw.executive.procedure.CellOptions``; both found needed on the simulated
     cell, see ``docs/run.md``)."""
 
     return CellOptions(
@@ -386,7 +386,7 @@ async def record_run(
     report: bool = True,
     inp: Input | None = None,
 ) -> tuple[RunSummary, Path, Path | None]:
-    """The executive with its run record and PNG report (``executive.session`` plus a hook:
+    """The executive with its run record and PNG report (``sdi_hw.executive.session`` plus a hook:
     ``on_executive(ex)`` runs beside the run, e.g. a test aborting in a chosen state and
     retrying; the run is over when both the first ``run()`` and the hook are)."""
 

@@ -22,7 +22,7 @@ import time
 from collections.abc import AsyncIterator, Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
-from drivers.ur.errors import (
+from sdi_hw.drivers.ur.errors import (
     ControllerRefused,
     InputInUse,
     LinkLost,
@@ -31,9 +31,9 @@ from drivers.ur.errors import (
     VariableNotFound,
     VersionMismatch,
 )
-from drivers.ur.rtde import codec
-from drivers.ur.rtde.codec import PackageType, Recipe, Value
-from drivers.ur.rtde.variables import expected_type
+from sdi_hw.drivers.ur.rtde import codec
+from sdi_hw.drivers.ur.rtde.codec import PackageType, Recipe, Value
+from sdi_hw.drivers.ur.rtde.variables import expected_type
 
 log = logging.getLogger(__name__)
 

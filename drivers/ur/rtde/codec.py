@@ -14,7 +14,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from drivers.ur.errors import ProtocolError
+from sdi_hw.drivers.ur.errors import ProtocolError
 
 HEADER = struct.Struct(">HB")
 HEADER_SIZE = HEADER.size

@@ -2,7 +2,7 @@
 
 Motion built-ins are generator functions: they start a motion and yield once per control cycle
 until it is done, as the real functions block for the motion's duration. The controller object
-passed in provides the arm state and the motion/IO operations (see ``fakes.ur.controller``).
+passed in provides the arm state and the motion/IO operations (see ``sdi_hw.fakes.ur.controller``).
 """
 
 from __future__ import annotations
@@ -12,16 +12,16 @@ from collections.abc import Generator
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from sdi_hw.fakes.ur import kinematics
+from sdi_hw.fakes.ur.kinematics import IKError
+from sdi_hw.fakes.ur.motion import JointMove, LinearMove, Motion, Servo, SpeedJ, SpeedL
+from sdi_hw.fakes.ur.urscript.interpreter import Builtin
+from sdi_hw.fakes.ur.urscript.values import Pose, ScriptRuntimeError, fmt
 
-from fakes.ur import kinematics
-from fakes.ur.kinematics import IKError
-from fakes.ur.motion import JointMove, LinearMove, Motion, Servo, SpeedJ, SpeedL
-from fakes.ur.urscript.interpreter import Builtin
-from fakes.ur.urscript.values import Pose, ScriptRuntimeError, fmt
 from sdi_hw.geometry import matrix_to_pose, pose_to_matrix
 
 if TYPE_CHECKING:
-    from fakes.ur.controller import FakeURController
+    from sdi_hw.fakes.ur.controller import FakeURController
 
 Gen = Generator[None, None, Any]
 

@@ -15,9 +15,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from lark import Token, Tree
-
-from fakes.ur.urscript.parser import Program
-from fakes.ur.urscript.values import Pose, ScriptRuntimeError, copy_value
+from sdi_hw.fakes.ur.urscript.parser import Program
+from sdi_hw.fakes.ur.urscript.values import Pose, ScriptRuntimeError, copy_value
 
 #: Statements one thread may run in one control cycle before the controller gives up on it.
 MAX_STEPS_PER_CYCLE = 20_000
@@ -396,7 +395,7 @@ class Interpreter:
             if isinstance(a, list) or isinstance(b, list):
                 return self._vec_op(node, op, a, b)
             if op == "+" and (isinstance(a, str) or isinstance(b, str)):
-                from fakes.ur.urscript.values import fmt
+                from sdi_hw.fakes.ur.urscript.values import fmt
 
                 return fmt(a) + fmt(b)
             return _BINOPS[op](a, b)

@@ -31,7 +31,7 @@ _TOKEN_WORDS = {"$END": "end_of_file", "_NL": "end_of_line"}
 
 @cache
 def _lark() -> Lark:
-    grammar = resources.files("fakes.ur.urscript").joinpath("grammar.lark").read_text()
+    grammar = resources.files("sdi_hw.fakes.ur.urscript").joinpath("grammar.lark").read_text()
     return Lark(grammar, parser="lalr", propagate_positions=True, maybe_placeholders=True)
 
 
