@@ -29,16 +29,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench._machine import machine  # noqa: E402
+from sdi_hw.config.camera import CameraConfig, Intrinsics, TagLayout  # noqa: E402
 from sdi_hw.drivers.camera import Camera, TagDetector, TagLocator  # noqa: E402
 from sdi_hw.fakes.webcam.fake import WebcamFake, read_stamp  # noqa: E402
 from sdi_hw.fakes.webcam.render import RenderSettings  # noqa: E402
 from sdi_hw.fakes.webcam.scene import aim_at_tag  # noqa: E402
 from sdi_hw.fakes.world import KinematicWorld  # noqa: E402
-
-from bench._machine import machine  # noqa: E402
-from sdi_hw.cli.output import to_json  # noqa: E402
-from sdi_hw.config.camera import CameraConfig, Intrinsics, TagLayout  # noqa: E402
 from sdi_hw.geometry import angle_between_rotations  # noqa: E402
+from sdi_hw.output import to_json  # noqa: E402
 
 OUT = ROOT / "bench" / "results" / "camera.json"
 LENS = Intrinsics(dist=(-0.08, 0.05, 0.0005, -0.0003, 0.0))

@@ -30,9 +30,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
 sys.path.insert(0, str(ROOT / "tests"))
 from _machine import machine  # noqa: E402
-from sdi_hw.executive.procedure import PHASES  # noqa: E402
 from test_executive_machine import setup  # noqa: E402
 
+from sdi_hw.executive.procedure import PHASES  # noqa: E402
 from sdi_hw.record import RunRecorder, read_record  # noqa: E402
 
 GOAL_ABORT_P99_MS = 10.0
@@ -58,10 +58,10 @@ async def abort_once(state: str) -> float:
 
 async def expedited_cycle() -> dict:
     """The expedited card at real speed (doubles at rate 1, the real planner's path)."""
-    from sdi_hw.executive.machine import Executive
-    from test_executive_doubles import ListSink, default_cell, devices_for
+    from doubles import ListSink, default_cell, devices_for
 
     from sdi_hw.config import load_scenario
+    from sdi_hw.executive.machine import Executive
 
     sc = load_scenario("expedited")
     cell = default_cell(sc)

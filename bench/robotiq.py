@@ -35,11 +35,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine
+
+from sdi_hw.config.robotiq import FT300Config, GripperLinkConfig
 from sdi_hw.drivers.robotiq.ft300 import FT300
 from sdi_hw.drivers.robotiq.ft300_codec import StreamDecoder, encode_frame
 from sdi_hw.drivers.robotiq.gripper import Gripper
-
-from sdi_hw.config.robotiq import FT300Config, GripperLinkConfig
 
 RESULTS = Path(__file__).parent / "results" / "robotiq.json"
 WIRE_FC04_S = 19 * 10 / 115200

@@ -27,11 +27,11 @@ from pathlib import Path
 
 import numpy as np
 from _machine import machine
+
+from sdi_hw.config.ur import URConfig
 from sdi_hw.drivers.ur import mailbox as mb
 from sdi_hw.drivers.ur.arm import Arm
 from sdi_hw.fakes.ur.controller import FakeURController
-
-from sdi_hw.config.ur import URConfig
 
 RESULTS = Path(__file__).resolve().parent / "results" / "ur_guard.json"
 #: Waiting for a controller event or a motion; generous, the machine is shared.

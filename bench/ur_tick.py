@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+
 from sdi_hw.fakes.ur import kinematics
 from sdi_hw.fakes.ur.controller import FakeURController
 from sdi_hw.fakes.ur.motion import Idle, JointMove, LinearMove, Servo, SpeedL

@@ -27,11 +27,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine
+
+from sdi_hw.config import load_scenario
 from sdi_hw.fakes.world import drive
 from sdi_hw.fakes.world.contact import load_contact_params
 from sdi_hw.fakes.world.mujoco_world import MujocoWorld
-
-from sdi_hw.config import load_scenario
 from sdi_hw.planner import plan
 
 STEP_GOAL_MS = 0.2
@@ -140,14 +140,13 @@ def _proc_cpu_s(pid: int) -> float:
 
 async def _drive_clients(endpoints: dict, seconds: float) -> dict[str, float]:
     """Our drivers on every endpoint at their real rates; counts what each received."""
+    from sdi_hw.config.camera import CameraConfig
+    from sdi_hw.config.robotiq import FT300Config, GripperLinkConfig
     from sdi_hw.drivers.camera.camera import Camera
     from sdi_hw.drivers.robotiq.errors import FTStaleData
     from sdi_hw.drivers.robotiq.ft300 import FT300
     from sdi_hw.drivers.robotiq.gripper import Gripper
     from sdi_hw.drivers.ur.rtde.client import RTDEClient
-
-    from sdi_hw.config.camera import CameraConfig
-    from sdi_hw.config.robotiq import FT300Config, GripperLinkConfig
 
     counts = {"rtde": 0, "ft300": 0, "gripper": 0, "webcam": 0}
     stale = {"ft300": 0}

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
+from sdi_hw.config.task import Scenario
 from sdi_hw.executive.errors import ScenarioRefused
 from sdi_hw.executive.ports import PlanLike
 from sdi_hw.executive.procedure import CellOptions
-
-from sdi_hw.config.task import Scenario
 
 #: The primitives a plan's path must contain, in this order.
 PRIMITIVES = ("tilt", "regrasp", "tilt2", "tuck")

@@ -15,6 +15,7 @@ from typing import Any, TextIO
 
 from prompt_toolkit.input import Input, create_input
 from prompt_toolkit.keys import Keys
+
 from sdi_hw.executive.errors import ExecutiveError
 from sdi_hw.executive.machine import Executive, RunSummary
 

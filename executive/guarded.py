@@ -17,12 +17,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from sdi_hw.config.task import Guard
 from sdi_hw.executive.errors import ExecutiveError, GuardNotTripped, GuardTimeout
 from sdi_hw.executive.guards import ForceGuard, unit
 from sdi_hw.executive.ports import ArmPort, ForceSensorPort, SubscriptionLike, WrenchLike
 from sdi_hw.executive.trajectory import to_matrix
-
-from sdi_hw.config.task import Guard
 
 #: Extra time a guarded move may run beyond distance/speed plus its ramp before the executive
 #: stops it itself (a backstop behind the arm's own distance limit): controller start latency

@@ -13,10 +13,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from sdi_hw.executive.errors import NoObjectInGripper, NotSeen
-from sdi_hw.executive.ports import GripOutcomeLike, LocatedLike, WrenchLike, force_norm_n
 
 from sdi_hw.config.task import Guard
+from sdi_hw.executive.errors import NoObjectInGripper, NotSeen
+from sdi_hw.executive.ports import GripOutcomeLike, LocatedLike, WrenchLike, force_norm_n
 
 
 def unit(v: Sequence[float]) -> np.ndarray:

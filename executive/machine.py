@@ -16,6 +16,10 @@ import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+from transitions.extensions.asyncio import AsyncMachine, AsyncTimeout
+from transitions.extensions.states import add_state_features
+
+from sdi_hw.config.task import Scenario
 from sdi_hw.executive.checks import check_run
 from sdi_hw.executive.errors import (
     ArmSafetyStop,
@@ -27,10 +31,6 @@ from sdi_hw.executive.errors import (
 from sdi_hw.executive.ports import Devices, PlanLike, force_norm_n
 from sdi_hw.executive.procedure import PHASES, CellOptions, Procedure
 from sdi_hw.executive.telemetry import NullSink, RecordSink, logged, tap_pose, tap_wrench
-from transitions.extensions.asyncio import AsyncMachine, AsyncTimeout
-from transitions.extensions.states import add_state_features
-
-from sdi_hw.config.task import Scenario
 
 #: Deadline for the arm to take a stop command during abort/fault handling. The arm must be
 #: decelerating within 50 ms (the issue's figure); the command itself is one mailbox write,

@@ -15,6 +15,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from sdi_hw.config.robotiq import GRIPPER_MODELS
+from sdi_hw.config.task import Guard, Scenario
+from sdi_hw.errors import SdiError
 from sdi_hw.executive.errors import (
     ArmSafetyStop,
     ExecutiveError,
@@ -35,10 +39,6 @@ from sdi_hw.executive.trajectory import (
     to_matrix,
     to_ur,
 )
-
-from sdi_hw.config.robotiq import GRIPPER_MODELS
-from sdi_hw.config.task import Guard, Scenario
-from sdi_hw.errors import SdiError
 from sdi_hw.geometry import TaskFrame, angle_between_rotations, invert, se3
 
 

@@ -15,13 +15,13 @@ from pathlib import Path
 from typing import Any
 
 from prompt_toolkit.input import Input
+
+from sdi_hw.config.task import Scenario
 from sdi_hw.executive.console import operate
 from sdi_hw.executive.machine import Executive, RunSummary
 from sdi_hw.executive.ports import Devices, PlanLike
 from sdi_hw.executive.procedure import CellOptions
 from sdi_hw.executive.telemetry import RecordSink, TeeSink
-
-from sdi_hw.config.task import Scenario
 from sdi_hw.record import RunRecorder
 from sdi_hw.report import gamma_levels, render_report
 

@@ -13,6 +13,7 @@ from collections.abc import Awaitable, Callable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
+
 from sdi_hw.executive.ports import (
     ArmPort,
     Devices,

@@ -29,6 +29,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from sdi_hw.config import load_scenario
+from sdi_hw.config.camera import CameraConfig, Intrinsics, TagLayout
+from sdi_hw.errors import ConfigError
 from sdi_hw.fakes.robotiq.ft300_fake import NOISE, FakeFT300
 from sdi_hw.fakes.robotiq.gripper_fake import FakeGripper
 from sdi_hw.fakes.ur.controller import FakeURController
@@ -37,10 +41,6 @@ from sdi_hw.fakes.webcam.render import RenderSettings
 from sdi_hw.fakes.webcam.scene import camera_facing, flange_for_camera
 from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 from sdi_hw.fakes.world.scene import CellLayout
-
-from sdi_hw.config import load_scenario
-from sdi_hw.config.camera import CameraConfig, Intrinsics, TagLayout
-from sdi_hw.errors import ConfigError
 from sdi_hw.geometry import invert, matrix_to_pose, se3
 
 DEVICES = ("ur", "gripper", "ft300", "webcam", "world")

@@ -7,11 +7,10 @@ import asyncio
 import signal
 from pathlib import Path
 
-from sdi_hw.fakes.cell import SimCell, Variation, load_faults
-
-from sdi_hw.cli.output import emit_json, progress
 from sdi_hw.config import scenario_names
+from sdi_hw.fakes.cell import SimCell, Variation, load_faults
 from sdi_hw.geometry import matrix_to_pose
+from sdi_hw.output import emit_json, progress
 
 HELP = "start the simulated cell: every device fake around one MuJoCo world"
 

@@ -8,13 +8,13 @@ import queue
 import cv2
 import numpy as np
 import pytest
+from test_camera_helpers import WAIT_S, camera_config, start_fake
+
+from sdi_hw.config.camera import CameraConfig
 from sdi_hw.drivers.camera.camera import Camera
 from sdi_hw.drivers.camera.capture import FrameGrabber, _configure_v4l2, parse_source
 from sdi_hw.drivers.camera.errors import CameraOpenError, CameraSourceError, CameraStalled
 from sdi_hw.fakes.webcam.fake import read_stamp
-from test_camera_helpers import WAIT_S, camera_config, start_fake
-
-from sdi_hw.config.camera import CameraConfig
 
 # --- sources ------------------------------------------------------------------------------
 

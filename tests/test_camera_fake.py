@@ -15,9 +15,10 @@ import urllib.request
 import cv2
 import numpy as np
 import pytest
+from test_camera_helpers import WAIT_S, start_fake
+
 from sdi_hw.fakes.webcam.fake import WebcamFake, draw_stamp, read_stamp
 from sdi_hw.fakes.webcam.mjpeg import BOUNDARY
-from test_camera_helpers import WAIT_S, start_fake
 
 
 def _read_until(sock: socket.socket, marker: bytes, buf: bytes) -> bytes:

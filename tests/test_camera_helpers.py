@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
+from sdi_hw.config.camera import CameraConfig, Intrinsics, TagLayout
 from sdi_hw.fakes.webcam.fake import WebcamFake
 from sdi_hw.fakes.webcam.render import RenderSettings
 from sdi_hw.fakes.webcam.scene import aim_at_tag
 from sdi_hw.fakes.world import KinematicWorld
-
-from sdi_hw.config.camera import CameraConfig, Intrinsics, TagLayout
 
 #: A mildly distorting lens, used on both sides (the fake renders it, the driver models it).
 LENS = Intrinsics(dist=(-0.08, 0.05, 0.0005, -0.0003, 0.0))

@@ -9,12 +9,12 @@ import time
 import msgspec
 import numpy as np
 import pytest
+from test_camera_helpers import WAIT_S, camera_config, start_fake
+
 from sdi_hw.drivers.camera.camera import Camera
 from sdi_hw.drivers.camera.errors import CameraStalled
 from sdi_hw.drivers.camera.locate import TagLocator
 from sdi_hw.drivers.camera.pose_history import PoseHistory
-from test_camera_helpers import WAIT_S, camera_config, start_fake
-
 from sdi_hw.geometry import angle_between_rotations
 
 

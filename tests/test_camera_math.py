@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+
+from sdi_hw.config.camera import CameraConfig, TagLayout
 from sdi_hw.drivers.camera.averaging import average_poses
 from sdi_hw.drivers.camera.camera import Camera
 from sdi_hw.drivers.camera.errors import PoseUnavailable
 from sdi_hw.drivers.camera.locate import FrameTags, TagLocator
 from sdi_hw.drivers.camera.pose_history import PoseHistory
 from sdi_hw.drivers.camera.tags import TagSighting, camera_matrix, tag_object_points
-
-from sdi_hw.config.camera import CameraConfig, TagLayout
 from sdi_hw.geometry import angle_between_rotations, pose_to_matrix
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+
 from sdi_hw.drivers.camera.pose_history import PoseHistory
 
 RTDE_HZ = 500.0

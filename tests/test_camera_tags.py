@@ -6,15 +6,15 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+from test_camera_helpers import LENS
+
+from sdi_hw.config.camera import CameraConfig
 from sdi_hw.drivers.camera.averaging import average_poses
 from sdi_hw.drivers.camera.errors import BadImage
 from sdi_hw.drivers.camera.tags import TagDetector, estimate_tag_pose, tag_object_points
 from sdi_hw.fakes.webcam.render import RenderSettings, TagRenderer
 from sdi_hw.fakes.webcam.scene import camera_facing
 from sdi_hw.fakes.world.base import TaggedBody
-from test_camera_helpers import LENS
-
-from sdi_hw.config.camera import CameraConfig
 from sdi_hw.geometry import angle_between_rotations, invert
 
 TAG = np.eye(4)

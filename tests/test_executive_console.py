@@ -6,8 +6,9 @@ import asyncio
 import io
 
 from prompt_toolkit.input import create_pipe_input
-from sdi_hw.executive.console import operate, progress_line, where_it_stopped
 from test_executive_machine import RUN_TIMEOUT_S, setup
+
+from sdi_hw.executive.console import operate, progress_line, where_it_stopped
 
 
 async def test_a_aborts_where_it_is_then_r_retries_to_the_end():

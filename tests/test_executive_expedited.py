@@ -8,15 +8,7 @@ import asyncio
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation, Slerp
-from sdi_hw.drivers.robotiq.ft300 import FT300, TARE_MIN_SAMPLES
-from sdi_hw.executive.errors import GuardTimeout
-from sdi_hw.executive.guarded import guarded_move
-from sdi_hw.executive.machine import Executive
-from sdi_hw.executive.procedure import CellOptions
-from sdi_hw.executive.trajectory import knot_times, resample, to_ur
-from sdi_hw.fakes.robotiq.ft300_fake import NOISE, FakeFT300
-from test_executive_doubles import (
+from doubles import (
     ArmDouble,
     DoubleCell,
     FTDouble,
@@ -25,10 +17,18 @@ from test_executive_doubles import (
     devices_for,
     plan_for,
 )
+from scipy.spatial.transform import Rotation, Slerp
 
 from sdi_hw.config import load_scenario
 from sdi_hw.config.robotiq import FT300Config
 from sdi_hw.config.task import Guard
+from sdi_hw.drivers.robotiq.ft300 import FT300, TARE_MIN_SAMPLES
+from sdi_hw.executive.errors import GuardTimeout
+from sdi_hw.executive.guarded import guarded_move
+from sdi_hw.executive.machine import Executive
+from sdi_hw.executive.procedure import CellOptions
+from sdi_hw.executive.trajectory import knot_times, resample, to_ur
+from sdi_hw.fakes.robotiq.ft300_fake import NOISE, FakeFT300
 from sdi_hw.geometry import se3
 from sdi_hw.planner import plan as plan_scenario
 

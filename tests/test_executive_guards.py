@@ -7,16 +7,16 @@ import time
 
 import numpy as np
 import pytest
+from doubles import ArmDouble, DoubleCell, FTDouble
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+from sdi_hw.config.task import Guard
 from sdi_hw.executive.errors import GuardTimeout, NoObjectInGripper, NotSeen
 from sdi_hw.executive.guarded import guarded_move, sensor_direction
 from sdi_hw.executive.guards import ForceGuard, require_object, require_sighting
 from sdi_hw.executive.ports import GripOutcome, Sighting, WrenchSample
 from sdi_hw.executive.trajectory import to_ur
-from test_executive_doubles import ArmDouble, DoubleCell, FTDouble
-
-from sdi_hw.config.task import Guard
 from sdi_hw.geometry import se3
 
 

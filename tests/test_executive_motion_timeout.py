@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import asyncio
 
-import sdi_hw.executive.procedure as procedure
-from sdi_hw.executive.machine import Executive
-from test_executive_doubles import ListSink, default_cell, devices_for, plan_for
+from doubles import ListSink, default_cell, devices_for, plan_for
 
+import sdi_hw.executive.procedure as procedure
 from sdi_hw.config import load_scenario
+from sdi_hw.executive.machine import Executive
 
 
 async def test_a_servo_stream_past_its_budget_is_a_motion_timeout_naming_it(monkeypatch):

@@ -7,15 +7,15 @@ import asyncio
 import inspect
 
 import pytest
+
 from sdi_hw.executive.adapters import UrArm
 from sdi_hw.executive.errors import GuardNotTripped
 from sdi_hw.executive.ports import ArmPort, ForceSensorPort, GripperPort, VisionPort
 
 
 def test_ft300_fits():
-    from sdi_hw.drivers.robotiq.ft300 import FT300
-
     from sdi_hw.config.robotiq import FT300Config
+    from sdi_hw.drivers.robotiq.ft300 import FT300
 
     ft = FT300(FT300Config(port="/dev/null"))
     assert isinstance(ft, ForceSensorPort)

@@ -6,6 +6,10 @@ from __future__ import annotations
 import asyncio
 
 import pytest
+from doubles import ListSink, default_cell, devices_for, plan_for
+
+from sdi_hw.config import load_scenario
+from sdi_hw.config.robotiq import FT300Config
 from sdi_hw.drivers.robotiq import errors as E
 from sdi_hw.drivers.robotiq.ft300 import FT300
 from sdi_hw.executive.guards import ForceGuard
@@ -13,10 +17,6 @@ from sdi_hw.executive.ports import Devices, ForceSensorPort
 from sdi_hw.executive.procedure import Procedure
 from sdi_hw.executive.telemetry import tap_wrench
 from sdi_hw.fakes.robotiq.ft300_fake import FakeFT300
-from test_executive_doubles import ListSink, default_cell, devices_for, plan_for
-
-from sdi_hw.config import load_scenario
-from sdi_hw.config.robotiq import FT300Config
 
 WAIT_S = 5.0
 

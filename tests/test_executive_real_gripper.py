@@ -8,16 +8,16 @@ import asyncio
 import logging
 
 import pytest
+from doubles import default_cell, devices_for, plan_for
+
+from sdi_hw.config import load_scenario
+from sdi_hw.config.robotiq import GripperLinkConfig
 from sdi_hw.drivers.robotiq.gripper import Gripper
 from sdi_hw.executive.errors import NoObjectInGripper
 from sdi_hw.executive.guards import require_object
 from sdi_hw.executive.ports import Devices, GripperPort
 from sdi_hw.executive.procedure import Procedure
 from sdi_hw.fakes.robotiq.gripper_fake import FakeGripper
-from test_executive_doubles import default_cell, devices_for, plan_for
-
-from sdi_hw.config import load_scenario
-from sdi_hw.config.robotiq import GripperLinkConfig
 
 WAIT_S = 10.0
 

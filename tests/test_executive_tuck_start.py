@@ -7,11 +7,11 @@ import asyncio
 
 import numpy as np
 import pytest
+from doubles import ListSink, default_cell, devices_for
 from scipy.spatial.transform import Rotation
-from sdi_hw.executive.machine import Executive
-from test_executive_doubles import ListSink, default_cell, devices_for
 
 from sdi_hw.config import load_scenario
+from sdi_hw.executive.machine import Executive
 
 SPEEDS = {
     "travel_mm_s": 500,

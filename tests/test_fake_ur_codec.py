@@ -5,6 +5,7 @@ from __future__ import annotations
 import struct
 
 import pytest
+
 from sdi_hw.fakes.ur import rtde_codec as rc
 from sdi_hw.fakes.ur import variables
 

@@ -9,10 +9,11 @@ import time
 
 import numpy as np
 import pytest
+from test_fake_ur_helpers import WAIT, RawRTDE, running, send_script
+
 from sdi_hw.fakes.ur import kinematics
 from sdi_hw.fakes.ur.motion import Trapezoid
 from sdi_hw.fakes.world.kinematic import KinematicWorld
-from test_fake_ur_helpers import WAIT, RawRTDE, running, send_script
 
 
 class PushWorld(KinematicWorld):

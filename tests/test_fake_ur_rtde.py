@@ -8,8 +8,9 @@ import struct
 import time
 
 import pytest
-from sdi_hw.fakes.ur.controller import CATCH_UP_S
 from test_fake_ur_helpers import WAIT, RawRTDE, running
+
+from sdi_hw.fakes.ur.controller import CATCH_UP_S
 
 
 async def test_handshake_protocol_version_and_controller_version():

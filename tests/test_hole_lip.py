@@ -8,9 +8,9 @@ import msgspec
 import mujoco
 import numpy as np
 import pytest
-from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 
 from sdi_hw.config import load_scenario
+from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 from sdi_hw.planner import plan
 
 

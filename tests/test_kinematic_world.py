@@ -7,6 +7,7 @@ import threading
 
 import numpy as np
 import pytest
+
 from sdi_hw.fakes.world import CellWorld, KinematicWorld, KinematicWorldParams
 
 G = 9.81

@@ -121,11 +121,11 @@ def test_torn_files_at_any_length_read_a_prefix(tmp_path):
 
 async def test_executive_run_record(tmp_path):
     sys.path.insert(0, str(ROOT / "tests"))
-    from sdi_hw.executive.machine import Executive
-    from test_executive_doubles import ListSink, default_cell, devices_for, plan_for
+    from doubles import ListSink, default_cell, devices_for, plan_for
     from test_executive_machine import FAST
 
     from sdi_hw.config import load_scenario
+    from sdi_hw.executive.machine import Executive
 
     sc = load_scenario("card", FAST)
     cell = default_cell(sc)

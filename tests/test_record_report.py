@@ -19,11 +19,11 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 async def record_run(path: Path, name: str = "card") -> None:
     sys.path.insert(0, str(ROOT / "tests"))
-    from sdi_hw.executive.machine import Executive
-    from test_executive_doubles import ListSink, default_cell, devices_for, plan_for
+    from doubles import ListSink, default_cell, devices_for, plan_for
     from test_executive_machine import FAST
 
     from sdi_hw.config import load_scenario
+    from sdi_hw.executive.machine import Executive
 
     sc = load_scenario(name, FAST)
     cell = default_cell(sc)

@@ -4,12 +4,12 @@ that leaves no record behind it moving anything."""
 from __future__ import annotations
 
 import pytest
-from sdi_hw.executive.errors import ScenarioRefused
-from sdi_hw.executive.session import run_paths, run_recorded
-from test_executive_doubles import ListSink, default_cell, devices_for, plan_for
+from doubles import ListSink, default_cell, devices_for, plan_for
 from test_executive_machine import FAST
 
 from sdi_hw.config import load_scenario
+from sdi_hw.executive.errors import ScenarioRefused
+from sdi_hw.executive.session import run_paths, run_recorded
 from sdi_hw.record import read_record
 
 

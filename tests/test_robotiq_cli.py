@@ -8,6 +8,7 @@ import signal
 import sys
 
 import pytest
+
 from sdi_hw.fakes.robotiq.ft300_fake import FakeFT300
 from sdi_hw.fakes.robotiq.gripper_fake import FakeGripper
 

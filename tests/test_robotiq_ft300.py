@@ -6,11 +6,11 @@ import asyncio
 
 import numpy as np
 import pytest
+
+from sdi_hw.config.robotiq import FT300Config
 from sdi_hw.drivers.robotiq import errors as E
 from sdi_hw.drivers.robotiq.ft300 import FT300, FTEvent
 from sdi_hw.fakes.robotiq.ft300_fake import FakeFT300
-
-from sdi_hw.config.robotiq import FT300Config
 
 WAIT_S = 5.0
 

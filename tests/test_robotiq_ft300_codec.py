@@ -6,6 +6,7 @@ import random
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from sdi_hw.drivers.robotiq.ft300_codec import (
     HEADER,
     ModbusReplyError,

@@ -8,13 +8,13 @@ import time
 
 import numpy as np
 import pytest
+
+from sdi_hw.config.robotiq import GripperLinkConfig
 from sdi_hw.drivers.robotiq import errors as E
 from sdi_hw.drivers.robotiq.gripper import Gripper
 from sdi_hw.drivers.robotiq.gripper_codec import Activation, ObjectStatus, encode_command
 from sdi_hw.fakes.robotiq.gripper_fake import FakeGripper
 from sdi_hw.fakes.world.kinematic import KinematicWorld
-
-from sdi_hw.config.robotiq import GripperLinkConfig
 
 #: Generous bound for waits on the fake (the other core may be busy).
 WAIT_S = 5.0

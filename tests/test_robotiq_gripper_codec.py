@@ -5,6 +5,8 @@ from __future__ import annotations
 import struct
 
 import pytest
+
+from sdi_hw.config.robotiq import GRIPPER_MODELS
 from sdi_hw.drivers.robotiq import errors as E
 from sdi_hw.drivers.robotiq.gripper_codec import (
     Activation,
@@ -15,8 +17,6 @@ from sdi_hw.drivers.robotiq.gripper_codec import (
     force_byte,
     speed_byte,
 )
-
-from sdi_hw.config.robotiq import GRIPPER_MODELS
 
 
 def regs(hex_reply: str) -> list[int]:

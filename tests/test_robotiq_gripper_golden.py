@@ -14,11 +14,11 @@ import time
 import tty
 
 import pytest
+
+from sdi_hw.config.robotiq import GripperLinkConfig
 from sdi_hw.drivers.robotiq.gripper import Gripper
 from sdi_hw.drivers.robotiq.gripper_codec import ObjectStatus, encode_command
 from sdi_hw.fakes.robotiq.gripper_fake import FakeGripper
-
-from sdi_hw.config.robotiq import GripperLinkConfig
 
 WAIT_S = 3.0
 #: A silent device: no reply within this long counts as silence (replies come in < 10 ms).

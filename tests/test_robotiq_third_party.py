@@ -19,6 +19,7 @@ import types
 
 import numpy as np
 import pytest
+
 from sdi_hw.fakes.robotiq.ft300_fake import FakeFT300
 from sdi_hw.fakes.robotiq.gripper_fake import FakeGripper
 

@@ -7,8 +7,8 @@ import itertools
 
 import numpy as np
 from scipy.spatial.transform import Rotation
-from sdi_hw.executive.procedure import join_poses
 
+from sdi_hw.executive.procedure import join_poses
 from sdi_hw.geometry import pose_to_matrix
 
 

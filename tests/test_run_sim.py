@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 import pytest
-from sdi_hw.executive.machine import Executive
 
 from sdi_hw.cli.run import cell_options, insert_once
 from sdi_hw.config import load_scenario
+from sdi_hw.executive.machine import Executive
 from sdi_hw.record.reader import read_record
 
 #: Any single step of the run on a busy 2-core machine (a view move plus the frames, a grasp).

@@ -12,6 +12,8 @@ from collections.abc import AsyncIterator
 
 import numpy as np
 import pytest
+
+from sdi_hw.config.ur import URConfig
 from sdi_hw.drivers.ur import mailbox as mb
 from sdi_hw.drivers.ur import probe
 from sdi_hw.drivers.ur.arm import (
@@ -35,8 +37,6 @@ from sdi_hw.drivers.ur.errors import (
 )
 from sdi_hw.drivers.ur.rtde.client import RTDEClient
 from sdi_hw.fakes.ur.controller import FakeURController
-
-from sdi_hw.config.ur import URConfig
 
 WAIT = 10.0  # generous: the other core may be busy
 

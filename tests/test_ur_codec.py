@@ -8,6 +8,7 @@ import struct
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from sdi_hw.drivers.ur.errors import ProtocolError
 from sdi_hw.drivers.ur.rtde import codec
 from sdi_hw.drivers.ur.rtde.codec import (

@@ -7,6 +7,8 @@ import asyncio
 import struct
 
 import pytest
+from test_ur_support import LineServer
+
 from sdi_hw.drivers.ur import primary
 from sdi_hw.drivers.ur.dashboard import GREETING_PREFIX, DashboardClient
 from sdi_hw.drivers.ur.errors import (
@@ -16,7 +18,6 @@ from sdi_hw.drivers.ur.errors import (
     ProtocolError,
     ScriptError,
 )
-from test_ur_support import LineServer
 
 WAIT = 5.0
 

@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from sdi_hw.config.ur import URConfig
 from sdi_hw.drivers.ur import mailbox as mb
 from sdi_hw.drivers.ur.arm import Arm
 from sdi_hw.drivers.ur.errors import WatchdogTripped
-
-from sdi_hw.config.ur import URConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 SDI = [sys.executable, "-m", "sdi_hw.cli.main"]

@@ -7,6 +7,8 @@ import asyncio
 import struct
 
 import pytest
+from test_ur_support import RTDEScript, ScriptedRTDE, pkg
+
 from sdi_hw.drivers.ur.errors import (
     ControllerRefused,
     InputInUse,
@@ -15,7 +17,6 @@ from sdi_hw.drivers.ur.errors import (
     VariableNotFound,
 )
 from sdi_hw.drivers.ur.rtde.client import RTDEClient
-from test_ur_support import RTDEScript, ScriptedRTDE, pkg
 
 WAIT = 5.0  # generous: the other core may be busy
 OUTS = ["timestamp", "actual_TCP_pose", "runtime_state"]

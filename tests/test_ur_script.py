@@ -9,6 +9,7 @@ import re
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+
 from sdi_hw.drivers.ur import mailbox as mb
 from sdi_hw.drivers.ur import script
 from sdi_hw.drivers.ur.errors import IllegalRequest

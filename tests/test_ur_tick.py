@@ -14,13 +14,13 @@ import math
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
+
 from sdi_hw.drivers.ur.kinematics import UR10_A, UR10_ALPHA, UR10_D, flange_matrix
 from sdi_hw.fakes.ur import kinematics
 from sdi_hw.fakes.ur.controller import FakeURController
 from sdi_hw.fakes.ur.motion import LinearMove
 from sdi_hw.fakes.world.kinematic import KinematicWorld
 from sdi_hw.fakes.world.mujoco_world import WorldInputError, _check_pose
-
 from sdi_hw.geometry import axis_angle_rows
 
 TOL = 1e-9

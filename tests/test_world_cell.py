@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sdi_hw.drivers.robotiq.ft300 import FT300
-from sdi_hw.fakes.cell import Fault, SimCell, load_faults
 
 from sdi_hw.config import load_cell_config
+from sdi_hw.drivers.robotiq.ft300 import FT300
 from sdi_hw.errors import ConfigError
+from sdi_hw.fakes.cell import Fault, SimCell, load_faults
 
 #: Generous bound on waits: the other core may be busy.
 WAIT_S = 15.0

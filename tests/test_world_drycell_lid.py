@@ -12,12 +12,12 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pytest
+
+from sdi_hw.config import load_scenario
 from sdi_hw.fakes.cell import SimCell
 from sdi_hw.fakes.world import drive
 from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 from sdi_hw.fakes.world.scene import SpringTerminal
-
-from sdi_hw.config import load_scenario
 from sdi_hw.geometry import TaskFrame
 from sdi_hw.planner import plan as make_plan
 

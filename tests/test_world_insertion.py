@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sdi_hw.fakes.world import drive
-from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 
 from sdi_hw.config import load_scenario
+from sdi_hw.fakes.world import drive
+from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 from sdi_hw.planner import plan
 
 #: The part's angle must track the planned θ this closely at the end of each primitive (deg):

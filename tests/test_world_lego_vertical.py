@@ -9,10 +9,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
-from sdi_hw.fakes.world import drive
-from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 
 from sdi_hw.config import load_scenario
+from sdi_hw.fakes.world import drive
+from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 from sdi_hw.geometry import invert, se3
 from sdi_hw.planner import plan
 

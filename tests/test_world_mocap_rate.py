@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from sdi_hw.fakes.world import mujoco_world as mw
 from sdi_hw.fakes.world.mujoco_world import MujocoWorld, _toward
-
 from sdi_hw.geometry import se3
 
 

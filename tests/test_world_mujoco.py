@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from sdi_hw.errors import ConfigError
 from sdi_hw.fakes.world import drive
 from sdi_hw.fakes.world.base import CellWorld
 from sdi_hw.fakes.world.contact import load_contact_params
@@ -16,8 +18,6 @@ from sdi_hw.fakes.world.mujoco_world import (
     WorldError,
     WorldInputError,
 )
-
-from sdi_hw.errors import ConfigError
 from sdi_hw.geometry import invert, rotation_about_axis, se3
 
 G = 9.81

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 
+from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 from sdi_hw.geometry import se3
 
 

@@ -7,15 +7,15 @@ import asyncio
 
 import numpy as np
 import pytest
+from test_camera_helpers import LENS, WAIT_S
+
+from sdi_hw.config.camera import CameraConfig, TagLayout
 from sdi_hw.drivers.camera.camera import Camera
 from sdi_hw.drivers.camera.locate import TagLocator
 from sdi_hw.fakes.webcam.fake import WebcamFake
 from sdi_hw.fakes.webcam.render import RenderSettings
 from sdi_hw.fakes.webcam.scene import aim_at_tag
 from sdi_hw.fakes.world.mujoco_world import MujocoWorld
-from test_camera_helpers import LENS, WAIT_S
-
-from sdi_hw.config.camera import CameraConfig, TagLayout
 from sdi_hw.geometry import angle_between_rotations, invert, matrix_to_pose
 
 #: The webcam issue's accuracy figures for a tag seen at 0.3-0.6 m.

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from sdi_hw.drivers.camera.tags import TagPose, TagSighting, camera_matrix
 
 from sdi_hw.config.camera import Intrinsics
+from sdi_hw.drivers.camera.tags import TagPose, TagSighting, camera_matrix
 
 GREEN, RED, BLUE, YELLOW = (0, 200, 0), (0, 0, 255), (255, 0, 0), (0, 220, 255)
 

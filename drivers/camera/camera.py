@@ -6,10 +6,9 @@ import asyncio
 import time
 from collections.abc import Callable
 
+from sdi_hw.config.camera import CameraConfig
 from sdi_hw.drivers.camera.capture import CaptureStats, Frame, FrameGrabber
 from sdi_hw.drivers.camera.errors import CameraStalled
-
-from sdi_hw.config.camera import CameraConfig
 
 
 class Camera:

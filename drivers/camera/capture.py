@@ -21,9 +21,9 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from sdi_hw.drivers.camera.errors import CameraOpenError, CameraSourceError
 
 from sdi_hw.config.camera import CameraConfig
+from sdi_hw.drivers.camera.errors import CameraOpenError, CameraSourceError
 
 log = logging.getLogger(__name__)
 

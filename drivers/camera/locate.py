@@ -16,13 +16,13 @@ from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+
+from sdi_hw.config.camera import CameraConfig, TagLayout
 from sdi_hw.drivers.camera.averaging import average_poses
 from sdi_hw.drivers.camera.camera import Camera
 from sdi_hw.drivers.camera.capture import Frame
 from sdi_hw.drivers.camera.pose_history import Array, FlangePoseAt
 from sdi_hw.drivers.camera.tags import TagDetector, TagPose, TagSighting, as_grey, estimate_tag_pose
-
-from sdi_hw.config.camera import CameraConfig, TagLayout
 from sdi_hw.geometry import matrix_to_pose, pose_to_matrix
 
 #: Mean grey level below which a frame counts as black (lens cap, dead sensor, no light):

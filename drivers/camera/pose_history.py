@@ -15,8 +15,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation, Slerp
-from sdi_hw.drivers.camera.errors import PoseUnavailable
 
+from sdi_hw.drivers.camera.errors import PoseUnavailable
 from sdi_hw.geometry import pose_to_matrix
 
 Array = NDArray[np.float64]

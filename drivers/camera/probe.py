@@ -10,15 +10,15 @@ from typing import Any
 
 import cv2
 import numpy as np
+
+from sdi_hw.config.camera import CameraConfig
+from sdi_hw.config.cell import load_cell_config
 from sdi_hw.drivers.camera.annotate import annotate
 from sdi_hw.drivers.camera.camera import Camera
 from sdi_hw.drivers.camera.locate import TagLocator
 from sdi_hw.drivers.camera.tags import estimate_tag_pose
-
-from sdi_hw.cli.output import emit_json, progress
-from sdi_hw.config.camera import CameraConfig
-from sdi_hw.config.cell import load_cell_config
 from sdi_hw.geometry import matrix_to_pose
+from sdi_hw.output import emit_json, progress
 
 HELP = "grab frames from a webcam or stream URL; print size, fps and the AprilTags it sees"
 DEFAULT_FRAMES = 30

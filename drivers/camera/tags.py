@@ -37,9 +37,9 @@ import numpy as np
 import pyapriltags
 from numpy.typing import NDArray
 from scipy.special import ndtr
-from sdi_hw.drivers.camera.errors import BadImage
 
 from sdi_hw.config.camera import CameraConfig, Intrinsics
+from sdi_hw.drivers.camera.errors import BadImage
 
 Array = NDArray[np.float64]
 

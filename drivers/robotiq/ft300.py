@@ -22,6 +22,8 @@ from typing import Literal
 
 import serial
 import serial_asyncio_fast
+
+from sdi_hw.config.robotiq import FT300Config
 from sdi_hw.drivers.robotiq.errors import (
     FTLinkLost,
     FTNotStreaming,
@@ -48,8 +50,6 @@ from sdi_hw.drivers.robotiq.ft300_codec import (
     read_holding_request,
     start_stream_request,
 )
-
-from sdi_hw.config.robotiq import FT300Config
 
 log = logging.getLogger(__name__)
 

@@ -18,6 +18,8 @@ from typing import Literal
 from pymodbus import FramerType
 from pymodbus.client import AsyncModbusSerialClient
 from pymodbus.exceptions import ConnectionException, ModbusException, ModbusIOException
+
+from sdi_hw.config.robotiq import GripperLinkConfig
 from sdi_hw.drivers.robotiq.errors import (
     GripperActivationRequired,
     GripperActivationTimeout,
@@ -40,8 +42,6 @@ from sdi_hw.drivers.robotiq.gripper_codec import (
     force_byte,
     speed_byte,
 )
-
-from sdi_hw.config.robotiq import GripperLinkConfig
 
 log = logging.getLogger(__name__)
 

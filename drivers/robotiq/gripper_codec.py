@@ -10,9 +10,9 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
-from sdi_hw.drivers.robotiq.errors import GripperCommandError, GripperFault, gripper_fault
 
 from sdi_hw.config.robotiq import GripperModelSpec
+from sdi_hw.drivers.robotiq.errors import GripperCommandError, GripperFault, gripper_fault
 
 COMMAND_ADDRESS = 1000
 STATUS_ADDRESS = 2000

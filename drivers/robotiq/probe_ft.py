@@ -7,11 +7,10 @@ import asyncio
 import time
 from typing import Any
 
+from sdi_hw.config.robotiq import FT300Config
 from sdi_hw.drivers.robotiq.errors import FTStaleData, RobotiqError
 from sdi_hw.drivers.robotiq.ft300 import FT300
-
-from sdi_hw.cli.output import emit_json, progress
-from sdi_hw.config.robotiq import FT300Config
+from sdi_hw.output import emit_json, progress
 
 HELP = "identify a Robotiq FT 300, stream one second, print rate, mean wrench and CRC errors"
 

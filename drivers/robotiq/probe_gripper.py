@@ -9,11 +9,10 @@ import argparse
 import asyncio
 from typing import Any
 
+from sdi_hw.config.robotiq import GripperLinkConfig
 from sdi_hw.drivers.robotiq.errors import RobotiqError
 from sdi_hw.drivers.robotiq.gripper import Gripper
-
-from sdi_hw.cli.output import emit_json, progress
-from sdi_hw.config.robotiq import GripperLinkConfig
+from sdi_hw.output import emit_json, progress
 
 HELP = "read a Robotiq 2F gripper's status over Modbus RTU and print it as JSON"
 

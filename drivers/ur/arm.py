@@ -21,6 +21,8 @@ from dataclasses import dataclass
 from typing import Any, TypeVar
 
 import numpy as np
+
+from sdi_hw.config.ur import URConfig
 from sdi_hw.drivers.ur import mailbox as mb
 from sdi_hw.drivers.ur import script
 from sdi_hw.drivers.ur.dashboard import DashboardClient
@@ -44,8 +46,6 @@ from sdi_hw.drivers.ur.primary import (
     RuntimeExceptionMessage,
 )
 from sdi_hw.drivers.ur.rtde.client import RTDEClient, RTDEState
-
-from sdi_hw.config.ur import URConfig
 
 log = logging.getLogger(__name__)
 

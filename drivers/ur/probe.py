@@ -20,8 +20,7 @@ from sdi_hw.drivers.ur.dashboard import DashboardClient
 from sdi_hw.drivers.ur.errors import URError
 from sdi_hw.drivers.ur.primary import PrimaryClient
 from sdi_hw.drivers.ur.rtde.client import RTDEClient
-
-from sdi_hw.cli.output import emit_json, progress
+from sdi_hw.output import emit_json, progress
 
 HELP = "connect to a UR controller and print version, modes, TCP pose and joints"
 #: The first state must arrive within this (the stream runs at ≥ 125 Hz once started).

@@ -15,6 +15,7 @@ from collections.abc import Iterable, Mapping
 from importlib import resources
 
 import numpy as np
+
 from sdi_hw.drivers.ur.errors import IllegalRequest
 
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,30}$")

@@ -7,7 +7,7 @@ import asyncio
 import signal
 from typing import Any, Protocol
 
-from sdi_hw.cli.output import emit_json, progress
+from sdi_hw.output import emit_json, progress
 
 
 class _Fake(Protocol):

@@ -19,6 +19,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+
 from sdi_hw.fakes.robotiq.pty_port import PtyPort, wire_time_s, write_at
 from sdi_hw.fakes.robotiq.rtu_slave import (
     ILLEGAL_ADDRESS,

@@ -12,13 +12,12 @@ from __future__ import annotations
 import asyncio
 from pathlib import Path
 
+from sdi_hw.config.robotiq import GRIPPER_MODELS
 from sdi_hw.fakes.robotiq.gripper_model import GripperModel
 from sdi_hw.fakes.robotiq.pty_port import PtyPort, wire_time_s, write_at
 from sdi_hw.fakes.robotiq.rtu_slave import RtuSlave, with_crc
 from sdi_hw.fakes.world.base import CellWorld
 from sdi_hw.fakes.world.kinematic import KinematicWorld
-
-from sdi_hw.config.robotiq import GRIPPER_MODELS
 
 #: Activation time of the CLI fake: the spec's "a few seconds" (pyrobotiqgripper gives up at 5).
 DEFAULT_ACTIVATION_S = 2.0

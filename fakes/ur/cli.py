@@ -8,7 +8,7 @@ import contextlib
 import gc
 import signal
 
-from sdi_hw.cli.output import emit_json, progress
+from sdi_hw.output import emit_json, progress
 
 HELP = "fake UR10 controller: RTDE, primary/secondary/real-time, dashboard, URScript"
 

@@ -14,6 +14,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+
 from sdi_hw.fakes.ur import kinematics
 from sdi_hw.fakes.ur import primary_codec as pc
 from sdi_hw.fakes.ur import safety as sf
@@ -31,7 +32,6 @@ from sdi_hw.fakes.ur.urscript.parser import CompileError, compile_program, warm_
 from sdi_hw.fakes.ur.urscript.values import ScriptRuntimeError
 from sdi_hw.fakes.world.base import CellWorld
 from sdi_hw.fakes.world.kinematic import KinematicWorld
-
 from sdi_hw.geometry import pose_to_matrix
 
 VERSIONS: dict[str, tuple[int, int, int, int]] = {

@@ -11,9 +11,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+
 from sdi_hw.fakes.ur import kinematics
 from sdi_hw.fakes.ur.kinematics import QD_MAX, Array
-
 from sdi_hw.geometry import axis_angle_rows
 
 

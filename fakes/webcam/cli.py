@@ -6,14 +6,13 @@ import argparse
 import signal
 import threading
 
+from sdi_hw.config.camera import CameraConfig
+from sdi_hw.config.cell import load_cell_config
 from sdi_hw.fakes.webcam.fake import DEFAULT_FPS, WebcamFake
 from sdi_hw.fakes.webcam.render import RenderSettings
 from sdi_hw.fakes.webcam.scene import aim_at_tag
 from sdi_hw.fakes.world.kinematic import KinematicWorld
-
-from sdi_hw.cli.output import emit_json, progress
-from sdi_hw.config.camera import CameraConfig
-from sdi_hw.config.cell import load_cell_config
+from sdi_hw.output import emit_json, progress
 
 HELP = "serve rendered AprilTag frames of the cell as MJPEG over HTTP on 127.0.0.1"
 

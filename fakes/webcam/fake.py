@@ -10,6 +10,7 @@ from collections import deque
 
 import cv2
 import numpy as np
+
 from sdi_hw.fakes.webcam.faults import WebcamFaults
 from sdi_hw.fakes.webcam.mjpeg import EncodedFrame, FrameBoard, MjpegServer
 from sdi_hw.fakes.webcam.render import Image, RenderSettings, TagRenderer

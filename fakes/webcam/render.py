@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import NDArray
-from sdi_hw.fakes.world.base import Array, TaggedBody
 
 from sdi_hw.config.camera import Intrinsics
+from sdi_hw.fakes.world.base import Array, TaggedBody
 
 #: tag36h11: 6×6 data cells inside a one-cell black border = 8 cells across the edge length.
 TAG_CELLS = 8

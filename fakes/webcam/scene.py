@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+
 from sdi_hw.fakes.world.base import Array, CellWorld
 
 #: Camera looking straight at a tag's face: x along the tag's x, y along −y, z into the face.

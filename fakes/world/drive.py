@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
+
 from sdi_hw.fakes.world.base import Array
 from sdi_hw.fakes.world.mujoco_world import MujocoWorld
-
 from sdi_hw.geometry import TaskFrame, invert, rot2, se3
 
 #: Default flange speeds for moves between keyframes (m/s, rad/s): the scenario's speeds.

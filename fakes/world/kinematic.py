@@ -14,6 +14,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from sdi_hw.fakes.world.base import Array, TaggedBody, WorldSnapshot
 
 G = 9.81

@@ -24,12 +24,12 @@ from typing import Self
 
 import mujoco
 import numpy as np
-from sdi_hw.fakes.world.base import Array, TaggedBody, WorldSnapshot
-from sdi_hw.fakes.world.contact import ContactParams, load_contact_params
-from sdi_hw.fakes.world.scene import CellLayout, Scene, build_scene
 
 from sdi_hw.config import Scenario, load_scenario
 from sdi_hw.errors import SdiError
+from sdi_hw.fakes.world.base import Array, TaggedBody, WorldSnapshot
+from sdi_hw.fakes.world.contact import ContactParams, load_contact_params
+from sdi_hw.fakes.world.scene import CellLayout, Scene, build_scene
 from sdi_hw.geometry import invert
 
 #: If the stepping thread falls this far behind its deadlines (a busy machine), it stops trying

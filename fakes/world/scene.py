@@ -28,10 +28,10 @@ from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
-from sdi_hw.fakes.world.base import Array
-from sdi_hw.fakes.world.contact import ContactParams
 
 from sdi_hw.config import Scenario
+from sdi_hw.fakes.world.base import Array
+from sdi_hw.fakes.world.contact import ContactParams
 from sdi_hw.geometry import TaskFrame, hole_pose_matrix, invert, se3
 
 #: The table plane lies this far below the working surface: it only catches a dropped part.

@@ -8,11 +8,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sdi_hw.cli.output import emit_json, progress
 from sdi_hw.config import load_scenario
 from sdi_hw.errors import ConfigError
 from sdi_hw.mechanics.contacts import ContactModel
 from sdi_hw.mechanics.grasp_map import PAPER_GAMMAS, theta_max
+from sdi_hw.output import emit_json, progress
 
 
 def _gammas(text: str) -> list[float]:

@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sdi_hw.cli.output import emit_json, progress
 from sdi_hw.cli.scenario_args import add_scenario_arguments, scenario_from_args
 from sdi_hw.mechanics.bounds import PSI_SAMPLES_DEG
 from sdi_hw.mechanics.contacts import ContactModel
 from sdi_hw.mechanics.grasp_map import theta_max
+from sdi_hw.output import emit_json, progress
 from sdi_hw.planner import Plan, plan
 
 #: Exit status when the inputs admit no safe plan (the reason is printed).

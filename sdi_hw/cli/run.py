@@ -30,7 +30,6 @@ from typing import Any
 import numpy as np
 from prompt_toolkit.input import Input
 
-from sdi_hw.cli.output import emit_json, progress
 from sdi_hw.cli.scenario_args import add_scenario_arguments, scenario_from_args
 from sdi_hw.config.cell import CellConfig, load_cell_config
 from sdi_hw.config.task import Scenario
@@ -50,6 +49,7 @@ from sdi_hw.executive.ports import Devices, PlanLike
 from sdi_hw.executive.procedure import CellOptions
 from sdi_hw.executive.session import run_paths, scenario_grasp_map
 from sdi_hw.geometry import invert, matrix_to_pose, pose_to_matrix
+from sdi_hw.output import emit_json, progress
 from sdi_hw.planner import plan as plan_scenario
 from sdi_hw.record import RunRecorder
 from sdi_hw.report import render_report

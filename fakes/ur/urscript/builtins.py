@@ -12,12 +12,12 @@ from collections.abc import Generator
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
 from sdi_hw.fakes.ur import kinematics
 from sdi_hw.fakes.ur.kinematics import IKError
 from sdi_hw.fakes.ur.motion import JointMove, LinearMove, Motion, Servo, SpeedJ, SpeedL
 from sdi_hw.fakes.ur.urscript.interpreter import Builtin
 from sdi_hw.fakes.ur.urscript.values import Pose, ScriptRuntimeError, fmt
-
 from sdi_hw.geometry import matrix_to_pose, pose_to_matrix
 
 if TYPE_CHECKING:

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from lark import Token, Tree
+
 from sdi_hw.fakes.ur.urscript.parser import Program
 from sdi_hw.fakes.ur.urscript.values import Pose, ScriptRuntimeError, copy_value
 
