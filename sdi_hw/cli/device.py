@@ -15,14 +15,23 @@ FAKES: dict[str, str] = {
 PROBES: dict[str, str] = {
     "ur": "sdi_hw.drivers.ur.probe",
     "gripper": "sdi_hw.drivers.robotiq.probe_gripper",
-    "ft": "sdi_hw.drivers.robotiq.probe_ft",
-    "camera": "sdi_hw.drivers.camera.probe",
+    "ft300": "sdi_hw.drivers.robotiq.probe_ft",
+    "webcam": "sdi_hw.drivers.camera.probe",
 }
+
+#: ``sdi probe`` takes the device names of ``sdi fake``; these older names stay as aliases.
+PROBE_ALIASES: dict[str, str] = {"ft": "ft300", "camera": "webcam"}
 
 
 def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
     table = FAKES if name == "fake" else PROBES
-    parser.add_argument("device", choices=sorted(table), help="which device")
+    aliases = {} if name == "fake" else PROBE_ALIASES
+    parser.add_argument(
+        "device",
+        type=lambda d: aliases.get(d, d),
+        choices=sorted(table),
+        help="which device" + (" (aliases: ft = ft300, camera = webcam)" if aliases else ""),
+    )
     parser.add_argument("rest", nargs=argparse.REMAINDER, help="the device's own options")
     parser.set_defaults(_table=table, _verb=name)
 

@@ -30,7 +30,7 @@ HELPS: dict[str, str] = {
     "plan": "plan an insertion: delta0, theta bounds, theta0 and the (theta, psi) path",
     "map": "write the grasp map (force-closure regions over theta-psi for each gamma)",
     "fake": "start one device fake alone (ur, gripper, ft300, webcam)",
-    "probe": "connect to a real or fake device and report (ur, gripper, ft, camera)",
+    "probe": "connect to a real or fake device and report (ur, gripper, ft300, webcam)",
     "sim": "start the simulated cell: every device fake around one MuJoCo world",
     "trials": "run N insertions with randomised noise, positioning error and friction",
 }
