@@ -66,10 +66,10 @@ def test_the_readme_example_runs_against_the_fakes(tmp_path: Path) -> None:
             [sys.executable, str(script)], capture_output=True, text=True, timeout=90
         )
         assert out.returncode == 0, out.stderr[-2000:]
-        lines = out.stdout.splitlines()
-        assert lines[0].startswith("TCP pose") and "RUNNING" in lines[0] and "NORMAL" in lines[0]
-        assert lines[1].startswith("wrench")
-        assert lines[2].startswith("gripper")
+        said = out.stdout
+        assert re.search(r"^TCP pose \[.*?\] RUNNING NORMAL$", said, re.S | re.M), said
+        assert re.search(r"^wrench FTSample\(", said, re.M), said
+        assert re.search(r"^gripper MoveResult\(", said, re.M), said
     finally:
         for p in fakes:
             p.terminate()
