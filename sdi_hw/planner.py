@@ -171,8 +171,10 @@ def build_path(s: Scenario, delta0: float, theta0: float, resolution_deg: float)
     # face of a part that stands proud of the rim (14 mm cell, 10 mm deep receptacle).
     room = s.hole.floor_mm - s.part.length_mm
     proud = t > s.hole.depth_mm + 1.0 and room < s.gripper.finger_thickness_mm
-    above_rim = {"end_height": (s.hole.depth_mm + 1.0) / t} if proud else {}
-    tuck = prim.tuck_sliding(geom, start, res, theta_end=r(s.plan.tuck_end_deg), **above_rim)
+    end_height = (s.hole.depth_mm + 1.0) / t if proud else prim.TUCK_END_HEIGHT
+    tuck = prim.tuck_sliding(
+        geom, start, res, theta_end=r(s.plan.tuck_end_deg), end_height=end_height
+    )
     # At a fixed opening finger #1 slides along the upper face towards the part's far end (δ
     # falls to about the opening). Its rubber drags the part's end off the corner wall on the
     # frictionless floor when that slide is a large share of δ0 (the lego: 15 → 11.5 mm; its
@@ -181,7 +183,12 @@ def build_path(s: Scenario, delta0: float, theta0: float, resolution_deg: float)
     slide = delta0 - min(st.delta_mm for st in tuck)
     if slide > TUCK_MAX_A_SLIDE * delta0:
         tuck = prim.tuck_sliding(
-            geom, start, res, theta_end=r(s.plan.tuck_end_deg), fixed_grasp=True, **above_rim
+            geom,
+            start,
+            res,
+            theta_end=r(s.plan.tuck_end_deg),
+            fixed_grasp=True,
+            end_height=end_height,
         )
     path += _mark(s, tuck[1:], "tuck")
     return path

@@ -54,8 +54,8 @@ class GraspMapLike(Protocol):
 
 @dataclass(frozen=True)
 class GraspMap:
-    theta_deg: Sequence[float]
-    psi_deg: Sequence[float]
+    theta_deg: Sequence[float] | np.ndarray
+    psi_deg: Sequence[float] | np.ndarray
     closure: Any
 
 

@@ -233,12 +233,17 @@ def tuck(
     )
 
 
+#: Where the part's end comes to rest in the tuck, in thicknesses above the floor (the default
+#: of ``tuck_sliding``; a part standing proud of the rim ends higher, see the planner).
+TUCK_END_HEIGHT = 0.5
+
+
 def tuck_sliding(
     geom: PartGeometry,
     start: GripperState,
     res: float,
     theta_end: float = 0.0,
-    end_height: float = 0.5,
+    end_height: float = TUCK_END_HEIGHT,
     fixed_grasp: bool = False,
 ) -> list[GripperState]:
     """The tuck of Section IV-D as the paper states its outcome: θ → ``theta_end`` while
