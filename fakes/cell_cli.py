@@ -7,6 +7,8 @@ import asyncio
 import signal
 from pathlib import Path
 
+import numpy as np
+
 from sdi_hw.config import scenario_names
 from sdi_hw.fakes.cell import SimCell, Variation, load_faults
 from sdi_hw.geometry import matrix_to_pose
@@ -63,7 +65,7 @@ async def serve(cell: SimCell, as_json: bool, config_out: str | None) -> int:
     return 0
 
 
-def _pose6(t: object) -> list[float]:
+def _pose6(t: np.ndarray) -> list[float]:
     return [float(x) for x in matrix_to_pose(t)]
 
 

@@ -8,6 +8,7 @@ import pytest
 
 from sdi_hw.fakes.ur import rtde_codec as rc
 from sdi_hw.fakes.ur import variables
+from sdi_hw.fakes.ur.errors import RTDECodecError
 
 
 def test_replies_match_the_spec_bytes():
@@ -26,7 +27,7 @@ def test_protocol_request_and_frequency_decode():
     )
     assert freq == 500.0
     assert names == ["timestamp", "actual_TCP_pose"]  # ur_rtde's trailing comma ignored
-    with pytest.raises(rc.RTDECodecError):
+    with pytest.raises(RTDECodecError):
         rc.decode_protocol_request(b"\x02")
 
 
@@ -46,7 +47,7 @@ def test_reader_cuts_split_and_joined_packages():
     ("data", "why"), [(b"\x00\x01U", "smaller than"), (b"\x00\x05Z\x00\x00", "unknown package")]
 )
 def test_reader_rejects_broken_headers(data, why):
-    with pytest.raises(rc.RTDECodecError, match=why):
+    with pytest.raises(RTDECodecError, match=why):
         rc.PackageReader().feed(data)
 
 
@@ -57,7 +58,7 @@ def test_text_message_layouts_v1_and_v2():
     v1 = rc.encode_text_message("hi", rc.WARNING, "RTDE", 1)
     assert v1 == bytes.fromhex("00064d02") + b"hi"
     assert rc.decode_text_message(v1[3:], 1) == ("hi", "", rc.WARNING)
-    with pytest.raises(rc.RTDECodecError):
+    with pytest.raises(RTDECodecError):
         rc.decode_text_message(b"\x05ab", 2)
 
 

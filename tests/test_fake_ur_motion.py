@@ -12,6 +12,7 @@ import pytest
 from test_fake_ur_helpers import WAIT, RawRTDE, running, send_script
 
 from sdi_hw.fakes.ur import kinematics
+from sdi_hw.fakes.ur.errors import IKError
 from sdi_hw.fakes.ur.motion import Trapezoid
 from sdi_hw.fakes.world.kinematic import KinematicWorld
 
@@ -42,7 +43,7 @@ def test_forward_inverse_round_trip_and_nearest_solution():
     # the UR10 zero pose: arm stretched along −x, flange at the published DH offsets
     t0 = kinematics.forward(np.zeros(6))
     assert t0[:3, 3] == pytest.approx([-0.612 - 0.5723, -(0.163941 + 0.0922), 0.1273 - 0.1157])
-    with pytest.raises(kinematics.IKError):
+    with pytest.raises(IKError):
         kinematics.inverse(
             np.diag([1.0, 1, 1, 1]) + np.array([[0, 0, 0, 5.0]] + [[0] * 4] * 3), np.zeros(6)
         )

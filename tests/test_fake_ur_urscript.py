@@ -10,9 +10,10 @@ import time
 import pytest
 from test_fake_ur_helpers import WAIT, robot_messages, running, send_script
 
+from sdi_hw.fakes.ur.urscript.errors import CompileError, ScriptRuntimeError
 from sdi_hw.fakes.ur.urscript.interpreter import Builtin, Interpreter
-from sdi_hw.fakes.ur.urscript.parser import CompileError, compile_program
-from sdi_hw.fakes.ur.urscript.values import Pose, ScriptRuntimeError
+from sdi_hw.fakes.ur.urscript.parser import compile_program
+from sdi_hw.fakes.ur.urscript.values import Pose
 
 
 def _sync():

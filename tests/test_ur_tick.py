@@ -18,6 +18,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from sdi_hw.drivers.ur.kinematics import UR10_A, UR10_ALPHA, UR10_D, flange_matrix
 from sdi_hw.fakes.ur import kinematics
 from sdi_hw.fakes.ur.controller import FakeURController
+from sdi_hw.fakes.ur.errors import IKError
 from sdi_hw.fakes.ur.motion import LinearMove
 from sdi_hw.fakes.world.kinematic import KinematicWorld
 from sdi_hw.fakes.world.mujoco_world import WorldInputError, _check_pose
@@ -81,7 +82,7 @@ def test_inverse_recovers_the_configuration_and_is_the_nearest_branch() -> None:
         assert np.abs(_dh_reference(got_f) - t).max() < TOL
         if wrist_ok:
             assert _max_dev(got_f, qf) <= _nearest_branch_dev(t, qf) + TOL
-    with pytest.raises(kinematics.IKError):
+    with pytest.raises(IKError):
         far = np.eye(4)
         far[0, 3] = 5.0
         kinematics.inverse(far, np.zeros(6))

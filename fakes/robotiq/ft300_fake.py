@@ -20,14 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
+from sdi_hw.fakes.robotiq.errors import ModbusException
 from sdi_hw.fakes.robotiq.pty_port import PtyPort, wire_time_s, write_at
-from sdi_hw.fakes.robotiq.rtu_slave import (
-    ILLEGAL_ADDRESS,
-    ModbusException,
-    RegisterHandler,
-    RtuSlave,
-    crc16,
-)
+from sdi_hw.fakes.robotiq.rtu_slave import ILLEGAL_ADDRESS, RegisterHandler, RtuSlave, crc16
 from sdi_hw.fakes.world.base import CellWorld
 from sdi_hw.fakes.world.kinematic import KinematicWorld
 

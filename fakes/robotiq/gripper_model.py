@@ -11,7 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from sdi_hw.config.robotiq import GripperModelSpec
-from sdi_hw.fakes.robotiq.rtu_slave import ILLEGAL_ADDRESS, ModbusException, RegisterHandler
+from sdi_hw.fakes.robotiq.errors import ModbusException
+from sdi_hw.fakes.robotiq.rtu_slave import ILLEGAL_ADDRESS, RegisterHandler
 from sdi_hw.fakes.world.base import CellWorld
 
 CMD_BASE, STATUS_BASE, BLOCK = 1000, 2000, 8

@@ -11,13 +11,15 @@ import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from sdi_hw.fakes.robotiq.errors import ModbusException
+
 #: Modbus exception codes.
 ILLEGAL_FUNCTION, ILLEGAL_ADDRESS, ILLEGAL_VALUE = 1, 2, 3
 #: A partial request older than this is thrown away (spec §2.11: "about 50 ms").
 PARTIAL_FRAME_TIMEOUT_S = 0.05
 
 
-def crc16(data: bytes) -> int:
+def crc16(data: bytes | bytearray) -> int:
     """CRC-16/MODBUS (spec §1.2): start 0xFFFF, reflected polynomial 0xA001."""
     crc = 0xFFFF
     for byte in data:
@@ -33,14 +35,6 @@ def _crc_ok(frame: bytes | bytearray) -> bool:
 
 def with_crc(body: bytes) -> bytes:
     return body + struct.pack("<H", crc16(body))
-
-
-class ModbusException(Exception):
-    """Raised by a handler to answer with a Modbus exception code."""
-
-    def __init__(self, code: int) -> None:
-        super().__init__(code)
-        self.code = code
 
 
 @dataclass

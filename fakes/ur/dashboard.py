@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import asyncio
 import time
-from typing import TYPE_CHECKING
 
 from sdi_hw.fakes.ur.listener import TcpListener
-
-if TYPE_CHECKING:
-    from sdi_hw.fakes.ur.controller import FakeURController
+from sdi_hw.fakes.ur.modes import RobotMode, RuntimeState, SafetyMode, mode_name
+from sdi_hw.fakes.ur.ports import DashboardTarget
 
 GREETING = "Connected: Universal Robots Dashboard Server"
 NOT_REMOTE = (
@@ -35,55 +33,34 @@ REMOTE_ONLY = frozenset(
     }
 )
 
-ROBOT_MODES = {
-    -1: "NO_CONTROLLER",
-    0: "DISCONNECTED",
-    1: "CONFIRM_SAFETY",
-    2: "BOOTING",
-    3: "POWER_OFF",
-    4: "POWER_ON",
-    5: "IDLE",
-    6: "BACKDRIVE",
-    7: "RUNNING",
-    8: "UPDATING_FIRMWARE",
-}
-SAFETY_MODES = {
-    1: "NORMAL",
-    2: "REDUCED",
-    3: "PROTECTIVE_STOP",
-    4: "RECOVERY",
-    5: "SAFEGUARD_STOP",
-    6: "SYSTEM_EMERGENCY_STOP",
-    7: "ROBOT_EMERGENCY_STOP",
-    8: "VIOLATION",
-    9: "FAULT",
-    10: "VALIDATE_JOINT_ID",
-    11: "UNDEFINED_SAFETY_MODE",
-    12: "AUTOMATIC_MODE_SAFEGUARD_STOP",
-    13: "SYSTEM_THREE_POSITION_ENABLING_STOP",
-}
+#: ``programState`` names: a program is PLAYING, PAUSED, or else STOPPED (spec §4).
+_PROGRAM_STATES: dict[int, str] = {RuntimeState.PLAYING: "PLAYING", RuntimeState.PAUSED: "PAUSED"}
 
 
-def reply(ctrl: FakeURController, line: str) -> str:
+def reply(ctrl: DashboardTarget, line: str) -> str:
     """The controller's answer to one dashboard command line."""
+    safety, programs = ctrl.safety, ctrl.programs
     cmd = line.strip()
     low = cmd.lower()
     base = "load" if low.startswith("load ") else low
     if base in REMOTE_ONLY and not ctrl.remote_control:
         return NOT_REMOTE
     if low == "power on":
-        ctrl.power_on()
+        safety.power_on()
         return "Powering on"
     if low == "power off":
-        ctrl.power_off()
+        safety.power_off()
         return "Powering off"
     if low == "brake release":
-        ctrl.brake_release()
+        safety.brake_release()
         return "Brake releasing"
     if low == "unlock protective stop":
-        if ctrl.safety_mode == 3 and time.monotonic() - ctrl.pstop_time < ctrl.unlock_delay_s:
+        if (
+            safety.safety_mode == SafetyMode.PROTECTIVE_STOP
+            and time.monotonic() - safety.pstop_time < safety.unlock_delay_s
+        ):
             return UNLOCK_TOO_EARLY
-        ctrl.unlock_protective_stop()
+        safety.unlock_protective_stop()
         return "Protective stop releasing"
     if low == "close safety popup":
         return "closing safety popup"
@@ -92,30 +69,31 @@ def reply(ctrl: FakeURController, line: str) -> str:
     if low.startswith("popup "):
         return "showing popup"
     if low == "robotmode":
-        return f"Robotmode: {ROBOT_MODES.get(ctrl.robot_mode, 'UNKNOWN')}"
+        return f"Robotmode: {mode_name(RobotMode, safety.robot_mode, 'UNKNOWN')}"
     if low == "safetymode":
-        return f"Safetymode: {SAFETY_MODES.get(ctrl.safety_mode, 'UNDEFINED_SAFETY_MODE')}"
+        return f"Safetymode: {_safety_name(safety.safety_mode)}"
     if low == "safetystatus":
-        return f"Safetystatus: {SAFETY_MODES.get(ctrl.safety_mode, 'UNDEFINED_SAFETY_MODE')}"
+        return f"Safetystatus: {_safety_name(safety.safety_mode)}"
     if low == "programstate":
-        state = {2: "PLAYING", 4: "PAUSED"}.get(ctrl.runtime_state, "STOPPED")
-        return f"{state} {ctrl.program_name or '<unnamed>'}"
+        state = _PROGRAM_STATES.get(programs.runtime_state, "STOPPED")
+        return f"{state} {programs.program_name or '<unnamed>'}"
     if low == "running":
-        return f"Program running: {'true' if ctrl.runtime_state == 2 else 'false'}"
+        running = programs.runtime_state == RuntimeState.PLAYING
+        return f"Program running: {'true' if running else 'false'}"
     if low == "play":
-        return "Starting program" if ctrl.play() else "Failed to execute: play"
+        return "Starting program" if programs.play() else "Failed to execute: play"
     if low == "pause":
-        return "Pausing program" if ctrl.pause() else "Failed to execute: pause"
+        return "Pausing program" if programs.pause() else "Failed to execute: pause"
     if low == "stop":
-        return "Stopped" if ctrl.stop_program("dashboard") else "Failed to execute: stop"
+        return "Stopped" if programs.stop_program("dashboard") else "Failed to execute: stop"
     if base == "load":
         return f"File not found: {cmd[5:].strip()}"
     if low == "get loaded program":
         return "No program loaded"
     if low == "isprogramsaved":
-        return f"true {ctrl.program_name or '<unnamed>'}"
+        return f"true {programs.program_name or '<unnamed>'}"
     if low == "restart safety":
-        ctrl.restart_safety()
+        safety.restart_safety()
         return "Restarting safety"
     if low == "is in remote control":
         return "true" if ctrl.remote_control else "false"
@@ -136,8 +114,16 @@ def reply(ctrl: FakeURController, line: str) -> str:
     return f"could not understand: '{cmd}'"
 
 
+def _safety_name(mode: int) -> str:
+    return mode_name(SafetyMode, mode, "UNDEFINED_SAFETY_MODE")
+
+
 class DashboardServer(TcpListener):
     """Port 29999: one command line in, one reply line out."""
+
+    def __init__(self, target: DashboardTarget) -> None:
+        super().__init__()
+        self.target = target
 
     async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         task = asyncio.current_task()
@@ -151,7 +137,7 @@ class DashboardServer(TcpListener):
                 if not line:
                     break
                 text = line.decode("utf-8", "replace")
-                answer = reply(self.ctrl, text)
+                answer = reply(self.target, text)
                 stall = self.stalled_until - time.monotonic()
                 if stall > 0:  # fault hook: the controller answers late
                     await asyncio.sleep(stall)

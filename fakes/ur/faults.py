@@ -3,17 +3,18 @@
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:
-    from sdi_hw.fakes.ur.controller import FakeURController
+from sdi_hw.fakes.ur.ports import FaultTarget
 
 INTERFACES = ("rtde", "primary", "secondary", "realtime", "dashboard")
 
 
 class Faults:
-    def __init__(self, ctrl: FakeURController) -> None:
+    """The hooks of one controller (``ctrl.faults``)."""
+
+    def __init__(self, ctrl: FaultTarget) -> None:
         self.ctrl = ctrl
+        #: Scripts still to refuse (``reject_next_script``).
         self.reject_scripts = 0
 
     def _targets(self, interface: str) -> list[str]:
@@ -32,28 +33,31 @@ class Faults:
     def stall(self, interface: str = "rtde", seconds: float = 1.0) -> None:
         """Send nothing on ``interface`` for ``seconds`` (connections stay open)."""
         for name in self._targets(interface):
-            srv = self.ctrl.server_for(name)
-            if hasattr(srv, "stalled_until"):
-                srv.stalled_until = time.monotonic() + seconds
+            self.ctrl.server_for(name).stalled_until = time.monotonic() + seconds
         self.ctrl.log.add("fault", self.ctrl.timestamp, hook="stall", interface=interface)
 
     def corrupt_next(self, interface: str = "rtde") -> None:
         """The next package sent on ``interface`` has a size field below the header size."""
         for name in self._targets(interface):
-            srv = self.ctrl.server_for(name)
-            if hasattr(srv, "corrupt"):
-                srv.corrupt = True
+            self.ctrl.server_for(name).corrupt = True
         self.ctrl.log.add("fault", self.ctrl.timestamp, hook="corrupt", interface=interface)
 
     def protective_stop(self) -> None:
-        self.ctrl.protective_stop("injected")
+        self.ctrl.safety.protective_stop("injected")
 
     def estop(self) -> None:
-        self.ctrl.estop()
+        self.ctrl.safety.estop()
 
     def release_estop(self) -> None:
-        self.ctrl.release_estop()
+        self.ctrl.safety.release_estop()
 
     def reject_next_script(self) -> None:
         """Refuse the next script with ERROR_CODE C210 (as in Local control mode)."""
         self.reject_scripts += 1
+
+    def take_script_rejection(self) -> bool:
+        """Whether to refuse the script that just arrived (uses up one ``reject_next_script``)."""
+        if not self.reject_scripts:
+            return False
+        self.reject_scripts -= 1
+        return True

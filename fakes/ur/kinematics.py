@@ -13,6 +13,8 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sdi_hw.fakes.ur.errors import IKError
+
 Array = NDArray[np.float64]
 
 #: UR10 DH parameters (m, rad).
@@ -35,10 +37,6 @@ FAST_BRANCH_MAX_RAD = 0.5
 #: Near a wrist (q5 ≈ 0) or elbow (q3 ≈ 0) singularity both branches are close together, so
 #: both are computed there rather than guessing.
 SINGULAR_BRANCH_RAD = 0.2
-
-
-class IKError(ValueError):
-    """No joint solution reaches the pose (out of reach or a singular wrist)."""
 
 
 #: cos α and sin α of each joint, as ``_dh`` has always used them (math.cos(π/2) ≈ 6e-17).

@@ -4,10 +4,6 @@ from __future__ import annotations
 
 import asyncio
 from abc import ABC, abstractmethod
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    from sdi_hw.fakes.ur.controller import FakeURController
 
 
 class TcpListener(ABC):
@@ -17,8 +13,7 @@ class TcpListener(ABC):
     and their task to ``tasks`` so that ``drop`` and ``stop`` reach them.
     """
 
-    def __init__(self, ctrl: FakeURController) -> None:
-        self.ctrl = ctrl
+    def __init__(self) -> None:
         self.server: asyncio.Server | None = None
         self.writers: set[asyncio.StreamWriter] = set()
         self.tasks: set[asyncio.Task[None]] = set()

@@ -17,10 +17,6 @@ from sdi_hw.fakes.ur.kinematics import QD_MAX, Array
 from sdi_hw.geometry import axis_angle_rows
 
 
-class MotionError(ValueError):
-    """A motion that cannot be executed (unreachable pose, joint limit)."""
-
-
 @dataclass
 class Trapezoid:
     """A 1-D trapezoidal (or triangular) profile over ``distance`` with limits ``v`` and ``a``."""

@@ -12,12 +12,9 @@ import asyncio
 import contextlib
 import re
 import time
-from typing import TYPE_CHECKING
 
 from sdi_hw.fakes.ur.listener import TcpListener
-
-if TYPE_CHECKING:
-    from sdi_hw.fakes.ur.controller import FakeURController
+from sdi_hw.fakes.ur.ports import MessageSource, ScriptSink
 
 #: ROBOT_STATE period on primary/secondary (10 Hz, spec §3.2).
 STATE_PERIOD_S = 0.1
@@ -68,11 +65,15 @@ class ScriptSplitter:
 
 
 class ScriptPort(TcpListener):
-    """One of 30001/30002/30003."""
+    """One of 30001/30002/30003: scripts go to ``scripts``; ``messages`` are what it streams."""
 
-    def __init__(self, ctrl: FakeURController, name: str, streams_state: bool) -> None:
-        super().__init__(ctrl)
+    def __init__(
+        self, name: str, messages: MessageSource, scripts: ScriptSink, streams_state: bool
+    ) -> None:
+        super().__init__()
         self.name = name
+        self.messages = messages
+        self.scripts = scripts
         self.streams_state = streams_state
 
     def broadcast(self, data: bytes) -> None:
@@ -95,7 +96,7 @@ class ScriptPort(TcpListener):
         sender: asyncio.Task[None] | None = None
         try:
             if self.streams_state:
-                writer.write(self.ctrl.version_message())
+                writer.write(self.messages.version_message())
                 sender = asyncio.create_task(self._send_state(writer))
             splitter = ScriptSplitter()
             while True:
@@ -103,7 +104,7 @@ class ScriptPort(TcpListener):
                 if not data:
                     break
                 for script in splitter.feed(data.decode("utf-8", "replace")):
-                    self.ctrl.submit_script(script, self.name)
+                    self.scripts.submit_script(script, self.name)
                 if len(splitter.buf) + sum(map(len, splitter.block)) > MAX_SCRIPT_BYTES:
                     break
         except (ConnectionError, asyncio.CancelledError):
@@ -127,6 +128,6 @@ class ScriptPort(TcpListener):
                     self.corrupt = False
                     writer.write(CORRUPT)
                 else:
-                    writer.write(self.ctrl.robot_state_message())
+                    writer.write(self.messages.robot_state_message())
             k += 1
             await asyncio.sleep(max(0.0, t0 + k * STATE_PERIOD_S - loop.time()))

@@ -5,6 +5,8 @@ from __future__ import annotations
 import struct
 from collections.abc import Sequence
 
+import numpy as np
+
 ROBOT_STATE = 16
 ROBOT_MESSAGE = 20
 
@@ -18,6 +20,9 @@ RUNTIME_EXCEPTION = 10
 
 #: Robot message source used for everything this fake reports (the controller).
 SOURCE_CONTROLLER = -2
+
+#: Six joint values or a pose: a list, or the controller's numpy arrays.
+Floats = Sequence[float] | np.ndarray
 
 # ERROR_CODE report levels
 INFO_LEVEL, WARNING_LEVEL, VIOLATION_LEVEL, FAULT_LEVEL = 1, 2, 3, 4
@@ -79,10 +84,10 @@ def robot_state(
     paused: bool,
     robot_mode: int,
     speed_fraction: float,
-    q: Sequence[float],
-    qd: Sequence[float],
-    tcp_pose: Sequence[float],
-    tcp_offset: Sequence[float],
+    q: Floats,
+    qd: Floats,
+    tcp_pose: Floats,
+    tcp_offset: Floats,
 ) -> bytes:
     """ROBOT_STATE with ROBOT_MODE_DATA (5.x layout), JOINT_DATA and CARTESIAN_INFO."""
     mode = struct.pack(

@@ -11,6 +11,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from sdi_hw.fakes.ur.errors import RTDECodecError
+
 HEADER = struct.Struct(">HB")
 HEADER_SIZE = HEADER.size
 MAX_PACKAGE = 0xFFFF
@@ -53,10 +55,6 @@ TYPE_FORMATS: dict[str, str] = {
 
 #: Text message levels (spec §1.3).
 EXCEPTION, ERROR, WARNING, INFO = 0, 1, 2, 3
-
-
-class RTDECodecError(ValueError):
-    """A package that cannot be decoded: bad size, unknown type, wrong payload length."""
 
 
 @dataclass(frozen=True)

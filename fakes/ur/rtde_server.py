@@ -12,13 +12,12 @@ import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from sdi_hw.fakes.ur import rtde_codec as rc
 from sdi_hw.fakes.ur import variables
-
-if TYPE_CHECKING:
-    from sdi_hw.fakes.ur.controller import FakeURController
+from sdi_hw.fakes.ur.errors import RTDECodecError
+from sdi_hw.fakes.ur.ports import RTDEInputs, RTDETable
 
 #: Bytes queued for a client that does not read before it is dropped (the real controller drops
 #: a client that stops draining its socket, spec §1.10).
@@ -56,6 +55,7 @@ class RTDEConnection(asyncio.Protocol):
     def __init__(self, server: RTDEServer) -> None:
         self.server = server
         self.ctrl = server.ctrl
+        self.inputs = server.inputs
         self.reader = rc.PackageReader()
         self.state = _Conn()
         self.transport: asyncio.Transport | None = None
@@ -73,20 +73,20 @@ class RTDEConnection(asyncio.Protocol):
 
     def connection_lost(self, exc: Exception | None) -> None:
         self.server.conns.discard(self)
-        self.ctrl.release_inputs(self)
+        self.inputs.release_inputs(self)
         self.ctrl.log.add("rtde_disconnect", self.ctrl.timestamp)
 
     def data_received(self, data: bytes) -> None:
         try:
             packages = self.reader.feed(data)
-        except rc.RTDECodecError as exc:
+        except RTDECodecError as exc:
             self.text(f"malformed package: {exc}", rc.ERROR)
             self.close()
             return
         for p in packages:
             try:
                 self.handle(p)
-            except rc.RTDECodecError as exc:
+            except RTDECodecError as exc:
                 self.text(f"bad package {chr(p.type)!r}: {exc}", rc.ERROR)
 
     # --- helpers ------------------------------------------------------------------------
@@ -170,7 +170,7 @@ class RTDEConnection(asyncio.Protocol):
         major = self.ctrl.version[0]
         types = [variables.input_type(n, major) for n in names]
         for i, n in enumerate(names):
-            if types[i] != variables.NOT_FOUND and not self.ctrl.input_free(n, self):
+            if types[i] != variables.NOT_FOUND and not self.inputs.input_free(n, self):
                 types[i] = variables.IN_USE
         if not names or variables.NOT_FOUND in types or variables.IN_USE in types:
             self.send(rc.encode_setup_reply(rc.SETUP_INPUTS, 0, types))
@@ -179,29 +179,32 @@ class RTDEConnection(asyncio.Protocol):
         st.next_input_id += 1
         st.inputs[rid] = InputRecipe(rid, names, types, rc.recipe_struct(types))
         for n in names:
-            self.ctrl.claim_input(n, self)
+            self.inputs.claim_input(n, self)
             self.owned.add(n)
         self.send(rc.encode_setup_reply(rc.SETUP_INPUTS, rid, types))
 
     def _data(self, payload: bytes) -> None:
         if not payload:
-            raise rc.RTDECodecError("data package without a recipe id")
+            raise RTDECodecError("data package without a recipe id")
         rid = payload[0]
         recipe = self.state.inputs.get(rid)
         if recipe is None:
-            raise rc.RTDECodecError(f"unknown input recipe id {rid}")
+            raise RTDECodecError(f"unknown input recipe id {rid}")
         body = payload[1:]
         if len(body) != recipe.st.size:
-            raise rc.RTDECodecError(
+            raise RTDECodecError(
                 f"input recipe {rid} needs {recipe.st.size} bytes, got {len(body)}"
             )
         values = rc.unflatten(recipe.types, recipe.st.unpack(body))
-        self.ctrl.apply_inputs(recipe.names, values, rid)
+        self.inputs.apply_inputs(recipe.names, values, rid)
 
 
 class RTDEServer:
-    def __init__(self, ctrl: FakeURController) -> None:
+    """Port 30004: ``ctrl`` answers versions and output values, ``inputs`` takes inputs."""
+
+    def __init__(self, ctrl: RTDETable, inputs: RTDEInputs) -> None:
         self.ctrl = ctrl
+        self.inputs = inputs
         self.conns: set[RTDEConnection] = set()
         self.server: asyncio.Server | None = None
         self.stalled_until = 0.0

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import cast
 
 import cv2
 import numpy as np
@@ -186,7 +187,9 @@ class TagRenderer:
         tex = self._textures.get(key)
         if tex is None:
             s = self.s
-            marker = cv2.aruco.generateImageMarker(self._dict, tag_id, TAG_CELLS * ppc, 1)
+            marker = cv2.aruco.generateImageMarker(
+                self._dict, tag_id, TAG_CELLS * ppc, borderBits=1
+            )
             q = QUIET_CELLS * ppc
             marker = cv2.copyMakeBorder(marker, q, q, q, q, cv2.BORDER_CONSTANT, value=255)
             lo = s.black_level * s.exposure_gain
@@ -209,7 +212,7 @@ class TagRenderer:
         dy, dx = self._rng.integers(0, 64, 2)
         pos = self._noise[0][dy : dy + s.height, dx : dx + s.width]
         neg = self._noise[1][dy : dy + s.height, dx : dx + s.width]
-        return cv2.subtract(cv2.add(img, pos), neg)
+        return cast(Image, cv2.subtract(cv2.add(img, pos), neg))  # cv2's stubs: any Mat
 
 
 @functools.lru_cache(maxsize=4)
@@ -219,7 +222,7 @@ def _undistorted_rays(s: RenderSettings) -> NDArray[np.float32]:
     Computed once per camera model (iterating ``undistortPoints`` to convergence over two
     million pixels takes about half a second) and shared read-only by renderers.
     """
-    u, v = np.meshgrid(np.arange(s.width, dtype=np.float64), np.arange(s.height))
+    u, v = np.meshgrid(np.arange(s.width, dtype=np.float64), np.arange(s.height, dtype=np.float64))
     dist = np.array(s.dist, float)
     if not np.any(dist):
         rays = np.stack([(u - s.cx) / s.fx, (v - s.cy) / s.fy], axis=-1).astype(np.float32)

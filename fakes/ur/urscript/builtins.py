@@ -1,27 +1,28 @@
 """URScript built-in functions, bound to one controller.
 
 Motion built-ins are generator functions: they start a motion and yield once per control cycle
-until it is done, as the real functions block for the motion's duration. The controller object
-passed in provides the arm state and the motion/IO operations (see ``sdi_hw.fakes.ur.controller``).
+until it is done, as the real functions block for the motion's duration. The host passed in
+provides the arm state, the motion/IO operations and the registers: exactly
+:class:`sdi_hw.fakes.ur.ports.ScriptHost`.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Generator
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from sdi_hw.fakes.ur import kinematics
-from sdi_hw.fakes.ur.kinematics import IKError
+from sdi_hw.fakes.ur.errors import IKError
 from sdi_hw.fakes.ur.motion import JointMove, LinearMove, Motion, Servo, SpeedJ, SpeedL
+from sdi_hw.fakes.ur.ports import ScriptHost
+from sdi_hw.fakes.ur.registers import N_BIT_REGISTERS, N_DOUBLE_REGISTERS, N_INT_REGISTERS
+from sdi_hw.fakes.ur.urscript.errors import ScriptRuntimeError
 from sdi_hw.fakes.ur.urscript.interpreter import Builtin
-from sdi_hw.fakes.ur.urscript.values import Pose, ScriptRuntimeError, fmt
+from sdi_hw.fakes.ur.urscript.values import Pose, fmt
 from sdi_hw.geometry import matrix_to_pose, pose_to_matrix
-
-if TYPE_CHECKING:
-    from sdi_hw.fakes.ur.controller import FakeURController
 
 Gen = Generator[None, None, Any]
 
@@ -45,8 +46,9 @@ def _index(addr: Any, n: int, what: str) -> int:
     return addr
 
 
-def make_builtins(c: FakeURController) -> dict[str, Builtin]:
+def make_builtins(c: ScriptHost) -> dict[str, Builtin]:
     """The built-in table for programs running on controller ``c``."""
+    regs = c.registers
 
     def ik(pose: Any, qnear: Any = None) -> np.ndarray:
         t = pose_to_matrix(_vec6(pose, "pose")) @ np.linalg.inv(c.tcp_matrix)
@@ -214,31 +216,32 @@ def make_builtins(c: FakeURController) -> dict[str, Builtin]:
     def rtde_set_watchdog(variable_name: str, min_frequency: float, action: str = "pause") -> None:
         if action not in ("ignore", "pause", "stop"):
             raise ScriptRuntimeError(f"rtde_set_watchdog: unknown action {action!r}")
-        c.set_watchdog(str(variable_name), float(min_frequency), action)
+        c.programs.set_watchdog(str(variable_name), float(min_frequency), action)
 
     # --- registers ----------------------------------------------------------------------
 
     def read_input_integer_register(addr: int) -> int:
-        return c.in_int[_index(addr, 48, "read_input_integer_register")]
+        return regs.in_int[_index(addr, N_INT_REGISTERS, "read_input_integer_register")]
 
     def read_input_float_register(addr: int) -> float:
-        return c.in_double[_index(addr, 48, "read_input_float_register")]
+        return regs.in_double[_index(addr, N_DOUBLE_REGISTERS, "read_input_float_register")]
 
     def read_input_boolean_register(addr: int) -> bool:
-        return c.in_bool[_index(addr, 128, "read_input_boolean_register")]
+        return regs.in_bool[_index(addr, N_BIT_REGISTERS, "read_input_boolean_register")]
 
     def write_output_integer_register(addr: int, value: Any) -> None:
         if not isinstance(value, int | float) or isinstance(value, bool):
             raise ScriptRuntimeError("write_output_integer_register: value must be a number")
-        c.out_int[_index(addr, 48, "write_output_integer_register")] = int(value)
+        regs.out_int[_index(addr, N_INT_REGISTERS, "write_output_integer_register")] = int(value)
 
     def write_output_float_register(addr: int, value: Any) -> None:
         if not isinstance(value, int | float) or isinstance(value, bool):
             raise ScriptRuntimeError("write_output_float_register: value must be a number")
-        c.out_double[_index(addr, 48, "write_output_float_register")] = float(value)
+        i = _index(addr, N_DOUBLE_REGISTERS, "write_output_float_register")
+        regs.out_double[i] = float(value)
 
     def write_output_boolean_register(addr: int, value: Any) -> None:
-        c.out_bool[_index(addr, 128, "write_output_boolean_register")] = bool(value)
+        regs.out_bool[_index(addr, N_BIT_REGISTERS, "write_output_boolean_register")] = bool(value)
 
     # --- pose maths ---------------------------------------------------------------------
 
@@ -312,7 +315,7 @@ def make_builtins(c: FakeURController) -> dict[str, Builtin]:
         return _pose(c.tcp_force)
 
     def protective_stop() -> None:
-        c.protective_stop("script")
+        c.safety.protective_stop("script")
 
     def set_standard_digital_out(n: int, b: bool) -> None:
         bit = 1 << _index(n, 8, "set_standard_digital_out")
@@ -405,4 +408,4 @@ def builtin_names() -> frozenset[str]:
         def __getattr__(self, name: str) -> Any:
             return None
 
-    return frozenset(make_builtins(_Dummy()))  # type: ignore[arg-type]
+    return frozenset(make_builtins(_Dummy()))

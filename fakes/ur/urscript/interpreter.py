@@ -12,12 +12,13 @@ from __future__ import annotations
 import operator
 from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 from lark import Token, Tree
 
+from sdi_hw.fakes.ur.urscript.errors import ScriptRuntimeError
 from sdi_hw.fakes.ur.urscript.parser import Program
-from sdi_hw.fakes.ur.urscript.values import Pose, ScriptRuntimeError, copy_value
+from sdi_hw.fakes.ur.urscript.values import Pose, copy_value
 
 #: Statements one thread may run in one control cycle before the controller gives up on it.
 MAX_STEPS_PER_CYCLE = 20_000
@@ -454,7 +455,8 @@ class Interpreter:
             return b.fn(*args, **kwargs)
         except ScriptRuntimeError as exc:
             if not exc.line:
-                exc.line, exc.column = name_tok.line or 0, name_tok.column or 0
+                tok = cast(Token, name_tok)  # a call's first child is its NAME
+                exc.line, exc.column = tok.line or 0, tok.column or 0
             raise
         except TypeError as exc:
             raise self._err(name_tok, f"Wrong arguments to {name}: {exc}") from None

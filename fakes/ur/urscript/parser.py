@@ -14,16 +14,7 @@ from importlib import resources
 from lark import Lark, Token, Tree
 from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken
 
-
-class CompileError(Exception):
-    """A script the controller refuses to start."""
-
-    def __init__(self, text: str, line: int, column: int) -> None:
-        super().__init__(text)
-        self.text = text
-        self.line = line
-        self.column = column
-
+from sdi_hw.fakes.ur.urscript.errors import CompileError
 
 #: How a token with no visible text is named in a syntax error.
 _TOKEN_WORDS = {"$END": "end_of_file", "_NL": "end_of_line"}
@@ -64,7 +55,8 @@ def parse(text: str) -> Tree:
         line = exc.line if exc.line > 0 else text.count("\n")
         raise CompileError(f"syntax_error_on_line:{line}:{word}:", line, exc.column) from None
     except UnexpectedCharacters as exc:
-        word = text[exc.pos_in_stream] if exc.pos_in_stream < len(text) else "?"
+        pos = exc.pos_in_stream
+        word = text[pos] if pos is not None and pos < len(text) else "?"
         raise CompileError(
             f"syntax_error_on_line:{exc.line}:{word}:", exc.line, exc.column
         ) from None

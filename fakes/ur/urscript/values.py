@@ -1,4 +1,4 @@
-"""URScript runtime values and the errors a running program can raise."""
+"""URScript runtime values: poses, printing, value-semantics copies."""
 
 from __future__ import annotations
 
@@ -8,16 +8,6 @@ class Pose(list):
 
     def __repr__(self) -> str:
         return "p[" + ", ".join(fmt(v) for v in self) + "]"
-
-
-class ScriptRuntimeError(Exception):
-    """A runtime exception: the program stops and the controller reports line, column, text."""
-
-    def __init__(self, text: str, line: int = 0, column: int = 0) -> None:
-        super().__init__(text)
-        self.text = text
-        self.line = line
-        self.column = column
 
 
 def fmt(v: object) -> str:
