@@ -7,6 +7,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from sdi_hw.fakes.ur.modes import JointMode
+
 ROBOT_STATE = 16
 ROBOT_MESSAGE = 20
 
@@ -107,8 +109,10 @@ def robot_state(
         1.0,
         0,
     )
+    running = JointMode.RUNNING  # JOINT_DATA always reports running joints
     joints = b"".join(
-        struct.pack(">dddffffB", q[i], q[i], qd[i], 0.0, 48.0, 30.0, 35.0, 253) for i in range(6)
+        struct.pack(">dddffffB", q[i], q[i], qd[i], 0.0, 48.0, 30.0, 35.0, running)
+        for i in range(6)
     )
     cart = struct.pack(">12d", *tcp_pose, *tcp_offset)
     return frame(ROBOT_STATE, _sub(0, mode) + _sub(1, joints) + _sub(4, cart))
