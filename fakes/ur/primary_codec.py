@@ -109,9 +109,9 @@ def robot_state(
         1.0,
         0,
     )
-    running = JointMode.RUNNING  # JOINT_DATA always reports running joints
+    joint_mode = JointMode.RUNNING  # JOINT_DATA always reports running joints
     joints = b"".join(
-        struct.pack(">dddffffB", q[i], q[i], qd[i], 0.0, 48.0, 30.0, 35.0, running)
+        struct.pack(">dddffffB", q[i], q[i], qd[i], 0.0, 48.0, 30.0, 35.0, joint_mode)
         for i in range(6)
     )
     cart = struct.pack(">12d", *tcp_pose, *tcp_offset)
