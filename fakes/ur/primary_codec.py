@@ -5,6 +5,10 @@ from __future__ import annotations
 import struct
 from collections.abc import Sequence
 
+import numpy as np
+
+from sdi_hw.fakes.ur.modes import JointMode
+
 ROBOT_STATE = 16
 ROBOT_MESSAGE = 20
 
@@ -18,6 +22,9 @@ RUNTIME_EXCEPTION = 10
 
 #: Robot message source used for everything this fake reports (the controller).
 SOURCE_CONTROLLER = -2
+
+#: Six joint values or a pose: a list, or the controller's numpy arrays.
+Floats = Sequence[float] | np.ndarray
 
 # ERROR_CODE report levels
 INFO_LEVEL, WARNING_LEVEL, VIOLATION_LEVEL, FAULT_LEVEL = 1, 2, 3, 4
@@ -79,10 +86,10 @@ def robot_state(
     paused: bool,
     robot_mode: int,
     speed_fraction: float,
-    q: Sequence[float],
-    qd: Sequence[float],
-    tcp_pose: Sequence[float],
-    tcp_offset: Sequence[float],
+    q: Floats,
+    qd: Floats,
+    tcp_pose: Floats,
+    tcp_offset: Floats,
 ) -> bytes:
     """ROBOT_STATE with ROBOT_MODE_DATA (5.x layout), JOINT_DATA and CARTESIAN_INFO."""
     mode = struct.pack(
@@ -102,8 +109,10 @@ def robot_state(
         1.0,
         0,
     )
+    joint_mode = JointMode.RUNNING  # JOINT_DATA always reports running joints
     joints = b"".join(
-        struct.pack(">dddffffB", q[i], q[i], qd[i], 0.0, 48.0, 30.0, 35.0, 253) for i in range(6)
+        struct.pack(">dddffffB", q[i], q[i], qd[i], 0.0, 48.0, 30.0, 35.0, joint_mode)
+        for i in range(6)
     )
     cart = struct.pack(">12d", *tcp_pose, *tcp_offset)
     return frame(ROBOT_STATE, _sub(0, mode) + _sub(1, joints) + _sub(4, cart))
