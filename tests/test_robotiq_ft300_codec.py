@@ -7,9 +7,9 @@ import random
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from sdi_hw.drivers.robotiq.errors import ModbusReplyError
 from sdi_hw.drivers.robotiq.ft300_codec import (
     HEADER,
-    ModbusReplyError,
     StreamDecoder,
     crc16,
     decode_firmware,

@@ -3,6 +3,11 @@
 Each gripper fault code (gFLT, spec §2.4) has its own class carrying the manual's meaning,
 its class (priority, minor, major) and how it clears, so callers can catch exactly the one
 they can handle (``except GripperOverTemperature``) or a whole family (``GripperMajorFault``).
+
+As everywhere in the project, a lost or unopenable link is a ``ConnectionError``
+(:class:`RobotiqLinkError` and below) and every timeout a ``TimeoutError``
+(:class:`RobotiqTimeout` and below, and :class:`FTStaleData`, a silence timeout). Both are
+``OSError`` subclasses: an ``except OSError`` around a driver call catches them too.
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ class RobotiqError(SdiError):
 
 
 # --- link and protocol ------------------------------------------------------------------
-class RobotiqLinkError(RobotiqError):
+class RobotiqLinkError(RobotiqError, ConnectionError):
     """The serial link is down, could not be opened, or did not come back in time."""
 
 
@@ -27,7 +32,12 @@ class RobotiqProtocolError(RobotiqError):
     """The device answered with a Modbus exception or a reply that does not fit the request."""
 
 
-class RobotiqTimeout(RobotiqError):
+class ModbusReplyError(RobotiqProtocolError, ValueError):
+    """A reply that is not the expected one (exception code, bad CRC, wrong shape): raised by
+    the pure FT 300 codec, which knows the frame but not the register the driver asked for."""
+
+
+class RobotiqTimeout(RobotiqError, TimeoutError):
     """A device action (activation, move, stream start) did not finish in time."""
 
 
@@ -175,7 +185,7 @@ class FTError(RobotiqError):
     """Root of the FT 300 driver's errors."""
 
 
-class FTStaleData(FTError):
+class FTStaleData(FTError, TimeoutError):
     """No valid stream frame arrived within the stale-data limit."""
 
 

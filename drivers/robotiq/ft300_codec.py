@@ -12,6 +12,8 @@ from __future__ import annotations
 import struct
 from dataclasses import dataclass
 
+from sdi_hw.drivers.robotiq.errors import ModbusReplyError
+
 HEADER = b"\x20\x4e"
 FRAME_LEN = 16
 FORCE_SCALE = 100.0
@@ -145,10 +147,6 @@ def start_stream_request(device_id: int) -> bytes:
 
 def start_stream_ack(device_id: int) -> bytes:
     return _with_crc(struct.pack(">BBHH", device_id, 0x10, STREAM_REGISTER, 1))
-
-
-class ModbusReplyError(ValueError):
-    """A reply that is not the expected one (exception code, bad CRC, wrong shape)."""
 
 
 def reply_length(buf: bytes | bytearray, function: int) -> int | None:

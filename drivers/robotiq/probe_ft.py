@@ -38,10 +38,10 @@ async def probe(config: FT300Config, seconds: float) -> dict[str, Any]:
                 try:
                     async with asyncio.timeout(left):
                         samples.append(await sub.get())
+                except FTStaleData:  # first: a stale stream is a TimeoutError too
+                    stale_events += 1
                 except TimeoutError:
                     break
-                except FTStaleData:
-                    stale_events += 1
         await sensor.stop_stream()
         n = len(samples)
         span = samples[-1].t_host - samples[0].t_host if n > 1 else 0.0
