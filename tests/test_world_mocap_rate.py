@@ -6,8 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sdi_hw.fakes.world import mujoco_world as mw
-from sdi_hw.fakes.world.mujoco_world import MujocoWorld, _toward
+from sdi_hw.fakes.world import mocap as mw
+from sdi_hw.fakes.world.mocap import toward
+from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 from sdi_hw.geometry import se3
 
 
@@ -59,7 +60,7 @@ def test_a_turn_is_caught_up_at_the_top_rate_with_the_tcp_in_step(world: MujocoW
     assert _angle(q0, q1) == pytest.approx(mw.MOCAP_MAX_RATE_RAD_S * dt, rel=1e-6)
     world.step_for(0.2)  # 20 deg at 180 deg/s: 0.11 s
     _, q2 = _mocap(world)
-    assert _angle(q2, mw._mat_quat(goal[:3, :3])) < 1e-6  # arccos near 1: ~3e-8 of rounding
+    assert _angle(q2, mw.mat_quat(goal[:3, :3])) < 1e-6  # arccos near 1: ~3e-8 of rounding
 
 
 def test_moves_within_the_limits_are_applied_unchanged(world: MujocoWorld) -> None:
@@ -71,14 +72,14 @@ def test_moves_within_the_limits_are_applied_unchanged(world: MujocoWorld) -> No
     world.step_for(dt)
     p, q = _mocap(world)
     np.testing.assert_allclose(p, goal[:3, 3], atol=1e-12)
-    assert _angle(q, mw._mat_quat(goal[:3, :3])) < 1e-6  # arccos near 1: ~3e-8 of rounding
+    assert _angle(q, mw.mat_quat(goal[:3, :3])) < 1e-6  # arccos near 1: ~3e-8 of rounding
 
 
 def test_toward_moves_the_tcp_and_the_rotation_by_the_same_fraction() -> None:
     t_tcp = se3(np.eye(3), (0.0, 0.0, 0.2))
     cur = np.eye(4)
     goal = se3(_rot_z(30.0), (0.01, 0.0, 0.0))
-    out = _toward(cur, goal, 1.0, np.radians(3.0), t_tcp)  # the rotation limits: 1/10
+    out = toward(cur, goal, 1.0, np.radians(3.0), t_tcp)  # the rotation limits: 1/10
     a, b, o = cur @ t_tcp, goal @ t_tcp, out @ t_tcp
     np.testing.assert_allclose(o[:3, 3], a[:3, 3] + 0.1 * (b[:3, 3] - a[:3, 3]), atol=1e-12)
     np.testing.assert_allclose(o[:3, :3], _rot_z(3.0), atol=1e-12)

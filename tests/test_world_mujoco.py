@@ -13,11 +13,8 @@ from sdi_hw.errors import ConfigError
 from sdi_hw.fakes.world import drive
 from sdi_hw.fakes.world.base import CellWorld
 from sdi_hw.fakes.world.contact import load_contact_params
-from sdi_hw.fakes.world.mujoco_world import (
-    MujocoWorld,
-    WorldError,
-    WorldInputError,
-)
+from sdi_hw.fakes.world.errors import WorldError, WorldInputError
+from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 from sdi_hw.geometry import invert, rotation_about_axis, se3
 
 G = 9.81

@@ -1,4 +1,4 @@
-"""The world's judge when the hand lets go of a part (``MujocoWorld._track_grasp``): a part
+"""The world's judge when the hand lets go of a part (``sdi_hw.fakes.world.verdicts``): a part
 let go nearly flat with its lower end in the pocket and its box over the pocket is placed (it
 falls the rest of the way in), even while its raised end stands above the rim; a part let go
 on the lip, over a side wall or steeply tilted is not."""
@@ -34,11 +34,11 @@ def _part(world: MujocoWorld, x_mm: float, y_mm: float, theta_deg: float) -> np.
 
 def test_nearly_flat_in_the_pocket_is_placed_though_its_far_end_is_above_the_rim(lid) -> None:
     part = _part(lid, 0.5, 0.0, 0.5)
-    corners = lid._corners_in_hole(part)
+    corners = lid.verdicts.corners_in_hole(part)
     assert corners[:, 2].max() > lid.scene.hole_dims_m[2] + 0.004  # 385 mm at 0.5 deg
-    assert not lid._in_pocket(part)  # the whole-box test of the final judge: not yet in
-    assert lid._placed(part)
-    assert lid._in_pocket(_part(lid, 0.5, 0.0, 0.0))  # and flat it is inserted
+    assert not lid.verdicts.in_pocket(part)  # the whole-box test of the final judge: not yet in
+    assert lid.verdicts.placed(part)
+    assert lid.verdicts.in_pocket(_part(lid, 0.5, 0.0, 0.0))  # and flat it is inserted
 
 
 @pytest.mark.parametrize(
@@ -51,4 +51,4 @@ def test_nearly_flat_in_the_pocket_is_placed_though_its_far_end_is_above_the_rim
     ],
 )
 def test_let_go_outside_the_pocket_is_not_placed(lid, x_mm, y_mm, theta_deg, why) -> None:
-    assert not lid._placed(_part(lid, x_mm, y_mm, theta_deg)), why
+    assert not lid.verdicts.placed(_part(lid, x_mm, y_mm, theta_deg)), why

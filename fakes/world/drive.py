@@ -17,6 +17,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from sdi_hw.fakes.world.base import Array
+from sdi_hw.fakes.world.errors import DriveError
 from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 from sdi_hw.geometry import TaskFrame, invert, rot2, se3
 
@@ -31,10 +32,6 @@ FINGER_SETTLE_MAX_S = 1.5
 #: Extra squeeze below the geometric opening while a part is held (m): position-controlled
 #: fingers need a small interference to press; 1 mm x kp = 100 N, inside the 235 N limit.
 SQUEEZE_M = 0.001
-
-
-class DriveError(RuntimeError):
-    """A guarded move found no contact, or a move could not finish."""
 
 
 def tool_down(x: float, y: float, z: float) -> Array:

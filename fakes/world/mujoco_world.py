@@ -13,138 +13,46 @@ Two ways to run:
   ``CellWorld`` call only copies under that lock, so the event loop never waits on physics;
 - manual: :meth:`MujocoWorld.step_for` advances the world in the caller's thread as fast as
   it can (tests drive the world directly this way).
+
+This module applies the commands and steps; the rest is in modules of their own: the input
+checks (``inputs``), the set-point's rate limit (``mocap``), the stepping thread (``stepping``),
+reading ``MjData`` (``readout``) and the part's verdicts (``verdicts``).
 """
 
 from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass
 from typing import Self
 
 import mujoco
 import numpy as np
 
 from sdi_hw.config import Scenario, load_scenario
-from sdi_hw.errors import SdiError
 from sdi_hw.fakes.world.base import Array, TaggedBody, WorldSnapshot
 from sdi_hw.fakes.world.contact import ContactParams, load_contact_params
+from sdi_hw.fakes.world.errors import WorldError, WorldInputError, WorldUnstable
+from sdi_hw.fakes.world.inputs import check_opening, check_pose
+from sdi_hw.fakes.world.mocap import MOCAP_MAX_RATE_RAD_S, MOCAP_MAX_SPEED_M_S, mat_quat, toward
+from sdi_hw.fakes.world.readout import Readout
 from sdi_hw.fakes.world.scene import CellLayout, Scene, build_scene
-from sdi_hw.geometry import invert
+from sdi_hw.fakes.world.stepping import Stepper, StepStats
+from sdi_hw.fakes.world.verdicts import GraspTracker, PartVerdicts
 
-#: If the stepping thread falls this far behind its deadlines (a busy machine), it stops trying
-#: to catch up and re-anchors: world time then lags wall time instead of bursting steps.
-MAX_LAG_S = 0.05
-#: How long :meth:`MujocoWorld.stop` waits for the stepping thread (a step is < 1 ms).
-STOP_TIMEOUT_S = 2.0
-#: A part is "inserted" when its box lies inside the pocket within this tolerance (m) ...
-INSERTED_TOL_M = 0.001
-#: ... and its length is within this angle of the floor (rad).
-INSERTED_TILT_RAD = np.radians(5.0)
-#: The part still "stands in its holder" within these of its home pose (m, rad).
-HOME_TOL_M = 0.005
-HOME_TILT_RAD = np.radians(10.0)
-#: A grasp counts as lost after this long without both pads on the part (s): contacts flicker
-#: for a step or two while a pad slides, which is not a drop.
-GRASP_LOST_S = 0.05
-#: Losing the grasp with the part already in the pocket within this tilt of the floor is the
-#: end of the tuck (contact B slides off finger #2's tip), not a slip (rad).
-PLACED_TILT_RAD = np.radians(10.0)
-#: Opening the hand more than this beyond its last grasping opening is a release, not a slip (m).
-RELEASE_MARGIN_M = 0.003
+__all__ = [
+    "MujocoWorld",
+    "StepStats",
+    "WorldError",
+    "WorldInputError",
+    "WorldUnstable",
+    "_check_pose",
+]
+
+#: ``check_pose`` under its old name (``tests/test_ur_tick.py`` imports it from here).
+_check_pose = check_pose
+
 #: Pad friction while a slip fault is on: low enough that the part's weight pulls it out.
 SLIP_FRICTION = 1e-4
-#: A commanded flange pose whose rotation is this far from orthonormal is rejected.
-ROTATION_TOL = 1e-6
-#: How fast the mocap body (the physical flange's set-point) may move per unit of *world*
-#: time: the UR10's top TCP speed (1 m/s) and its fastest joints' top rate (the wrist's
-#: 180 deg/s). A real arm runs its 500 Hz control loop on its own CPU and never jumps; here the
-#: controller fake and this world share a busy host's CPU, and after a host stall the command
-#: has moved on (the controller fake catches up its clock, the world re-anchors its
-#: deadlines) while the physics has not: applied in one step, a 45 deg/s tilt stalled for
-#: 0.2 s put the set-point 9 deg away at once, the soft weld yanked the tool after it and the
-#: wrist read 50-130 N (protective stops in unwatched moves). Rate-limited (the TCP and the
-#: rotation by the same fraction, like a linear move), the tool catches up along a path the
-#: arm could have moved; every move within these limits is applied unchanged. Measured
-#: (expedited card, direct drive, the command jumping 70.3 -> 61.5 deg in one step): peak
-#: wrist force 121 N unlimited, 44 N rate-limited (5 N when tilting without a stall).
-MOCAP_MAX_SPEED_M_S = 1.0
-MOCAP_MAX_RATE_RAD_S = np.pi
-
-
-class WorldError(SdiError):
-    """The physics world was asked something it cannot do (bad input, wrong mode)."""
-
-
-class WorldInputError(WorldError, ValueError):
-    """A commanded pose or opening is malformed (wrong shape, not finite, not a rotation)."""
-
-
-class WorldUnstable(WorldError):
-    """MuJoCo reported a numerical blow-up (bad accelerations) and reset the simulation."""
-
-
-@dataclass(frozen=True)
-class StepStats:
-    """Counters of the stepping, for the bench and the run report."""
-
-    steps: int
-    overruns: int
-    mean_step_s: float
-    max_step_s: float
-    realtime: bool
-
-
-def _check_pose(t: Array) -> Array:
-    a = np.asarray(t, dtype=float)
-    if a.shape != (4, 4):
-        raise WorldInputError(f"flange pose must be a 4x4 matrix, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise WorldInputError("flange pose has non-finite entries")
-    # Checked on floats: this runs every cycle of the arm's 500 Hz controller, where a numpy
-    # call on a 3×3 costs more than the arithmetic (|RᵀR − I|max, det R, last row 0 0 0 1).
-    (x0, y0, z0, _), (x1, y1, z1, _), (x2, y2, z2, _), last = a.tolist()
-    ortho = max(
-        abs(x0 * x0 + x1 * x1 + x2 * x2 - 1.0),
-        abs(y0 * y0 + y1 * y1 + y2 * y2 - 1.0),
-        abs(z0 * z0 + z1 * z1 + z2 * z2 - 1.0),
-        abs(x0 * y0 + x1 * y1 + x2 * y2),
-        abs(x0 * z0 + x1 * z1 + x2 * z2),
-        abs(y0 * z0 + y1 * z1 + y2 * z2),
-    )
-    det = x0 * (y1 * z2 - z1 * y2) - y0 * (x1 * z2 - z1 * x2) + z0 * (x1 * y2 - y1 * x2)
-    if ortho > ROTATION_TOL or det < 0 or last != [0.0, 0.0, 0.0, 1.0]:
-        raise WorldInputError("flange pose is not a rigid transform (rotation not orthonormal)")
-    return a.copy()
-
-
-def _toward(current: Array, target: Array, max_m: float, max_rad: float, t_tcp: Array) -> Array:
-    """The flange pose ``current`` moved toward ``target`` by at most ``max_m`` (the TCP's
-    travel, ``t_tcp`` = TCP in flange) and ``max_rad``, both by the same fraction of the way: the
-    TCP straight, the rotation about the fixed axis of the remaining turn (as a linear move)."""
-    a, b = current @ t_tcp, target @ t_tcp
-    dp = b[:3, 3] - a[:3, 3]
-    dist = float(np.linalg.norm(dp))
-    r_err = b[:3, :3] @ a[:3, :3].T
-    angle = float(np.arccos(np.clip((np.trace(r_err) - 1.0) / 2.0, -1.0, 1.0)))
-    frac = min(1.0, max_m / max(dist, 1e-12), max_rad / max(angle, 1e-12))
-    if frac >= 1.0:
-        return target.copy()
-    q = np.empty(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(r_err).reshape(9))
-    axis = q[1:] / max(float(np.linalg.norm(q[1:])), 1e-12)
-    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    turn = frac * angle
-    out = np.eye(4)
-    out[:3, :3] = (np.eye(3) + np.sin(turn) * k + (1 - np.cos(turn)) * (k @ k)) @ a[:3, :3]
-    out[:3, 3] = a[:3, 3] + frac * dp
-    return out @ np.linalg.inv(t_tcp)
-
-
-def _mat_quat(r: Array) -> Array:
-    q = np.empty(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(r).reshape(9))
-    return q
 
 
 class MujocoWorld:
@@ -164,10 +72,6 @@ class MujocoWorld:
         m = self.model
         self._dt = float(m.opt.timestep)
         name = mujoco.mj_name2id
-        self._b_flange = name(m, mujoco.mjtObj.mjOBJ_BODY, "flange")
-        self._b_tool = name(m, mujoco.mjtObj.mjOBJ_BODY, "tool")
-        self._b_part = name(m, mujoco.mjtObj.mjOBJ_BODY, "part")
-        self._t_body_part = np.linalg.inv(self.scene.t_part_body)
         self._mocap = int(m.body_mocapid[name(m, mujoco.mjtObj.mjOBJ_BODY, "flange_mocap")])
         self._g_pad1 = name(m, mujoco.mjtObj.mjOBJ_GEOM, "pad1")
         self._g_pad2 = name(m, mujoco.mjtObj.mjOBJ_GEOM, "pad2")
@@ -176,11 +80,12 @@ class MujocoWorld:
         self._q_pad2 = int(m.jnt_qposadr[name(m, mujoco.mjtObj.mjOBJ_JOINT, "pad2")])
         j_spring = name(m, mujoco.mjtObj.mjOBJ_JOINT, "spring_plate")
         self._q_spring = None if j_spring < 0 else int(m.jnt_qposadr[j_spring])
-        self._s_force = int(m.sensor_adr[name(m, mujoco.mjtObj.mjOBJ_SENSOR, "ft_force")])
-        self._s_torque = int(m.sensor_adr[name(m, mujoco.mjtObj.mjOBJ_SENSOR, "ft_torque")])
-        self._geom_names = [
-            mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, i) for i in range(m.ngeom)
-        ]
+        self._read = Readout(m, self.scene)
+        #: The part's verdicts (geometry on this scene): inserted, dropped, placed, ...
+        self.verdicts = PartVerdicts(self.scene)
+        self._grasp = GraspTracker(
+            self.verdicts, self._dt, self._g_part, self._g_pad1, self._g_pad2
+        )
         fingers = self.scene.params.fingers
         self._max_open = self.scene.scenario.gripper.max_opening_mm / 1000
         self._min_speed, self._max_speed = fingers.min_speed_m_s, fingers.max_speed_m_s
@@ -201,29 +106,18 @@ class MujocoWorld:
         d.qpos[self._q_pad1] = d.qpos[self._q_pad2] = self._max_open / 2
         d.ctrl[0] = self._max_open
         d.mocap_pos[self._mocap] = self._mocap_flange[:3, 3]
-        d.mocap_quat[self._mocap] = _mat_quat(self._mocap_flange[:3, :3])
+        d.mocap_quat[self._mocap] = mat_quat(self._mocap_flange[:3, :3])
         mujoco.mj_forward(m, d)
 
         # Published state (written after each step under the lock).
         self._slip_requested = False
         self._slipping: tuple[float, float] | None = None  # pads' friction to restore
-        self._grasped_now = False
-        self._ungrasped_steps = 0
-        self._held_opening = 0.0
-        self._slipped = False
-        self._steps = 0
-        self._overruns = 0
-        self._step_time_sum = 0.0
-        self._step_time_max = 0.0
+        self._stepper = Stepper(self._step_once, self._dt, self._stepped)
         self._publish()
-
-        self._thread: threading.Thread | None = None
-        self._stop = threading.Event()
-        self._error: BaseException | None = None
 
     # --- CellWorld: inputs -------------------------------------------------------------------
     def set_flange_pose(self, t_base_flange: Array) -> None:
-        t = _check_pose(t_base_flange)
+        t = check_pose(t_base_flange)
         with self._lock:
             self._cmd_flange = t
 
@@ -232,9 +126,7 @@ class MujocoWorld:
             return self._cmd_flange.copy()
 
     def set_finger_target(self, opening_m: float) -> None:
-        o = float(opening_m)
-        if not np.isfinite(o):
-            raise WorldInputError(f"finger opening must be finite, got {opening_m!r}")
+        o = check_opening(opening_m)
         with self._lock:
             self._cmd_opening = float(np.clip(o, 0.0, self._max_open))
 
@@ -269,23 +161,22 @@ class MujocoWorld:
         with self._lock:
             part = self._pub_part.copy()
             pairs = self._pub_pairs.copy()
-            snap = dict(
-                time_s=self._pub_time,
-                t_base_flange=self._cmd_flange.copy(),
-                finger_opening_m=self._pub_opening,
-                wrench_sensor=self._pub_wrench.copy(),
-                t_base_part=part,
-            )
+            time_s = self._pub_time
+            t_base_flange = self._cmd_flange.copy()
+            opening = self._pub_opening
+            wrench = self._pub_wrench.copy()
             grasped, slipped = self._pub_grasped, self._pub_slipped
-        in_pocket = not grasped and self._in_pocket(part)
-        inserted = in_pocket and not slipped
-        dropped = not grasped and not inserted and (slipped or not self._at_home(part))
+        inserted, dropped = self.verdicts.outcome(part, grasped, slipped)
         return WorldSnapshot(
-            **snap,
+            time_s=time_s,
+            t_base_flange=t_base_flange,
+            finger_opening_m=opening,
+            wrench_sensor=wrench,
+            t_base_part=part,
             part_grasped=grasped,
             part_inserted=inserted,
             part_dropped=dropped,
-            contacts=self._pair_names(pairs),
+            contacts=self._read.pair_names(pairs),
         )
 
     # --- extras beyond CellWorld (the 2F fake and fault hooks may use them) -------------------
@@ -342,14 +233,7 @@ class MujocoWorld:
 
     def stats(self) -> StepStats:
         with self._lock:
-            n = max(self._steps, 1)
-            return StepStats(
-                steps=self._steps,
-                overruns=self._overruns,
-                mean_step_s=self._step_time_sum / n,
-                max_step_s=self._step_time_max,
-                realtime=self._thread is not None,
-            )
+            return self._stepper.stats()
 
     # --- running -------------------------------------------------------------------------------
     @property
@@ -358,36 +242,22 @@ class MujocoWorld:
 
     def step_for(self, seconds: float) -> None:
         """Manual mode: advance the world by ``seconds`` of simulated time, as fast as it goes."""
-        if self._thread is not None:
+        if self._stepper.running:
             raise WorldError("step_for() is for manual mode; the world is stepping in real time")
         for _ in range(max(1, round(seconds / self._dt))):
             self._step_once()
 
     def start(self) -> None:
         """Real-time mode: step in a daemon thread on absolute deadlines until :meth:`stop`."""
-        if self._thread is not None:
-            raise WorldError("the world is already stepping")
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="mujoco-world", daemon=True)
-        self._thread.start()
+        self._stepper.start()
 
     def stop(self) -> None:
         """Stop the stepping thread (idempotent); re-raise what killed it, if anything."""
-        t, self._thread = self._thread, None
-        if t is not None:
-            self._stop.set()
-            t.join(STOP_TIMEOUT_S)
-            if t.is_alive():
-                raise WorldError(f"stepping thread did not stop within {STOP_TIMEOUT_S} s")
-        if self._error is not None:
-            err, self._error = self._error, None
-            raise err
+        self._stepper.stop()
 
     def wait_steps(self, n: int, timeout_s: float) -> bool:
         """Block (a thread, not the loop) until ``n`` more steps ran; False on timeout."""
-        with self._stepped:
-            goal = self._steps + n
-            return self._stepped.wait_for(lambda: self._steps >= goal, timeout_s)
+        return self._stepper.wait_steps(n, timeout_s)
 
     def __enter__(self) -> Self:
         self.start()
@@ -397,22 +267,6 @@ class MujocoWorld:
         self.stop()
 
     # --- internals -----------------------------------------------------------------------------
-    def _run(self) -> None:
-        deadline = time.perf_counter()
-        try:
-            while not self._stop.is_set():
-                self._step_once()
-                deadline += self._dt
-                now = time.perf_counter()
-                if now < deadline:
-                    time.sleep(deadline - now)
-                elif now - deadline > MAX_LAG_S:
-                    with self._lock:
-                        self._overruns += 1
-                    deadline = now
-        except BaseException as exc:  # handed to stop(), which the owner calls
-            self._error = exc
-
     def _step_once(self) -> None:
         m, d = self.model, self.data
         with self._lock:
@@ -423,12 +277,12 @@ class MujocoWorld:
                 f = m.geom_friction
                 self._slipping = (float(f[self._g_pad1, 0]), float(f[self._g_pad2, 0]))
                 f[self._g_pad1, 0] = f[self._g_pad2, 0] = SLIP_FRICTION
-            elif self._slipping is not None and not self._grasped_now:
+            elif self._slipping is not None and not self._grasp.grasped:
                 m.geom_friction[self._g_pad1, 0], m.geom_friction[self._g_pad2, 0] = self._slipping
                 self._slipping = None
         if cmd is not self._mocap_flange and not np.array_equal(cmd, self._mocap_flange):
             # the set-point follows the command no faster than the arm can (MOCAP_MAX_*)
-            self._mocap_flange = _toward(
+            self._mocap_flange = toward(
                 self._mocap_flange,
                 cmd,
                 MOCAP_MAX_SPEED_M_S * self._dt,
@@ -436,7 +290,7 @@ class MujocoWorld:
                 self.scene.t_flange_tcp,
             )
             d.mocap_pos[self._mocap] = self._mocap_flange[:3, 3]
-            d.mocap_quat[self._mocap] = _mat_quat(self._mocap_flange[:3, :3])
+            d.mocap_quat[self._mocap] = mat_quat(self._mocap_flange[:3, :3])
         step = speed * self._dt
         self._setpoint += float(np.clip(target - self._setpoint, -step, step))
         d.ctrl[0] = self._setpoint
@@ -451,23 +305,13 @@ class MujocoWorld:
 
     def _publish(self, elapsed: float | None = None) -> None:
         """Copy what the fakes read out of ``data`` into the hand-over slots."""
-        d = self.data
-        wrench = -np.concatenate(
-            [
-                d.sensordata[self._s_force : self._s_force + 3],
-                d.sensordata[self._s_torque : self._s_torque + 3],
-            ]
-        )
-        tool = np.eye(4)
-        tool[:3, :3] = d.xmat[self._b_tool].reshape(3, 3)
-        tool[:3, 3] = d.xpos[self._b_tool]
-        part = self._part_frame()
+        d, r = self.data, self._read
+        wrench = r.wrench(d)
+        tool = r.tool(d)
+        part = r.part(d)
         opening = float(d.qpos[self._q_pad1] + d.qpos[self._q_pad2])
-        ncon = d.ncon
-        pairs = np.array(d.contact.geom[:ncon], dtype=int).reshape(-1, 2)
-        dist = np.array(d.contact.dist[:ncon])
-        pairs = pairs[dist <= 0.0]
-        self._track_grasp(pairs, opening)
+        pairs = r.touching(d)
+        self._grasp.update(pairs, opening, self._setpoint, part)
         with self._stepped:
             self._pub_wrench = wrench
             self._pub_tool = tool
@@ -475,141 +319,9 @@ class MujocoWorld:
             self._pub_opening = opening
             self._pub_setpoint = self._setpoint
             self._pub_pairs = pairs
-            self._pub_grasped = self._grasped_now
-            self._pub_slipped = self._slipped
+            self._pub_grasped = self._grasp.grasped
+            self._pub_slipped = self._grasp.slipped
             self._pub_time = float(d.time)
-            self._pub_part_forces = self._part_forces_locked()
+            self._pub_part_forces = r.part_forces(d)
             if elapsed is not None:
-                self._steps += 1
-                self._step_time_sum += elapsed
-                self._step_time_max = max(self._step_time_max, elapsed)
-                self._stepped.notify_all()
-
-    def _part_frame(self) -> Array:
-        """The part frame (lower tip centre) from its body's (at its centre: see scene.py)."""
-        body = np.eye(4)
-        body[:3, :3] = self.data.xmat[self._b_part].reshape(3, 3)
-        body[:3, 3] = self.data.xpos[self._b_part]
-        return body @ self._t_body_part
-
-    def _part_forces_locked(self) -> dict[str, Array]:
-        m, d = self.model, self.data
-        out: dict[str, Array] = {}
-        f6 = np.zeros(6)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            if c.dist > 0 or self._g_part not in (c.geom1, c.geom2):
-                continue
-            mujoco.mj_contactForce(m, d, i, f6)
-            # Contact frame rows: normal first; the force acts on geom2 along +normal... the
-            # force on geom1 is the opposite. We report the force on the part.
-            f = c.frame.reshape(3, 3).T @ f6[:3]
-            other = c.geom2 if c.geom1 == self._g_part else c.geom1
-            sign = -1.0 if c.geom1 == self._g_part else 1.0
-            key = self._geom_names[other] or str(other)
-            out[key] = out.get(key, np.zeros(3)) + sign * f
-        return out
-
-    def _pair_names(self, pairs: Array) -> list[str]:
-        names = set()
-        for g1, g2 in pairs:
-            a, b = sorted((self._geom_names[g1] or str(g1), self._geom_names[g2] or str(g2)))
-            names.add(f"{a}-{b}")
-        return sorted(names)
-
-    def _track_grasp(self, pairs: Array, opening: float) -> None:
-        """Update grasped / slipped (stepping thread): a grasp lost while the hand was not
-        opened past its holding opening, before the part lay in the pocket, is a slip --
-        latched until the next grasp, so a part that slipped out and happened to fall into
-        the hole still counts as dropped, not inserted."""
-        on_part = pairs[(pairs == self._g_part).any(axis=1)]
-        both = (on_part == self._g_pad1).any() and (on_part == self._g_pad2).any()
-        if both:
-            self._grasped_now, self._slipped = True, False
-            self._ungrasped_steps = 0
-            self._held_opening = opening
-            return
-        if not self._grasped_now:
-            return
-        self._ungrasped_steps += 1
-        if self._ungrasped_steps * self._dt < GRASP_LOST_S:
-            return
-        self._grasped_now = False
-        released = self._setpoint > self._held_opening + RELEASE_MARGIN_M
-        part = self._part_frame()
-        placed = self._placed(part) or self._tucking(part)
-        self._slipped = not (released or placed)
-
-    def _placed(self, t_base_part: Array) -> bool:
-        """Within ``PLACED_TILT_RAD`` of the floor with its lower end in the pocket and its
-        whole box over the pocket (between the walls, on or above the floor): a part that
-        leaves the hand there falls the rest of the way flat into it. Its raised end may stand
-        above the rim while it is tilted: the 385 mm container lid let go at θ = 0.5° (finger #2
-        off its tip before the release opened the hand; on a busy machine, 3 of 4 trials
-        through ``sdi run``) has its far end 3.2 mm up, its top 15.2 mm above the floor of a
-        10 mm pocket, and then lay in the pocket -- it was judged a slip (dropped) because the
-        whole-box test ``_in_pocket`` was applied to the tilted part."""
-        if not self._lies_within(t_base_part, PLACED_TILT_RAD):
-            return False
-        corners = self._corners_in_hole(t_base_part)
-        if not self._inside(corners[[0, 2, 4, 6]]):  # z = 0 on the part: its lower end
-            return False
-        floor, width, _ = self.scene.hole_dims_m
-        c, tol = corners, INSERTED_TOL_M
-        return bool(
-            (c[:, 0] >= -tol).all()
-            and (c[:, 0] <= floor + tol).all()
-            and (np.abs(c[:, 1]) <= width / 2 + tol).all()
-            and (c[:, 2] >= -tol).all()
-        )
-
-    def _tucking(self, t_base_part: Array) -> bool:
-        """In the tuck (θ below the plan's ε2) with the part's lower end already in the pocket:
-        a part that leaves the hand there drops the rest of the way into the pocket, which is
-        where the tuck takes it. Measured: the dry cell, its spring pushed, clears the far
-        wall and falls off finger #1 at θ ≈ 19° (< ε2 = 30°) whenever mu_b is 0.85x nominal
-        (2 of 4 trials), and lies in its receptacle. A part lost in the regrasp (at θ0 > ε2)
-        is still a slip."""
-        eps2 = np.radians(self.scene.scenario.plan.eps2_deg)
-        if eps2 <= PLACED_TILT_RAD:
-            return False
-        lower_end = self._corners_in_hole(t_base_part)[[0, 2, 4, 6]]  # z = 0 on the part
-        return self._inside(lower_end) and self._lies_within(t_base_part, eps2)
-
-    def _corners_in_hole(self, t_base_part: Array) -> Array:
-        t, w, length = self.scene.part_dims_m
-        xs = np.array(
-            [[sx * t / 2, sy * w / 2, z] for sx in (-1, 1) for sy in (-1, 1) for z in (0, length)]
-        )
-        local = invert(self.scene.t_base_hole) @ t_base_part
-        return xs @ local[:3, :3].T + local[:3, 3]
-
-    def _inside(self, corners_in_hole: Array) -> bool:
-        """Every corner between the pocket's walls, on or above its floor, below its rim."""
-        floor, width, depth = self.scene.hole_dims_m
-        # A part thicker than the hole is deep (the 14 mm dry cell in its 10 mm receptacle)
-        # lies in it when it lies on the floor between the walls; it stands proud of the rim.
-        top = max(depth, self.scene.part_dims_m[0])
-        c, tol = corners_in_hole, INSERTED_TOL_M
-        return bool(
-            (c[:, 0] >= -tol).all()
-            and (c[:, 0] <= floor + tol).all()
-            and (np.abs(c[:, 1]) <= width / 2 + tol).all()
-            and (c[:, 2] >= -tol).all()
-            and (c[:, 2] <= top + tol).all()
-        )
-
-    def _lies_within(self, t_base_part: Array, tilt: float) -> bool:
-        """The part's long axis within ``tilt`` of the pocket's floor."""
-        axis_out = float(self.scene.t_base_hole[:3, 2] @ t_base_part[:3, 2])
-        return abs(axis_out) < np.sin(tilt)
-
-    def _in_pocket(self, t_base_part: Array, tilt: float = INSERTED_TILT_RAD) -> bool:
-        corners = self._corners_in_hole(t_base_part)
-        return self._inside(corners) and self._lies_within(t_base_part, tilt)
-
-    def _at_home(self, t_base_part: Array) -> bool:
-        home = self.scene.t_base_part_home
-        near = np.linalg.norm(t_base_part[:3, 3] - home[:3, 3]) < HOME_TOL_M
-        upright = float(t_base_part[:3, 2] @ home[:3, 2]) > np.cos(HOME_TILT_RAD)
-        return bool(near and upright)
+                self._stepper.counted(elapsed)
