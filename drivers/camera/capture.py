@@ -17,6 +17,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import cast
 
 import cv2
 import numpy as np
@@ -223,7 +224,9 @@ class FrameGrabber:
                     self._seq += 1
                     if image.ndim == 2:
                         image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
-                    frame = Frame(self._seq, arrived - self.cfg.latency_offset_s, image)
+                    # OpenCV's stubs type every image as a generic array; capture gives uint8.
+                    bgr = cast(NDArray[np.uint8], image)
+                    frame = Frame(self._seq, arrived - self.cfg.latency_offset_s, bgr)
                     with self._cond:
                         self._frame = frame
                         self.stats.frames += 1

@@ -1,4 +1,8 @@
-"""Errors of the camera driver (all :class:`sdi_hw.errors.SdiError`)."""
+"""Errors of the camera driver (all :class:`sdi_hw.errors.SdiError`).
+
+As everywhere in the project, a camera that cannot be had is a ``ConnectionError``
+(:class:`CameraOpenError`) and a stream that stops delivering a ``TimeoutError``
+(:class:`CameraStalled`)."""
 
 from __future__ import annotations
 
@@ -13,8 +17,8 @@ class CameraSourceError(CameraError, ValueError):
     """The source string is neither a V4L2 device, an index nor a supported stream URL."""
 
 
-class CameraOpenError(CameraError):
-    """The device or stream could not be opened."""
+class CameraOpenError(CameraError, ConnectionError):
+    """The device or stream could not be opened (the capture thread retries it)."""
 
 
 class CameraStalled(CameraError, TimeoutError):

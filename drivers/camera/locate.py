@@ -12,6 +12,7 @@ import asyncio
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -204,10 +205,11 @@ class TagLocator:
             if self.flange_pose_at is not None:
                 flange = self.flange_pose_at(ft.stamp)
                 base_poses.append(flange @ self._t_flange_cam @ pose.t_cam_tag)
-        base = dict(name=name, tag_id=layout.tag_id, frames=n, other_ids=tuple(sorted(others)))
+        located = partial(
+            Located, name=name, tag_id=layout.tag_id, frames=n, other_ids=tuple(sorted(others))
+        )
         if len(cam_poses) < cfg.min_sightings:
-            return Located(
-                **base,
+            return located(
                 seen=False,
                 reason=self._why_not(layout.tag_id, seen, len(cam_poses), others),
                 sightings=len(cam_poses),
@@ -225,8 +227,7 @@ class TagLocator:
                 t_base_tag, prior_deg = face_along(t_base_tag, layout.face_normal_in_base)
             t_base_body = t_base_tag @ pose_to_matrix(layout.body_in_tag)
         if len(chosen.inliers) < cfg.min_sightings:
-            return Located(
-                **base,
+            return located(
                 seen=False,
                 reason=(
                     f"tag {layout.tag_id}: sightings disagree, only {len(chosen.inliers)} of "
@@ -236,8 +237,7 @@ class TagLocator:
                 sightings=len(cam_poses),
                 used=len(chosen.inliers),
             )
-        return Located(
-            **base,
+        return located(
             seen=True,
             reason="",
             sightings=len(cam_poses),

@@ -280,10 +280,10 @@ def _fit_edges_once(
         corners_n.append(x[:2] / x[2])
     pts3 = np.column_stack([np.asarray(corners_n), np.ones(4)])
     px, _ = cv2.projectPoints(pts3, np.zeros(3), np.zeros(3), k, dist)
-    px = px.reshape(4, 2)
-    if not np.all(np.isfinite(px)):
+    corners_px = np.asarray(px, dtype=np.float64).reshape(4, 2)  # float64 in, float64 out
+    if not np.all(np.isfinite(corners_px)):
         return None
-    return px, max(float(np.median(np.concatenate(rises))) / 1.349, EDGE_PROFILE_STEP_PX)
+    return corners_px, max(float(np.median(np.concatenate(rises))) / 1.349, EDGE_PROFILE_STEP_PX)
 
 
 def _erf_fit(frac: Array, offs: Array, x0: Array, sigma: float) -> Array:

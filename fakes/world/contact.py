@@ -24,7 +24,7 @@ class _Strict(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=T
     pass
 
 
-class Option(_Strict):
+class Option(_Strict, frozen=True):
     """MuJoCo ``<option>``: integration and solver."""
 
     timestep_s: Annotated[float, msgspec.Meta(gt=0, le=0.002)]
@@ -37,7 +37,7 @@ class Option(_Strict):
     noslip_iterations: Annotated[int, msgspec.Meta(ge=0, le=1000)]
 
 
-class Contact(_Strict):
+class Contact(_Strict, frozen=True):
     """Default contact softness and margin."""
 
     solref: tuple[Pos, Pos]
@@ -45,7 +45,7 @@ class Contact(_Strict):
     margin_m: Annotated[float, msgspec.Meta(ge=0, le=0.005)]
 
 
-class Weld(_Strict):
+class Weld(_Strict, frozen=True):
     """The soft weld from the commanded flange (mocap) to the gripper."""
 
     solref: tuple[Pos, Pos]
@@ -53,7 +53,7 @@ class Weld(_Strict):
     torquescale: Pos
 
 
-class Fingers(_Strict):
+class Fingers(_Strict, frozen=True):
     """The finger servo: stiffness, damping, inertia, force and speed limits."""
 
     kp_n_m: Pos
@@ -66,7 +66,7 @@ class Fingers(_Strict):
     pad_mass_kg: Pos
 
 
-class Friction(_Strict):
+class Friction(_Strict, frozen=True):
     """Friction of surfaces the scenario does not name."""
 
     table: Pos
@@ -77,7 +77,7 @@ class Friction(_Strict):
     rolling: Annotated[float, msgspec.Meta(ge=0)]
 
 
-class ContactParams(_Strict):
+class ContactParams(_Strict, frozen=True):
     """The whole ``contact.toml``."""
 
     option: Option

@@ -81,7 +81,7 @@ def set_opening(world: MujocoWorld, opening_m: float, *, settle: bool = True) ->
 
 def guarded_move(
     world: MujocoWorld,
-    direction_base: Sequence[float],
+    direction_base: Sequence[float] | Array,
     force_n: float,
     *,
     speed_m_s: float = GUARD_M_S,
@@ -158,7 +158,7 @@ class PlanarPose:
         return self.contact_a(length, thick) + self.opening(thick) / 2 * m
 
 
-def planar_tcp_pose(frame: TaskFrame, xy: Sequence[float], phi: float) -> Array:
+def planar_tcp_pose(frame: TaskFrame, xy: Sequence[float] | Array, phi: float) -> Array:
     """The TCP pose in base for a planar TCP point and finger direction angle φ (rad):
     tool z along the fingers, x from finger #1 to finger #2 (φ + 90°), y the plane normal."""
     f = np.array([np.cos(phi), np.sin(phi)])

@@ -207,9 +207,8 @@ def _tag_on_face(center: Array, outward: Array, right: Array) -> Array:
     return se3(np.column_stack([x, y, z]), np.asarray(center, float) + z * TAG_THICKNESS_M)
 
 
-def _box(name: str, lo: Array, hi: Array, extra: str = "") -> str:
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    c, h = (lo + hi) / 2, (hi - lo) / 2
+def _box(name: str, lo: tuple[float, ...], hi: tuple[float, ...], extra: str = "") -> str:
+    c, h = np.add(lo, hi, dtype=float) / 2, np.subtract(hi, lo, dtype=float) / 2
     return f'<geom name="{name}" type="box" pos="{_v(*c)}" size="{_v(*h)}" {extra}/>'
 
 
