@@ -73,16 +73,22 @@ class FT300:
         self._modbus = FTModbus(config, self._link.write, lambda: self._stream.running)
         #: Restart the stream on reconnect: it was running when the link went away.
         self._resume_stream = False
+        #: The stream decoder, with its ``crc_errors`` and ``skipped_bytes`` counters.
+        self.decoder: StreamDecoder = self._stream.decoder
 
-    # --- state --------------------------------------------------------------------------
-    @property
-    def decoder(self) -> StreamDecoder:
-        return self._stream.decoder
-
+    # --- samples and events -------------------------------------------------------------
     @property
     def latest(self) -> FTSample | None:
         """The newest sample, or None before the first one."""
         return self._stream.latest
+
+    def subscribe(self, depth: int = SUBSCRIPTION_DEPTH) -> Subscription:
+        """Every sample from now on, and the stale / link-lost errors (close it when done)."""
+        return self._stream.subscribe(depth)
+
+    def add_listener(self, callback: Callable[[FTEvent], None]) -> None:
+        """``callback(event)`` on stale / fresh / link_lost / reconnected."""
+        self._stream.add_listener(callback)
 
     @property
     def bias(self) -> tuple[float, ...]:
@@ -94,31 +100,16 @@ class FT300:
         self._stream.bias = value
 
     @property
-    def streaming(self) -> bool:
-        return self._stream.running
-
-    @property
-    def stale(self) -> bool:
-        """The watchdog tripped and no valid frame has come since."""
-        return self._stream.stale
-
-    @property
-    def link_up(self) -> bool:
-        return self._link.up
-
-    @property
     def crc_errors(self) -> int:
-        return self._stream.decoder.crc_errors
-
-    # --- events -------------------------------------------------------------------------
-    def add_listener(self, callback: Callable[[FTEvent], None]) -> None:
-        """``callback(event)`` on stale / fresh / link_lost / reconnected."""
-        self._stream.add_listener(callback)
-
-    def subscribe(self, depth: int = SUBSCRIPTION_DEPTH) -> Subscription:
-        return self._stream.subscribe(depth)
+        """Candidate frames thrown away for a bad CRC (never delivered)."""
+        return self.decoder.crc_errors
 
     # --- link ---------------------------------------------------------------------------
+    @property
+    def link_up(self) -> bool:
+        """The port is open and has not gone away."""
+        return self._link.up
+
     async def connect(self) -> Identity:
         """Open the port, stop a stream left running, read the identity registers."""
         await self._link.open()
@@ -188,6 +179,16 @@ class FT300:
             self._modbus.feed(data)
 
     # --- device API -----------------------------------------------------------------------
+    @property
+    def streaming(self) -> bool:
+        """The stream runs (no Modbus then)."""
+        return self._stream.running
+
+    @property
+    def stale(self) -> bool:
+        """The watchdog tripped and no valid frame has come since."""
+        return self._stream.stale
+
     async def identify(self) -> Identity:
         """Firmware, serial number and production year (Modbus: only while not streaming)."""
         return await self._modbus.identify()
