@@ -17,6 +17,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from sdi_hw.fakes.world.base import Array
+from sdi_hw.fakes.world.errors import DriveError
 from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 from sdi_hw.geometry import TaskFrame, invert, rot2, se3
 
@@ -31,10 +32,6 @@ FINGER_SETTLE_MAX_S = 1.5
 #: Extra squeeze below the geometric opening while a part is held (m): position-controlled
 #: fingers need a small interference to press; 1 mm x kp = 100 N, inside the 235 N limit.
 SQUEEZE_M = 0.001
-
-
-class DriveError(RuntimeError):
-    """A guarded move found no contact, or a move could not finish."""
 
 
 def tool_down(x: float, y: float, z: float) -> Array:
@@ -84,7 +81,7 @@ def set_opening(world: MujocoWorld, opening_m: float, *, settle: bool = True) ->
 
 def guarded_move(
     world: MujocoWorld,
-    direction_base: Sequence[float],
+    direction_base: Sequence[float] | Array,
     force_n: float,
     *,
     speed_m_s: float = GUARD_M_S,
@@ -161,7 +158,7 @@ class PlanarPose:
         return self.contact_a(length, thick) + self.opening(thick) / 2 * m
 
 
-def planar_tcp_pose(frame: TaskFrame, xy: Sequence[float], phi: float) -> Array:
+def planar_tcp_pose(frame: TaskFrame, xy: Sequence[float] | Array, phi: float) -> Array:
     """The TCP pose in base for a planar TCP point and finger direction angle φ (rad):
     tool z along the fingers, x from finger #1 to finger #2 (φ + 90°), y the plane normal."""
     f = np.array([np.cos(phi), np.sin(phi)])
