@@ -20,8 +20,9 @@ from sdi_hw.fakes.ur import kinematics
 from sdi_hw.fakes.ur.controller import FakeURController
 from sdi_hw.fakes.ur.errors import IKError
 from sdi_hw.fakes.ur.motion import LinearMove
+from sdi_hw.fakes.world.errors import WorldInputError
+from sdi_hw.fakes.world.inputs import check_pose
 from sdi_hw.fakes.world.kinematic import KinematicWorld
-from sdi_hw.fakes.world.mujoco_world import WorldInputError, _check_pose
 from sdi_hw.geometry import axis_angle_rows
 
 TOL = 1e-9
@@ -175,7 +176,7 @@ def test_movel_cycles_publish_the_slerped_pose() -> None:
 
 def test_check_pose_still_rejects_what_is_not_a_rigid_transform() -> None:
     good = kinematics.forward([0.3, -1.7, 1.9, -1.8, -1.57, 0.2])
-    assert np.array_equal(_check_pose(good), good)
+    assert np.array_equal(check_pose(good), good)
     bad = []
     b = good.copy()
     b[0, 0] += 1e-4  # not orthonormal
@@ -192,4 +193,4 @@ def test_check_pose_still_rejects_what_is_not_a_rigid_transform() -> None:
     bad.append(good[:3])
     for b in bad:
         with pytest.raises(WorldInputError):
-            _check_pose(b)
+            check_pose(b)

@@ -45,11 +45,7 @@ __all__ = [
     "WorldError",
     "WorldInputError",
     "WorldUnstable",
-    "_check_pose",
 ]
-
-#: ``check_pose`` under its old name (``tests/test_ur_tick.py`` imports it from here).
-_check_pose = check_pose
 
 #: Pad friction while a slip fault is on: low enough that the part's weight pulls it out.
 SLIP_FRICTION = 1e-4
