@@ -91,7 +91,7 @@ async def guard_trial(arm: Arm, ctrl: FakeURController, direction: float) -> tup
 
 
 async def stop_trial(arm: Arm, ctrl: FakeURController, direction: float) -> tuple[float, float]:
-    await arm.speed_l([0, direction * 0.05, 0, 0, 0, 0], t=1.0)
+    await arm.speed_l([0, direction * 0.05, 0, 0, 0, 0], time_s=1.0)
     await moving(arm)
     await asyncio.sleep(0.02)
     t0 = time.monotonic()

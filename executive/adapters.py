@@ -2,9 +2,10 @@
 
 The 2F gripper (``sdi_hw.drivers.robotiq.gripper.Gripper``), the FT 300
 (``sdi_hw.drivers.robotiq.ft300.FT300``) and the tag locator
-(``sdi_hw.drivers.camera.locate.TagLocator``) fit their ports as they are. The arm
-needs this thin wrapper: the port adds ``safety_fault`` and ``servo_period_s``, names the
-acceleration ``accel_m_s2``, and raises the executive's ``GuardNotTripped``.
+(``sdi_hw.drivers.camera.locate.TagLocator``) fit their ports as they are. The arm's motion
+API fits too (same argument names and units; a guarded move that never trips raises the
+core's ``GuardNotTripped``); ``UrArm`` adds only what the port asks beyond the driver:
+``safety_fault`` and ``servo_period_s``.
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
-from sdi_hw.executive.errors import GuardNotTripped
 from sdi_hw.executive.ports import (
     Devices,
     ForceSensorPort,
@@ -27,13 +27,13 @@ if TYPE_CHECKING:
 
 
 class UrArm:
-    """``sdi_hw.drivers.ur.arm.Arm`` as an ``ArmPort``."""
+    """``sdi_hw.drivers.ur.arm.Arm`` as an ``ArmPort``: the motion calls pass straight on."""
 
     def __init__(self, arm: Arm) -> None:
         self.arm = arm
 
     def tcp_pose(self) -> Pose:
-        return self.arm.tcp_pose()
+        return [float(v) for v in self.arm.tcp_pose()]
 
     def safety_fault(self) -> str | None:
         if self.arm.emergency_stopped.is_set():
@@ -60,19 +60,14 @@ class UrArm:
         max_distance_m: float,
         accel_m_s2: float,
     ) -> GuardResultLike:
-        from sdi_hw.drivers.ur.arm import GuardNotTripped as DriverGuardNotTripped
-
-        try:
-            return await self.arm.move_until(
-                direction,
-                speed_m_s,
-                samples,
-                condition,
-                max_distance_m=max_distance_m,
-                a=accel_m_s2,
-            )
-        except DriverGuardNotTripped as exc:
-            raise GuardNotTripped(str(exc)) from exc
+        return await self.arm.move_until(
+            direction,
+            speed_m_s,
+            samples,
+            condition,
+            max_distance_m=max_distance_m,
+            accel_m_s2=accel_m_s2,
+        )
 
     async def servo_path(self, poses: Sequence[Pose]) -> Any:
         return await self.arm.servo_path(poses)

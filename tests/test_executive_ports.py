@@ -8,8 +8,8 @@ import inspect
 
 import pytest
 
+from sdi_hw.errors import GuardNotTripped
 from sdi_hw.executive.adapters import UrArm
-from sdi_hw.executive.errors import GuardNotTripped
 from sdi_hw.executive.ports import ArmPort, ForceSensorPort, GripperPort, VisionPort
 
 
@@ -48,13 +48,12 @@ def test_tag_locator_fits():
 
 def test_ur_arm_adapter_fits_and_maps():
     from sdi_hw.drivers.ur.arm import Arm
-    from sdi_hw.drivers.ur.arm import GuardNotTripped as DriverGuardNotTripped
 
     for name in ("tcp_pose", "move_l", "move_until", "servo_path", "stop"):
         assert hasattr(Arm, name), name
     params = inspect.signature(Arm.move_until).parameters
-    assert list(params)[1:5] == ["direction", "speed", "samples", "condition"]
-    assert {"max_distance_m", "a"} <= set(params)
+    assert list(params)[1:5] == ["direction", "speed_m_s", "samples", "condition"]
+    assert {"max_distance_m", "accel_m_s2"} <= set(params)
     for name in (
         "tcp_pose",
         "safety_fault",
@@ -71,8 +70,8 @@ def test_ur_arm_adapter_fits_and_maps():
         emergency_stopped = asyncio.Event()
 
         async def move_until(self, *a, **kw):
-            assert "a" in kw and "accel_m_s2" not in kw
-            raise DriverGuardNotTripped("moved 0.01 m without the condition holding")
+            assert "accel_m_s2" in kw and "a" not in kw
+            raise GuardNotTripped("moved 0.01 m without the condition holding")
 
     ua = UrArm(FakeArm())  # type: ignore[arg-type]
     assert ua.safety_fault() is None

@@ -16,14 +16,9 @@ import pytest
 from sdi_hw.config.ur import URConfig
 from sdi_hw.drivers.ur import mailbox as mb
 from sdi_hw.drivers.ur import probe
-from sdi_hw.drivers.ur.arm import (
-    Arm,
-    CommandPreempted,
-    GuardNotTripped,
-    SafetyEventKind,
-    ScriptRefused,
-)
+from sdi_hw.drivers.ur.arm import Arm
 from sdi_hw.drivers.ur.errors import (
+    CommandPreempted,
     EmergencyStop,
     IllegalRequest,
     InputInUse,
@@ -32,10 +27,13 @@ from sdi_hw.drivers.ur.errors import (
     ProtectiveStop,
     ProtocolError,
     ScriptError,
+    ScriptRefused,
     VariableNotFound,
     WatchdogTripped,
 )
 from sdi_hw.drivers.ur.rtde.client import RTDEClient
+from sdi_hw.drivers.ur.safety import SafetyEventKind
+from sdi_hw.errors import GuardNotTripped
 from sdi_hw.fakes.ur.controller import FakeURController
 
 WAIT = 10.0  # generous: the other core may be busy
@@ -103,18 +101,18 @@ async def test_move_l_and_move_j(arm: Arm) -> None:
     start = arm.tcp_pose()
     target = start.copy()
     target[2] -= 0.03
-    end = await arm.move_l(target, v=0.1, a=1.0, timeout_s=WAIT)
+    end = await arm.move_l(target, speed_m_s=0.1, accel_m_s2=1.0, timeout_s=WAIT)
     assert np.allclose(end.tcp_pose[:3], target[:3], atol=1e-3)
     q0 = arm.joints()
     q = q0.copy()
     q[0] += 0.05
-    end = await arm.move_j(q, v=0.5, a=1.0, timeout_s=WAIT)
+    end = await arm.move_j(q, speed_rad_s=0.5, accel_rad_s2=1.0, timeout_s=WAIT)
     assert np.allclose(end.joints, q, atol=1e-3)
 
 
 async def test_speed_l_stops_after_its_time(ctrl: FakeURController, arm: Arm) -> None:
     z0 = arm.tcp_pose()[2]
-    seq = await arm.speed_l([0, 0, -0.05, 0, 0, 0], a=0.5, t=0.3)
+    seq = await arm.speed_l([0, 0, -0.05, 0, 0, 0], accel_m_s2=0.5, time_s=0.3)
     st = await arm.wait_done(seq, WAIT)
     assert st.tcp_pose[2] < z0 - 0.005
     assert np.linalg.norm(arm.tcp_speed()[:3]) < 1e-3
@@ -123,7 +121,7 @@ async def test_speed_l_stops_after_its_time(ctrl: FakeURController, arm: Arm) ->
 async def test_stop_preempts_a_move(ctrl: FakeURController, arm: Arm) -> None:
     target = arm.tcp_pose()
     target[2] -= 0.1
-    move = asyncio.create_task(arm.move_l(target, v=0.1, timeout_s=WAIT))
+    move = asyncio.create_task(arm.move_l(target, speed_m_s=0.1, timeout_s=WAIT))
     await ctrl.log.wait_for("motion_start", time.monotonic() - 1, timeout=WAIT)
     t0 = time.monotonic()
     await arm.stop()
@@ -135,10 +133,10 @@ async def test_stop_preempts_a_move(ctrl: FakeURController, arm: Arm) -> None:
 
 
 async def test_stop_joint_space(ctrl: FakeURController, arm: Arm) -> None:
-    seq = await arm.speed_l([0.05, 0, 0, 0, 0, 0], t=2.0)
+    seq = await arm.speed_l([0.05, 0, 0, 0, 0, 0], time_s=2.0)
     await arm.rtde.wait_for(lambda s: abs(s["actual_TCP_speed"][0]) > 0.01, WAIT)
     t0 = time.monotonic()
-    await arm.stop(decel=2.0, joint_space=True)
+    await arm.stop(joint_space=True, decel_rad_s2=2.0)
     ev = await ctrl.log.wait_for("decel_start", t0, timeout=WAIT)
     assert ev.detail["cause"] == "stopj"
     with pytest.raises(CommandPreempted):
@@ -203,10 +201,11 @@ async def test_move_until_not_tripped(arm: Arm) -> None:
 async def test_watchdog_stops_the_arm_when_the_client_goes_quiet(
     ctrl: FakeURController, arm: Arm
 ) -> None:
-    seq = await arm.speed_l([0, 0.05, 0, 0, 0, 0], t=5.0)
+    seq = await arm.speed_l([0, 0.05, 0, 0, 0, 0], time_s=5.0)
     await arm.rtde.wait_for(lambda s: abs(s["actual_TCP_speed"][1]) > 0.01, WAIT)
-    assert arm._hb_task is not None
-    arm._hb_task.cancel()  # the client stalls: no more heartbeats, the RTDE link stays up
+    assert arm.program.heartbeat_task is not None
+    # the client stalls: no more heartbeats, the RTDE link stays up
+    arm.program.heartbeat_task.cancel()
     t0 = time.monotonic()
     with pytest.raises(WatchdogTripped):
         await arm.wait_done(seq, WAIT)
@@ -228,7 +227,7 @@ async def test_watchdog_stops_the_arm_when_the_client_goes_quiet(
 async def test_protective_stop_and_recovery(ctrl: FakeURController, arm: Arm) -> None:
     target = arm.tcp_pose()
     target[2] -= 0.1
-    move = asyncio.create_task(arm.move_l(target, v=0.1, timeout_s=WAIT))
+    move = asyncio.create_task(arm.move_l(target, speed_m_s=0.1, timeout_s=WAIT))
     await ctrl.log.wait_for("motion_start", time.monotonic() - 1, timeout=WAIT)
     ctrl.faults.protective_stop()
     with pytest.raises(ProtectiveStop):
@@ -301,18 +300,20 @@ async def test_limits_refuse_before_sending(ctrl: FakeURController, arm: Arm) ->
     far[0] = 5.0
     bad_calls = [
         arm.move_l(far),
-        arm.move_l(p, v=10.0),
-        arm.move_l(p, a=100.0),
+        arm.move_l(p, speed_m_s=10.0),
+        arm.move_l(p, accel_m_s2=100.0),
         arm.move_l([np.nan] * 6),
-        arm.move_j(arm.joints(), v=5.0),
+        arm.move_j(arm.joints(), speed_rad_s=5.0),
         arm.move_j([7.0, 0, 0, 0, 0, 0]),
-        arm.speed_l([0.5, 0, 0, 0, 0, 0], t=0.1),
-        arm.speed_l([0, 0, -0.1, 0, 0, 0], t=9.0),  # would leave the workspace (z < -0.2)
-        arm.speed_l([0.01, 0, 0, 0, 0, 0], t=100.0),
+        arm.speed_l([0.5, 0, 0, 0, 0, 0], time_s=0.1),
+        arm.speed_l([0, 0, -0.1, 0, 0, 0], time_s=9.0),  # would leave the workspace (z < -0.2)
+        arm.speed_l([0.01, 0, 0, 0, 0, 0], time_s=100.0),
         arm.servo_path([far]),
         arm.move_until([0, 0, 0], 0.01, _empty(), bool),
         arm.move_until([0, 0, -1], 1.0, _empty(), bool),
         arm.set_payload(50.0, [0, 0, 0]),
+        arm.stop(1.0, joint_space=True),  # m/s² for a joint-space stop
+        arm.stop(decel_rad_s2=1.0),  # rad/s² for a linear stop
     ]
     for call in bad_calls:
         with pytest.raises(IllegalRequest):
@@ -397,9 +398,9 @@ async def test_cb3_controller_at_125_hz() -> None:
             target[2] -= 0.01
             end = await arm.move_l(target, timeout_s=WAIT)
             assert np.allclose(end.tcp_pose[:3], target[:3], atol=1e-3)
-            seq = await arm.speed_l([0, 0, 0.02, 0, 0, 0], t=2.0)
+            seq = await arm.speed_l([0, 0, 0.02, 0, 0, 0], time_s=2.0)
             await arm.rtde.wait_for(lambda s: abs(s["actual_TCP_speed"][2]) > 0.005, WAIT)
-            arm._hb_task.cancel()  # type: ignore[union-attr]
+            arm.program.heartbeat_task.cancel()  # type: ignore[union-attr]
             with pytest.raises(WatchdogTripped):
                 await arm.wait_done(seq, WAIT)
     finally:

@@ -80,7 +80,7 @@ async def test_watchdog_when_the_client_process_stalls(fake_process: dict[str, i
     )
     async with Arm(cfg) as arm:
         y0 = arm.tcp_pose()[1]
-        seq = await arm.speed_l([0, 0.05, 0, 0, 0, 0], t=5.0)
+        seq = await arm.speed_l([0, 0.05, 0, 0, 0, 0], time_s=5.0)
         await arm.rtde.wait_for(lambda s: abs(s["actual_TCP_speed"][1]) > 0.01, WAIT)
         # Block this whole process for 0.6 s: no heartbeat and no reading, as in a hang.
         stalled = time.monotonic()

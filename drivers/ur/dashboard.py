@@ -12,6 +12,7 @@ import contextlib
 import re
 
 from sdi_hw.drivers.ur.errors import ControllerRefused, IllegalRequest, LinkLost, ProtocolError
+from sdi_hw.drivers.ur.modes import RobotMode
 
 GREETING_PREFIX = "Connected: Universal Robots Dashboard Server"
 #: URCL waits up to 10 s for the greeting (the first read after connect can be slow).
@@ -22,10 +23,8 @@ REPLY_TIMEOUT_S = 2.5
 MAX_LINE = 4096
 _SAFE = re.compile(r"^[ -~]*$")
 
-ROBOT_MODES = (
-    "NO_CONTROLLER DISCONNECTED CONFIRM_SAFETY BOOTING POWER_OFF POWER_ON IDLE BACKDRIVE "
-    "RUNNING UPDATING_FIRMWARE"
-).split()
+#: The names ``robotmode`` answers (those of RTDE's ``robot_mode``).
+ROBOT_MODES: tuple[str, ...] = tuple(m.name for m in RobotMode)
 
 
 class DashboardClient:

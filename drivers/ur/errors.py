@@ -6,7 +6,10 @@
 - the controller (``ControllerRefused``, ``ControllerFault``): it understood and said no, or the
   arm stopped (protective stop, e-stop, script exception, watchdog);
 - the caller (``IllegalRequest``): a command outside the configured limits, refused before
-  anything is sent.
+  anything is sent; ``CommandPreempted``: the caller's own later command replaced it;
+- the clock (``CommandTimeout``, a ``TimeoutError``): not acknowledged or finished in time.
+
+A guarded move that never trips raises the core's ``sdi_hw.errors.GuardNotTripped``.
 """
 
 from __future__ import annotations
@@ -32,6 +35,10 @@ class VersionMismatch(URError):
 
 class ControllerRefused(URError):
     """The controller understood a request and refused it (its own words in the message)."""
+
+
+class ScriptRefused(ControllerRefused):
+    """The controller would not run our script (C210: not in Remote Control mode)."""
 
 
 class VariableNotFound(ControllerRefused):
@@ -78,6 +85,10 @@ class ProgramStopped(ControllerFault):
 
 class WatchdogTripped(ControllerFault):
     """The control program's heartbeat watchdog stopped the arm."""
+
+
+class CommandPreempted(URError):
+    """A later command replaced this one before it finished (e.g. ``stop()`` during a move)."""
 
 
 class CommandTimeout(URError, TimeoutError):

@@ -7,7 +7,7 @@ the millimetre for this purpose).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 
@@ -18,7 +18,7 @@ UR10_A = (0.0, -0.612, -0.5723, 0.0, 0.0, 0.0)
 UR10_ALPHA = (np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0)
 
 
-def flange_matrix(q: Sequence[float]) -> np.ndarray:
+def flange_matrix(q: Iterable[float]) -> np.ndarray:
     """4×4 base→flange transform for joint angles ``q`` (rad)."""
     t = np.eye(4)
     for theta, d, a, alpha in zip(q, UR10_D, UR10_A, UR10_ALPHA, strict=True):
@@ -34,6 +34,6 @@ def flange_matrix(q: Sequence[float]) -> np.ndarray:
     return t
 
 
-def tcp_pose(q: Sequence[float], tcp: Sequence[float]) -> np.ndarray:
+def tcp_pose(q: Iterable[float], tcp: Sequence[float]) -> np.ndarray:
     """UR pose of the TCP (offset ``tcp`` from the flange) for joints ``q``."""
     return matrix_to_pose(flange_matrix(q) @ pose_to_matrix(tcp))

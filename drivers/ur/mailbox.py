@@ -10,7 +10,7 @@ counter, the watchdog trip count, the session token and the running motion's cod
 from __future__ import annotations
 
 import enum
-from collections.abc import Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 from sdi_hw.drivers.ur.rtde.variables import double_in, int_in, int_out
@@ -81,42 +81,42 @@ class Command:
         return [seq, int(self.code), *map(float, padded)]
 
 
-def _six(v: Sequence[float]) -> tuple[float, ...]:
+def _six(v: Iterable[float]) -> tuple[float, ...]:
     t = tuple(float(x) for x in v)
     if len(t) != 6:
         raise ValueError(f"six numbers expected, got {len(t)}")
     return t
 
 
-def movel(pose: Sequence[float], a: float, v: float) -> Command:
-    return Command(Code.MOVEL, (*_six(pose), a, v))
+def movel(pose: Iterable[float], accel_m_s2: float, speed_m_s: float) -> Command:
+    return Command(Code.MOVEL, (*_six(pose), accel_m_s2, speed_m_s))
 
 
-def movej(q: Sequence[float], a: float, v: float) -> Command:
-    return Command(Code.MOVEJ, (*_six(q), a, v))
+def movej(joints: Iterable[float], accel_rad_s2: float, speed_rad_s: float) -> Command:
+    return Command(Code.MOVEJ, (*_six(joints), accel_rad_s2, speed_rad_s))
 
 
-def speedl(twist: Sequence[float], a: float, t: float) -> Command:
-    return Command(Code.SPEEDL, (*_six(twist), a, t))
+def speedl(twist: Iterable[float], accel_m_s2: float, time_s: float) -> Command:
+    return Command(Code.SPEEDL, (*_six(twist), accel_m_s2, time_s))
 
 
-def servo(pose: Sequence[float], t: float, lookahead: float, gain: float) -> Command:
-    return Command(Code.SERVO, (*_six(pose), t, lookahead, gain))
+def servo(pose: Iterable[float], time_s: float, lookahead_s: float, gain: float) -> Command:
+    return Command(Code.SERVO, (*_six(pose), time_s, lookahead_s, gain))
 
 
-def stopl(a: float) -> Command:
-    return Command(Code.STOPL, (0.0,) * 6 + (a,))
+def stopl(decel_m_s2: float) -> Command:
+    return Command(Code.STOPL, (0.0,) * 6 + (decel_m_s2,))
 
 
-def stopj(a: float) -> Command:
-    return Command(Code.STOPJ, (0.0,) * 6 + (a,))
+def stopj(decel_rad_s2: float) -> Command:
+    return Command(Code.STOPJ, (0.0,) * 6 + (decel_rad_s2,))
 
 
-def set_tcp(pose: Sequence[float]) -> Command:
+def set_tcp(pose: Iterable[float]) -> Command:
     return Command(Code.SET_TCP, _six(pose))
 
 
-def set_payload(mass_kg: float, cog_m: Sequence[float]) -> Command:
+def set_payload(mass_kg: float, cog_m: Iterable[float]) -> Command:
     cog = tuple(float(x) for x in cog_m)
     if len(cog) != 3:
         raise ValueError("the centre of gravity has three coordinates")

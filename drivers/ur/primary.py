@@ -172,9 +172,13 @@ def decode_robot_state(body: bytes) -> list[RobotModeData]:
             raise ProtocolError(f"ROBOT_STATE sub-package size {size} does not fit")
         if sub == SUB_ROBOT_MODE_DATA and size >= 5 + 8 + 7 + 1:
             ts = struct.unpack_from(">Q", body, pos + 5)[0]
-            flags = struct.unpack_from(">7?", body, pos + 13)
+            connected, enabled, power, estop, pstop, running, paused = struct.unpack_from(
+                ">7?", body, pos + 13
+            )
             mode = struct.unpack_from(">b", body, pos + 20)[0]
-            out.append(RobotModeData(ts, *flags, mode))
+            out.append(
+                RobotModeData(ts, connected, enabled, power, estop, pstop, running, paused, mode)
+            )
         pos += size
     return out
 

@@ -11,13 +11,9 @@ import argparse
 import asyncio
 from typing import Any
 
-from sdi_hw.drivers.ur.arm import (
-    ROBOT_MODE_NAMES,
-    RUNTIME_STATE_NAMES,
-    SAFETY_MODE_NAMES,
-)
 from sdi_hw.drivers.ur.dashboard import DashboardClient
 from sdi_hw.drivers.ur.errors import URError
+from sdi_hw.drivers.ur.modes import RobotMode, RuntimeState, SafetyMode, name_of
 from sdi_hw.drivers.ur.primary import PrimaryClient
 from sdi_hw.drivers.ur.rtde.client import RTDEClient
 from sdi_hw.output import emit_json, progress
@@ -64,11 +60,11 @@ async def probe(args: argparse.Namespace) -> dict[str, Any]:
         out["controller_version"] = str(v)
         out["rtde_protocol"] = rtde.protocol
         out["rtde_frequency_hz"] = rtde.frequency_hz
-        out["robot_mode"] = ROBOT_MODE_NAMES.get(int(state["robot_mode"]), "UNKNOWN")  # type: ignore[arg-type]
-        out["safety_mode"] = SAFETY_MODE_NAMES.get(int(state["safety_mode"]), "UNKNOWN")  # type: ignore[arg-type]
-        out["runtime_state"] = RUNTIME_STATE_NAMES.get(int(state["runtime_state"]), "UNKNOWN")  # type: ignore[arg-type]
-        out["tcp_pose"] = list(state["actual_TCP_pose"])  # type: ignore[arg-type]
-        out["joints"] = list(state["actual_q"])  # type: ignore[arg-type]
+        out["robot_mode"] = name_of(RobotMode, state.integer("robot_mode"))
+        out["safety_mode"] = name_of(SafetyMode, state.integer("safety_mode"))
+        out["runtime_state"] = name_of(RuntimeState, state.integer("runtime_state"))
+        out["tcp_pose"] = list(state.vector("actual_TCP_pose"))
+        out["joints"] = list(state.vector("actual_q"))
     progress(f"secondary {args.host}:{args.secondary_port} …")
     sec = PrimaryClient(args.host, args.secondary_port, args.timeout)
     try:

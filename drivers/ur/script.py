@@ -138,7 +138,11 @@ def render_control_program(settings: Mapping[str, float | int], template: str | 
     for name, value in settings.items():
         pattern = re.compile(_GLOBAL_LINE.format(name=re.escape(validate_name(name))), re.M)
         literal = format_int(value) if isinstance(value, int) else format_number(value)
-        text, n = pattern.subn(lambda m, lit=literal: m.group(1) + lit, text, count=1)
+
+        def setting(m: re.Match[str], lit: str = literal) -> str:
+            return m.group(1) + lit
+
+        text, n = pattern.subn(setting, text, count=1)
         if n != 1:
             raise IllegalRequest(f"the control program has no setting {name!r}")
     if not text.endswith("\n"):

@@ -1,0 +1,113 @@
+"""The arm's safety and program state, watched on every RTDE state.
+
+``SafetyMonitor`` turns changes of ``safety_mode`` and ``runtime_state`` into ``SafetyEvent``s
+(a queue and synchronous listeners) and keeps the protective- and emergency-stop flags the
+executive polls. ``fault_in`` says why a state does not allow a command (the mailbox client
+checks it on every state it waits on).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import enum
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from sdi_hw.drivers.ur import mailbox as mb
+from sdi_hw.drivers.ur.errors import (
+    ControllerFault,
+    EmergencyStop,
+    ProgramStopped,
+    ProtectiveStop,
+    URError,
+)
+from sdi_hw.drivers.ur.modes import (
+    EMERGENCY_STOPS,
+    MAY_MOVE,
+    RuntimeState,
+    SafetyMode,
+    name_of,
+)
+from sdi_hw.drivers.ur.rtde.state import RTDEState
+
+
+class SafetyEventKind(enum.Enum):
+    PROTECTIVE_STOP = "protective_stop"
+    EMERGENCY_STOP = "emergency_stop"
+    NORMAL = "normal"
+    PROGRAM_STOPPED = "program_stopped"
+    SCRIPT_ERROR = "script_error"
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyEvent:
+    kind: SafetyEventKind
+    t: float
+    safety_mode: int
+    detail: str = ""
+
+
+def fault_in(s: RTDEState, session: int) -> URError | None:
+    """Why ``s`` allows no command: a stop, a safety fault, or our program not running."""
+    mode = s.integer("safety_mode")
+    if mode == SafetyMode.PROTECTIVE_STOP:
+        return ProtectiveStop("the arm is in a protective stop")
+    if mode in EMERGENCY_STOPS:
+        return EmergencyStop(f"the arm is emergency-stopped ({SafetyMode(mode).name})")
+    if mode not in MAY_MOVE:
+        return ControllerFault(f"safety mode {name_of(SafetyMode, mode, str(mode))}")
+    runtime = s.integer("runtime_state")
+    if runtime != RuntimeState.PLAYING or s[mb.SESSION] != session:
+        name = name_of(RuntimeState, runtime, "?")
+        return ProgramStopped(f"the control program is not running (runtime {name})")
+    return None
+
+
+class SafetyMonitor:
+    """Safety-mode and program-state changes as events and flags (fed every RTDE state)."""
+
+    def __init__(self) -> None:
+        self.events: asyncio.Queue[SafetyEvent] = asyncio.Queue(maxsize=256)
+        self.event_listeners: list[Callable[[SafetyEvent], None]] = []
+        self.protective_stopped = asyncio.Event()
+        self.emergency_stopped = asyncio.Event()
+        #: When the last protective or emergency stop began (monotonic), for the unlock delay.
+        self.last_stop_at: float | None = None
+        self._last_safety: int | None = None
+        self._last_runtime: int | None = None
+
+    def emit(self, kind: SafetyEventKind, mode: int, detail: str = "") -> None:
+        ev = SafetyEvent(kind, time.monotonic(), mode, detail)
+        with contextlib.suppress(asyncio.QueueFull):
+            self.events.put_nowait(ev)
+        for listener in self.event_listeners:
+            listener(ev)
+
+    def on_state(self, s: RTDEState) -> None:
+        """An RTDE listener: events on every change of safety mode or runtime state."""
+        mode = s.integer("safety_mode")
+        runtime = s.integer("runtime_state")
+        if mode != self._last_safety:
+            if mode == SafetyMode.PROTECTIVE_STOP:
+                self.last_stop_at = time.monotonic()
+                self.protective_stopped.set()
+                self.emit(SafetyEventKind.PROTECTIVE_STOP, mode)
+            elif mode in EMERGENCY_STOPS:
+                self.last_stop_at = time.monotonic()
+                self.emergency_stopped.set()
+                self.emit(SafetyEventKind.EMERGENCY_STOP, mode)
+            elif mode in MAY_MOVE and self._last_safety is not None:
+                self.protective_stopped.clear()
+                self.emergency_stopped.clear()
+                self.emit(SafetyEventKind.NORMAL, mode)
+            self._last_safety = mode
+        if runtime != self._last_runtime:
+            if self._last_runtime == RuntimeState.PLAYING and runtime == RuntimeState.STOPPED:
+                self.emit(SafetyEventKind.PROGRAM_STOPPED, mode)
+            self._last_runtime = runtime
+
+    def on_script_error(self, err: URError) -> None:
+        """The control program reported an error (or was refused) on the secondary interface."""
+        self.emit(SafetyEventKind.SCRIPT_ERROR, self._last_safety or 0, str(err))
