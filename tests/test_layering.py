@@ -21,15 +21,36 @@ FOLDERS = {
     "calibration": "sdi_hw.calibration",
     "fakes": "sdi_hw.fakes",
 }
-LAYERS = ("sdi_hw.drivers", "sdi_hw.executive", "sdi_hw.calibration", "sdi_hw.fakes", "sdi_hw.cli")
+LAYERS = (
+    "sdi_hw.drivers",
+    "sdi_hw.executive",
+    "sdi_hw.calibration",
+    "sdi_hw.fakes",
+    "sdi_hw.service",
+    "sdi_hw.cli",
+)
 #: What each layer must not import (by dotted prefix). The core is everything in sdi_hw that is
 #: not a layer: geometry, config, errors, output, mechanics, planner, record, report, plots.
 BANNED: dict[str, tuple[str, ...]] = {
     "core": LAYERS,
-    "sdi_hw.drivers": ("sdi_hw.fakes", "sdi_hw.executive", "sdi_hw.calibration", "sdi_hw.cli"),
-    "sdi_hw.fakes": ("sdi_hw.drivers", "sdi_hw.executive", "sdi_hw.calibration", "sdi_hw.cli"),
-    "sdi_hw.executive": ("sdi_hw.fakes", "sdi_hw.calibration", "sdi_hw.cli"),
-    "sdi_hw.calibration": ("sdi_hw.fakes", "sdi_hw.cli"),
+    "sdi_hw.drivers": (
+        "sdi_hw.fakes",
+        "sdi_hw.executive",
+        "sdi_hw.calibration",
+        "sdi_hw.service",
+        "sdi_hw.cli",
+    ),
+    "sdi_hw.fakes": (
+        "sdi_hw.drivers",
+        "sdi_hw.executive",
+        "sdi_hw.calibration",
+        "sdi_hw.service",
+        "sdi_hw.cli",
+    ),
+    "sdi_hw.executive": ("sdi_hw.fakes", "sdi_hw.calibration", "sdi_hw.service", "sdi_hw.cli"),
+    "sdi_hw.calibration": ("sdi_hw.fakes", "sdi_hw.service", "sdi_hw.cli"),
+    #: The service: top of the stack beside the CLI; it may run the simulated cell (fakes).
+    "sdi_hw.service": ("sdi_hw.cli",),
     "sdi_hw.cli": (),
 }
 #: Names that were top-level packages before the one import name: importing them is a mistake.
@@ -218,6 +239,12 @@ def test_layering_check_catches_every_kind_of_bad_import() -> None:
         ("sdi_hw.executive.cell", "from sdi_hw.fakes.cell_process import SimChild", True),
         ("sdi_hw.calibration.ft", "from sdi_hw.executive.cell import connect_cell", False),
         ("sdi_hw.cli.run", "from sdi_hw.fakes.cell_process import SimChild", False),
+        ("sdi_hw.service.runner", "from sdi_hw.executive.cell import connect_cell", False),
+        ("sdi_hw.service.runner", "from sdi_hw.fakes.cell_process import SimChild", False),
+        ("sdi_hw.service.server", "from sdi_hw.cli.control import run", True),
+        ("sdi_hw.cli.control", "from sdi_hw.service.client import Client", False),
+        ("sdi_hw.executive.cell", "from sdi_hw.service.lock import hold_cell", True),
+        ("sdi_hw.logs", "from sdi_hw.service.notify import Notifier", True),
     ],
 )
 def test_layering_rule(module: str, source: str, bad: bool) -> None:

@@ -23,6 +23,12 @@ COMMANDS: dict[str, str] = {
     "probe": "sdi_hw.cli.device",
     "sim": "sdi_hw.fakes.cell_cli",
     "trials": "sdi_hw.cli.trials",
+    "service": "sdi_hw.cli.service",
+    "status": "sdi_hw.cli.control",
+    "start": "sdi_hw.cli.control",
+    "abort": "sdi_hw.cli.control",
+    "retry": "sdi_hw.cli.control",
+    "recover": "sdi_hw.cli.control",
 }
 
 HELPS: dict[str, str] = {
@@ -33,6 +39,12 @@ HELPS: dict[str, str] = {
     "probe": "connect to a real or fake device and report (ur, gripper, ft300, webcam)",
     "sim": "start the simulated cell: every device fake around one MuJoCo world",
     "trials": "run N insertions with randomised noise, positioning error and friction",
+    "service": "serve the cell: a long-running process driven by the commands below (systemd)",
+    "status": "the service's state, current run, device links and last runs (--watch: follow)",
+    "start": "ask the service to start a run (--wait: until it ends)",
+    "abort": "ask the service to abort the run now (returns once the arm is stopping)",
+    "retry": "ask the service to retry after an abort or a fault (--wait: until it ends)",
+    "recover": "ask the service to recover the arm after a protective stop",
 }
 
 
