@@ -38,6 +38,10 @@ class Systemd(asyncio.DatagramProtocol):
     def __init__(self) -> None:
         self.messages: list[tuple[float, str]] = []
         self._arrived = asyncio.Event()
+        self.transport: asyncio.BaseTransport | None = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self.transport = transport
 
     def datagram_received(self, data: bytes, addr: object) -> None:
         self.messages.append((time.monotonic(), data.decode()))
@@ -90,14 +94,16 @@ def _env(tmp_path: Path, notify: str | None) -> dict[str, str]:
 
 
 async def start_service(
+    services: list[Service],
     tmp_path: Path,
     *argv: str,
     name: str = "a",
     control: str | None = None,
     until: str = "READY=1",
 ) -> Service:
-    """``sdi service`` (scripted double) with its own notify socket; waits for a line
-    starting with ``until`` (or its exit). ``control``: the control socket's name."""
+    """``sdi service`` (scripted double) with its own notify socket, added to ``services``;
+    waits for a line starting with ``until`` (or its exit). ``control``: the control socket's
+    name."""
     notify = str(tmp_path / f"notify-{name}.sock")
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     sock.bind(notify)
@@ -114,6 +120,7 @@ async def start_service(
             stderr=err,
         )
     service = Service(proc, path, systemd, log)
+    services.append(service)  # stopped by the fixture whatever happens next
 
     def started() -> bool:
         return any(line.startswith(until) for _, m in systemd.messages for line in m.splitlines())
@@ -137,13 +144,14 @@ async def services() -> AsyncIterator[list[Service]]:
         if s.proc.returncode is None:
             s.proc.kill()
             await s.proc.wait()
+        if s.systemd.transport is not None:
+            s.systemd.transport.close()
 
 
 async def test_ready_watchdog_status_then_sigterm_aborts_the_run_and_exits_0(
     tmp_path: Path, services: list[Service]
 ) -> None:
-    svc = await start_service(tmp_path, "--sim", "--scenario", "down:ft300")
-    services.append(svc)
+    svc = await start_service(services, tmp_path, "--sim", "--scenario", "down:ft300")
     systemd = svc.systemd
     ((t_ready, ready),) = [(t, m) for t, m in systemd.messages if "READY=1" in m]
     # READY only once the socket listens; the device that is down does not hold it back.
@@ -172,8 +180,7 @@ async def test_ready_watchdog_status_then_sigterm_aborts_the_run_and_exits_0(
 async def test_a_stalled_loop_stops_the_watchdog_pings(
     tmp_path: Path, services: list[Service]
 ) -> None:
-    svc = await start_service(tmp_path, "--sim")
-    services.append(svc)
+    svc = await start_service(services, tmp_path, "--sim")
     systemd = svc.systemd
     await systemd.wait_for(lambda: len(systemd.times("WATCHDOG=1")) >= 3, "pings")
     t_sent = time.monotonic()
@@ -192,8 +199,7 @@ async def test_a_stalled_loop_stops_the_watchdog_pings(
 async def test_a_second_signal_exits_at_once_after_the_stop_was_sent(
     tmp_path: Path, services: list[Service]
 ) -> None:
-    svc = await start_service(tmp_path, "--sim")
-    services.append(svc)
+    svc = await start_service(services, tmp_path, "--sim")
     await svc.request(p.Start(scenario="slow-stop"))
     svc.proc.send_signal(signal.SIGTERM)  # the abort hangs after sending the stop
     await svc.systemd.wait_for(lambda: bool(svc.systemd.times("STOPPING=1")), "STOPPING=1")
@@ -212,19 +218,18 @@ async def test_a_second_service_on_the_same_cell_is_refused_with_the_holders_pid
     cell = tmp_path / "cell.toml"
     cell.write_text('records_dir = "records"\n')
     (tmp_path / "alias.toml").symlink_to(cell)
-    first = await start_service(tmp_path, "--config", str(cell))
-    services.append(first)
+    first = await start_service(services, tmp_path, "--config", str(cell))
     status = await first.request(p.StatusRequest())
     assert status["service"]["records_dir"] == str(tmp_path / "records")  # type: ignore[index]
-    second = await start_service(tmp_path, "--config", str(tmp_path / "alias.toml"), name="b")
-    services.append(second)
+    second = await start_service(
+        services, tmp_path, "--config", str(tmp_path / "alias.toml"), name="b"
+    )
     assert await second.exit_code() == 1
     err = await second.stderr()
     assert f"the cell {cell} is held by pid {first.proc.pid}" in err
     assert not second.systemd.times("READY=1")
     # And a second service on the same socket is refused with that one's pid.
-    third = await start_service(tmp_path, "--sim", name="c", control="a")
-    services.append(third)
+    third = await start_service(services, tmp_path, "--sim", name="c", control="a")
     assert await third.exit_code() == 1
     assert f"a service with pid {first.proc.pid} already listens at {first.socket}" in (
         await third.stderr()
@@ -236,8 +241,9 @@ async def test_a_second_service_on_the_same_cell_is_refused_with_the_holders_pid
 async def test_while_starting_status_says_so_and_a_signal_stops_it_cleanly(
     tmp_path: Path, services: list[Service]
 ) -> None:
-    svc = await start_service(tmp_path, "--sim", "--scenario", "never-ready", until="STATUS=")
-    services.append(svc)
+    svc = await start_service(
+        services, tmp_path, "--sim", "--scenario", "never-ready", until="STATUS="
+    )
     status = await svc.request(p.StatusRequest())
     assert status["service"]["state"] == "starting"  # type: ignore[index]
     assert status["cell"]["state"] == "starting"  # type: ignore[index]

@@ -49,9 +49,11 @@ def holder(cell: Path, tmp_path: Path) -> Iterator[subprocess.Popen[str]]:
     assert proc.stdout is not None
     assert proc.stdout.readline().strip().endswith(".lock")  # it holds the lock now
     yield proc
-    if proc.poll() is None:
-        proc.kill()
+    assert proc.stdin is not None
+    if not proc.stdin.closed:
+        proc.stdin.close()  # it lets go and exits
     proc.wait(10)
+    proc.stdout.close()
 
 
 def release(proc: subprocess.Popen[str]) -> None:
