@@ -1,5 +1,5 @@
-"""The expedited card through ``sdi run``'s own code (``sdi_hw.cli.run.insert_once``: a child
-``sdi sim``, the real drivers over the wire), N times, against the paper's figures: cycle
+"""The expedited card through ``sdi run``'s own code (``sdi_hw.cli.insertion.insert_once``: a
+child ``sdi sim``, the real drivers over the wire), N times, against the paper's figures: cycle
 (contact G → release) ≤ 7 s on average, regrasp ≤ 2.5 s.
 
 Each run's cycle, regrasp, phases, the contact guards' trip values and the peak wrist force
@@ -27,7 +27,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench._machine import machine
-from sdi_hw.cli.run import insert_once
+from sdi_hw.cli.insertion import insert_once
 from sdi_hw.config import load_scenario
 from sdi_hw.record.reader import read_record
 

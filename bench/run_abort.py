@@ -33,7 +33,7 @@ from prompt_toolkit.input import create_pipe_input
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench._machine import machine
-from sdi_hw.cli.run import insert_once
+from sdi_hw.cli.insertion import insert_once
 from sdi_hw.cli.trials import PAPER, run_trials
 from sdi_hw.config import load_scenario, scenario_names
 from sdi_hw.record.reader import read_record

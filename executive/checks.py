@@ -1,14 +1,46 @@
-"""Refuse a run before anything moves: the plan must be feasible and fit the scenario and cell."""
+"""Refuse a run before anything moves: the plan must be feasible and fit the scenario and cell.
+
+``checked_run`` plans (unless given a plan) and checks, once: the executive of a checked run
+(``Executive.for_run``, what ``sdi_hw.executive.session`` starts) does not check again.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from sdi_hw.config.task import Scenario
 from sdi_hw.executive.errors import ScenarioRefused
+from sdi_hw.executive.options import CellOptions
 from sdi_hw.executive.ports import PlanLike
-from sdi_hw.executive.procedure import CellOptions
+from sdi_hw.planner import plan as plan_scenario
 
 #: The primitives a plan's path must contain, in this order.
 PRIMITIVES = ("tilt", "regrasp", "tilt2", "tuck")
+
+
+@dataclass(frozen=True)
+class CheckedRun:
+    """A scenario, its plan and the cell options, accepted together by ``check_run``."""
+
+    scenario: Scenario
+    plan: PlanLike
+    options: CellOptions
+
+
+def checked_run(
+    sc: Scenario, plan: PlanLike | None = None, options: CellOptions | None = None
+) -> CheckedRun:
+    """Plan ``sc`` with ``sdi_hw.planner`` unless ``plan`` is given, and check the three together;
+    ``ScenarioRefused`` (naming the value and the rule) before anything moves. The planner is
+    CPU work: an event loop runs this in a thread."""
+    opt = options or CellOptions()
+    if plan is None:
+        try:
+            plan = plan_scenario(sc)
+        except (ValueError, ArithmeticError) as exc:
+            raise ScenarioRefused(f"scenario {sc.name}: the planner failed: {exc}") from exc
+    check_run(sc, plan, opt)
+    return CheckedRun(sc, plan, opt)
 
 
 def check_run(sc: Scenario, plan: PlanLike, opt: CellOptions) -> None:

@@ -1,4 +1,5 @@
-"""The operator's terminal during a run: one live progress line, and single keys.
+"""The operator's terminal during a run: one live progress line, and single keys (``operate``);
+without a terminal, one line per state entered (``straight_through``).
 
 Keys: ``a`` abort, ``r`` retry (after an abort or a fault), ``q`` quit (aborting first if the
 run is still going). In raw mode Ctrl-C arrives as a key, not as SIGINT, and it aborts too.
@@ -18,9 +19,12 @@ from prompt_toolkit.keys import Keys
 
 from sdi_hw.executive.errors import ExecutiveError
 from sdi_hw.executive.machine import Executive, RunSummary
+from sdi_hw.output import progress as print_progress
 
 #: Progress line refresh: 5 Hz reads comfortably and costs nothing.
 PROGRESS_PERIOD_S = 0.2
+#: How often the run without a terminal looks for a new state to print (s).
+STATE_POLL_S = 0.1
 
 ABORT_KEYS = frozenset({"a", "A", Keys.ControlC.value})
 RETRY_KEYS = frozenset({"r", "R"})
@@ -133,3 +137,23 @@ async def operate(
             if not run.done():
                 await ex.request_abort("console closed")
                 await asyncio.gather(run, return_exceptions=True)
+
+
+async def straight_through(ex: Executive) -> RunSummary:
+    """No terminal: run to the end, one stderr line per state entered."""
+
+    async def states() -> None:
+        last = None
+        while True:
+            snap = ex.snapshot()
+            if snap["state"] != last:
+                last = snap["state"]
+                print_progress(progress_line(snap))
+            await asyncio.sleep(STATE_POLL_S)
+
+    ticker = asyncio.create_task(states())
+    try:
+        return await ex.run()
+    finally:
+        ticker.cancel()
+        await asyncio.gather(ticker, return_exceptions=True)

@@ -1,4 +1,9 @@
-"""The executive's errors: each names what failed; a fault keeps where, and the last readings."""
+"""The executive's errors: each names what failed; a fault keeps where, and the last readings.
+
+A guarded move that never trips is the core's ``sdi_hw.errors.GuardNotTripped`` (one event, one
+name, whether the arm or the executive's own backstop found it); it is imported here only for
+``executive/adapters.py``, which still imports it from this module.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from sdi_hw.errors import ConfigError, SdiError
+from sdi_hw.errors import GuardNotTripped as GuardNotTripped  # re-export (adapters.py)
 
 
 class ExecutiveError(SdiError):
@@ -14,24 +20,6 @@ class ExecutiveError(SdiError):
 
 class ScenarioRefused(ConfigError):
     """The scenario or plan cannot be run; raised before anything moves."""
-
-
-class GuardTimeout(ExecutiveError):
-    """A force guard never tripped within its move's time (and distance) budget."""
-
-    def __init__(self, guard: str, threshold_n: float, max_seen_n: float, after_s: float) -> None:
-        self.guard = guard
-        self.threshold_n = threshold_n
-        self.max_seen_n = max_seen_n
-        self.after_s = after_s
-        super().__init__(
-            f"guard {guard!r} never tripped: threshold {threshold_n:.2f} N, "
-            f"largest reading {max_seen_n:.2f} N in {after_s:.2f} s"
-        )
-
-
-class GuardNotTripped(ExecutiveError):
-    """A guarded move covered its whole distance (or its samples ended) without tripping."""
 
 
 class ForceLimitExceeded(ExecutiveError):
@@ -50,12 +38,21 @@ class ArmSafetyStop(ExecutiveError):
     """The arm reported a protective stop or an emergency stop."""
 
 
-class StepTimeout(ExecutiveError):
+class StepTimeout(ExecutiveError, TimeoutError):
     """A state's work outlived the state's deadline."""
 
 
 class MotionTimeout(StepTimeout):
     """A motion (a servo stream or a linear move) was not done within its time budget."""
+
+
+class SoftForceLimit(ExecutiveError):
+    """The wrist force passed a phase's soft limit (below ``max_force_n``): the phase eases off
+    (the compliant tuck catches it; it is no fault)."""
+
+    def __init__(self, force_n: float) -> None:
+        super().__init__(f"wrist force {force_n:.1f} N over the soft limit")
+        self.force_n = force_n
 
 
 @dataclass(frozen=True)

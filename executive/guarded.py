@@ -3,8 +3,8 @@
 The sensor is tared first (the move is linear, so the gravity load on the sensor stays what it
 was at the tare); the guard measures along a direction in the sensor frame; the arm stops in
 the same loop step as the tripping sample. A guard that never trips (distance used up, or the
-move outran its time budget) raises ``GuardTimeout`` naming the guard, its threshold and the
-largest reading seen.
+move outran its time budget) raises the core's ``GuardNotTripped`` naming the guard, its
+threshold and the largest reading seen.
 """
 
 from __future__ import annotations
@@ -17,11 +17,19 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from sdi_hw.config.task import Guard
-from sdi_hw.executive.errors import ExecutiveError, GuardNotTripped, GuardTimeout
+from sdi_hw.errors import GuardNotTripped
+from sdi_hw.executive.errors import ExecutiveError
 from sdi_hw.executive.guards import ForceGuard, unit
-from sdi_hw.executive.ports import ArmPort, ForceSensorPort, SubscriptionLike, WrenchLike
+from sdi_hw.executive.ports import (
+    ArmPort,
+    ForceSensorPort,
+    GuardResultLike,
+    SubscriptionLike,
+    WrenchLike,
+)
 from sdi_hw.executive.trajectory import to_matrix
 
 #: Extra time a guarded move may run beyond distance/speed plus its ramp before the executive
@@ -51,6 +59,21 @@ def _distance_mm(a: Sequence[float], b: Sequence[float]) -> float:
     return float(np.linalg.norm(d)) * 1e3
 
 
+def guard_not_tripped(
+    guard: str, threshold_n: float, max_seen_n: float, after_s: float
+) -> GuardNotTripped:
+    """The error of a force guard that never tripped, naming it, its threshold, the largest
+    reading and how long it watched."""
+    return GuardNotTripped(
+        f"guard {guard!r} never tripped: threshold {threshold_n:.2f} N, "
+        f"largest reading {max_seen_n:.2f} N in {after_s:.2f} s",
+        guard=guard,
+        threshold_n=threshold_n,
+        max_seen_n=max_seen_n,
+        after_s=after_s,
+    )
+
+
 @contextlib.contextmanager
 def subscription(ft: ForceSensorPort) -> Iterator[SubscriptionLike]:
     """A wrench subscription that is closed however the block ends."""
@@ -62,7 +85,7 @@ def subscription(ft: ForceSensorPort) -> Iterator[SubscriptionLike]:
 
 
 def sensor_direction(
-    tcp_pose: Sequence[float], direction_base: Sequence[float], r_tool_sensor: np.ndarray
+    tcp_pose: Sequence[float], direction_base: ArrayLike, r_tool_sensor: np.ndarray
 ) -> np.ndarray:
     """A base-frame direction in the sensor frame, at the current tool orientation."""
     r_base_sensor = to_matrix(tcp_pose)[:3, :3] @ r_tool_sensor
@@ -75,8 +98,8 @@ async def guarded_move(
     *,
     name: str,
     guard: Guard,
-    move_dir_base: Sequence[float],
-    measure_dir_base: Sequence[float] | None,
+    move_dir_base: ArrayLike,
+    measure_dir_base: ArrayLike | None,
     speed_mm_s: float,
     max_travel_mm: float,
     accel_m_s2: float,
@@ -113,22 +136,27 @@ async def guarded_move(
 
     t0 = time.monotonic()
 
-    def not_tripped() -> GuardTimeout:
-        return GuardTimeout(name, guard.threshold_n, max(fg.max_seen_n, 0.0), time.monotonic() - t0)
+    def not_tripped() -> GuardNotTripped:
+        return guard_not_tripped(
+            name, guard.threshold_n, max(fg.max_seen_n, 0.0), time.monotonic() - t0
+        )
 
-    async def stage(sub: SubscriptionLike, mm_s: float, travel_mm: float) -> Any:
+    async def stage(sub: SubscriptionLike, mm_s: float, travel_mm: float) -> GuardResultLike | None:
+        """One stage of the search; None when the arm covered ``travel_mm`` untripped."""
         speed = mm_s / 1e3
         budget_s = travel_mm / mm_s + speed / accel_m_s2 + GUARD_SLACK_S
         try:
             async with asyncio.timeout(budget_s):
                 return await arm.move_until(
-                    move,
+                    [float(v) for v in move],
                     speed,
                     sub,
                     condition,
                     max_distance_m=travel_mm / 1e3,
                     accel_m_s2=accel_m_s2,
                 )
+        except GuardNotTripped:
+            return None
         except TimeoutError:
             await arm.stop(GUARD_STOP_DECEL_M_S2)
             raise not_tripped() from None
@@ -136,17 +164,15 @@ async def guarded_move(
     with subscription(ft) as sub:
         res = None
         if fast_mm > 0:
-            with contextlib.suppress(GuardNotTripped):
-                res = await stage(sub, float(fast_speed_mm_s or speed_mm_s), fast_mm)
+            res = await stage(sub, float(fast_speed_mm_s or speed_mm_s), fast_mm)
         if res is None:
             done_mm = _distance_mm(start_pose, arm.tcp_pose())
             rest_mm = max_travel_mm - done_mm
             if rest_mm <= 0:
                 raise not_tripped()
-            try:
-                res = await stage(sub, speed_mm_s, rest_mm)
-            except GuardNotTripped:
-                raise not_tripped() from None
+            res = await stage(sub, speed_mm_s, rest_mm)
+            if res is None:
+                raise not_tripped()
     end_pose = [float(v) for v in np.asarray(res.final_pose, float)]
     travelled = _distance_mm(start_pose, end_pose)
     tripped = fg.tripped_at if fg.tripped_at is not None else res.sample
@@ -166,8 +192,8 @@ async def relieve(
     trip: GuardTrip,
     *,
     guard: Guard,
-    move_dir_base: Sequence[float],
-    measure_dir_base: Sequence[float] | None,
+    move_dir_base: ArrayLike,
+    measure_dir_base: ArrayLike | None,
     release_n: float,
     speed_mm_s: float,
     max_travel_mm: float,
@@ -197,7 +223,7 @@ async def relieve(
         try:
             async with asyncio.timeout(budget_s):
                 res = await arm.move_until(
-                    back,
+                    [float(v) for v in back],
                     speed,
                     sub,
                     released,

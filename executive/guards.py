@@ -9,17 +9,17 @@ from tripping.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from sdi_hw.config.task import Guard
 from sdi_hw.executive.errors import NoObjectInGripper, NotSeen
 from sdi_hw.executive.ports import GripOutcomeLike, LocatedLike, WrenchLike, force_norm_n
 
 
-def unit(v: Sequence[float]) -> np.ndarray:
+def unit(v: ArrayLike) -> np.ndarray:
     """``v`` scaled to length 1 (refuses a zero vector)."""
     a = np.asarray(v, float)
     n = float(np.linalg.norm(a))
@@ -55,7 +55,7 @@ class ForceGuard:
             self.direction = unit(self.direction)
 
     @classmethod
-    def from_config(cls, name: str, cfg: Guard, direction: Sequence[float] | None) -> ForceGuard:
+    def from_config(cls, name: str, cfg: Guard, direction: ArrayLike | None) -> ForceGuard:
         """A guard from config, measuring along ``direction`` (already in the sensor frame)."""
         return cls(
             name=name,

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import time
+from collections.abc import Awaitable, Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -20,16 +21,11 @@ from transitions.extensions.asyncio import AsyncMachine, AsyncTimeout
 from transitions.extensions.states import add_state_features
 
 from sdi_hw.config.task import Scenario
-from sdi_hw.executive.checks import check_run
-from sdi_hw.executive.errors import (
-    ArmSafetyStop,
-    ExecutiveError,
-    Fault,
-    ScenarioRefused,
-    StepTimeout,
-)
+from sdi_hw.executive.checks import CheckedRun, checked_run
+from sdi_hw.executive.errors import ArmSafetyStop, ExecutiveError, Fault, StepTimeout
+from sdi_hw.executive.options import CellOptions
 from sdi_hw.executive.ports import Devices, PlanLike, force_norm_n
-from sdi_hw.executive.procedure import PHASES, CellOptions, Procedure
+from sdi_hw.executive.procedure import PHASES, Procedure
 from sdi_hw.executive.telemetry import NullSink, RecordSink, logged, tap_pose, tap_wrench
 
 #: Deadline for the arm to take a stop command during abort/fault handling. The arm must be
@@ -169,7 +165,19 @@ def mermaid_diagram() -> str:
 
 
 class Executive:
-    """One insertion: the state machine's model, its runner, and the operator's verbs."""
+    """One insertion: the state machine's model, its runner, and the operator's verbs.
+
+    ``Executive(devices, scenario, plan=None, ...)`` plans (when ``plan`` is None) and checks
+    the run before anything moves (``checked_run``); ``Executive.for_run`` takes a run that was
+    checked already (``sdi_hw.executive.session``: before it connects anything)."""
+
+    # The machine adds the triggers to the model (``machine_definition``).
+    start: Callable[[], Awaitable[bool]]
+    next: Callable[[], Awaitable[bool]]
+    fail: Callable[[], Awaitable[bool]]
+    abort: Callable[[], Awaitable[bool]]
+    retry: Callable[[], Awaitable[bool]]
+    resume: Callable[[], Awaitable[bool]]
 
     def __init__(
         self,
@@ -181,17 +189,30 @@ class Executive:
         sink: RecordSink | None = None,
         deadlines_s: dict[str, float] | None = None,
     ) -> None:
-        opt = options or CellOptions()
-        if plan is None:
-            from sdi_hw.planner import plan as make_plan  # the lead's planner
+        self._setup(devices, checked_run(scenario, plan, options), sink, deadlines_s)
 
-            try:
-                plan = make_plan(scenario)
-            except (ValueError, ArithmeticError) as exc:
-                raise ScenarioRefused(
-                    f"scenario {scenario.name}: the planner failed: {exc}"
-                ) from exc
-        check_run(scenario, plan, opt)  # refuse before anything moves
+    @classmethod
+    def for_run(
+        cls,
+        devices: Devices,
+        run: CheckedRun,
+        *,
+        sink: RecordSink | None = None,
+        deadlines_s: dict[str, float] | None = None,
+    ) -> Executive:
+        """The executive of a run ``checked_run`` accepted (it is not checked again)."""
+        ex = cls.__new__(cls)
+        ex._setup(devices, run, sink, deadlines_s)
+        return ex
+
+    def _setup(
+        self,
+        devices: Devices,
+        run: CheckedRun,
+        sink: RecordSink | None,
+        deadlines_s: dict[str, float] | None,
+    ) -> None:
+        scenario, plan, opt = run.scenario, run.plan, run.options
         self.sink: RecordSink = sink or NullSink()
         self.raw_devices = devices
         self.devices = logged(devices, self.sink)
@@ -452,7 +473,7 @@ class Executive:
             out["torque_nm"] = [float(v) for v in w.torque]
         if isinstance(self._error, ArmSafetyStop):
             out["cause"] = "arm"
-        trips = self.proc.learned.trips
+        trips = self.proc.trips
         if trips:
             out["guards"] = {k: round(v.value_n, 3) for k, v in trips.items()}
         return out

@@ -101,7 +101,7 @@ class GuardResultLike(Protocol):
 @runtime_checkable
 class ArmPort(Protocol):
     """The UR arm. ``drivers.ur.arm.Arm`` fits through ``executive.adapters.UrArm``, which adds
-    ``safety_fault`` and ``servo_period_s`` and maps ``GuardNotTripped``."""
+    ``safety_fault`` and ``servo_period_s``."""
 
     def tcp_pose(self) -> Pose:
         """The latest actual TCP pose from the state stream."""
@@ -131,7 +131,7 @@ class ArmPort(Protocol):
         accel_m_s2: float,
     ) -> GuardResultLike:
         """Guarded move: along ``direction`` until ``condition(sample)``; the arm is stopped
-        at once when it holds. Raises ``sdi_hw.executive.errors.GuardNotTripped`` when the distance
+        at once when it holds. Raises ``sdi_hw.errors.GuardNotTripped`` when the distance
         (or the samples) ran out first, with the arm stopped."""
         ...
 
@@ -239,25 +239,48 @@ class VisionPort(Protocol):
 
 
 class WaypointLike(Protocol):
-    primitive: str
-    theta_deg: float
-    psi_deg: float
-    opening_mm: float
+    """One configuration of the plan's path (``sdi_hw.planner.Waypoint`` fits)."""
+
+    @property
+    def primitive(self) -> str: ...
+
+    @property
+    def theta_deg(self) -> float: ...
+
+    @property
+    def psi_deg(self) -> float: ...
+
+    @property
+    def opening_mm(self) -> float: ...
 
 
 class PlanLike(Protocol):
     """What the executive reads from ``sdi_hw.planner.Plan``."""
 
-    feasible: bool
-    reason: str
-    delta0_mm: float
-    theta0_deg: float
-    eps1_deg: float
-    eps2_deg: float
-    path: Sequence[WaypointLike]
+    @property
+    def feasible(self) -> bool: ...
 
-    def tcp_pose(self, w: WaypointLike, frame: TaskFrame) -> NDArray[np.float64]:
-        """4×4 TCP pose in the base frame for waypoint ``w`` with G at ``frame``'s origin."""
+    @property
+    def reason(self) -> str: ...
+
+    @property
+    def delta0_mm(self) -> float: ...
+
+    @property
+    def theta0_deg(self) -> float: ...
+
+    @property
+    def eps1_deg(self) -> float: ...
+
+    @property
+    def eps2_deg(self) -> float: ...
+
+    @property
+    def path(self) -> Sequence[WaypointLike]: ...
+
+    def tcp_pose(self, w: Any, frame: TaskFrame, /) -> NDArray[np.float64]:
+        """4×4 TCP pose in the base frame for ``w``, a waypoint of this plan's own ``path``,
+        with G at ``frame``'s origin."""
         ...
 
 

@@ -1,169 +1,49 @@
-"""The work of each phase of the insertion (Section V-C, steps 1–7, and the paper's variants).
+"""The paper's procedure (Section V-C, steps 1–7, and its variants), one coroutine a step.
 
-Each public coroutine is one state's work; the state machine (``sdi_hw.executive.machine``) runs it
-in the state's ``on_enter`` so an abort or the state's deadline cancels it between awaits. The
-procedure keeps what earlier phases learned (the part's top edge, the hole's frame corrected at
-contact G) so later phases — and a retry — can use it.
+Each public coroutine is one state's work; the state machine (``sdi_hw.executive.machine``)
+runs it in the state's ``on_enter`` so an abort or the state's deadline cancels it between
+awaits. The moves they are made of (guarded searches, servo streams, the coordinated regrasp)
+are the motion layer's (``sdi_hw.executive.motion``); the profile (normal or expedited) was
+chosen once, there. The procedure keeps what earlier steps learned (the part's top edge, the
+hole's frame corrected at contact G) so later steps — and a retry — can use it.
 """
 
 from __future__ import annotations
 
 import asyncio
 import time
-from collections.abc import Awaitable, Sequence
-from dataclasses import dataclass, field
-from typing import Any
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
-from sdi_hw.config.robotiq import GRIPPER_MODELS
-from sdi_hw.config.task import Guard, Scenario
-from sdi_hw.errors import SdiError
+from sdi_hw.config.task import Scenario
 from sdi_hw.executive.errors import (
-    ArmSafetyStop,
     ExecutiveError,
-    ForceLimitExceeded,
-    MotionTimeout,
     NoObjectInGripper,
     NotSeen,
+    SoftForceLimit,
 )
-from sdi_hw.executive.guarded import GuardTrip, guarded_move, relieve, subscription
 from sdi_hw.executive.guards import require_object, require_sighting
-from sdi_hw.executive.ports import Devices, PlanLike, WaypointLike, force_norm_n
-from sdi_hw.executive.telemetry import NullSink, RecordSink
-from sdi_hw.executive.trajectory import (
-    path_progress,
-    plane_vector,
-    resample,
-    shift_in_plane,
-    to_matrix,
-    to_ur,
+from sdi_hw.executive.motion import Motion
+from sdi_hw.executive.options import CellOptions
+from sdi_hw.executive.ports import Devices, PlanLike, WaypointLike
+from sdi_hw.executive.telemetry import RecordSink
+from sdi_hw.executive.trajectory import shift_in_plane, to_matrix
+from sdi_hw.geometry import TaskFrame, invert, se3
+
+PHASES: tuple[str, ...] = (
+    "locate_part",
+    "grasp",
+    "locate_hole",
+    "approach",
+    "contact_g",
+    "tilt",
+    "regrasp",
+    "tilt2",
+    "tuck",
+    "release",
 )
-from sdi_hw.geometry import TaskFrame, angle_between_rotations, invert, se3
-
-
-@dataclass(frozen=True)
-class CellOptions:
-    """Cell-side distances and limits that are not part of a scenario (mm, s, N)."""
-
-    #: Height of the fingertips above the part's top edge before the edge search.
-    edge_clearance_mm: float = 15.0
-    #: How far past the expected top edge the search may go before it gives up.
-    edge_search_extra_mm: float = 15.0
-    #: Lift after the edge search, before opening the gripper around the part.
-    edge_retract_mm: float = 5.0
-    #: Opening beyond the part's thickness while the fingers go down around it.
-    grasp_open_margin_mm: float = 15.0
-    grasp_force_n: float = 40.0
-    #: Dwell after the fingers report the object, before lifting: the grip force is still
-    #: building when the 2F reports contact (on the simulated cell a lift at once let the card
-    #: slip 1.5 mm down the pads, which then offsets every pose about G; ``sdi run`` uses
-    #: 0.3 s). 0 = none.
-    grasp_settle_s: float = 0.0
-    grip_speed_mm_s: float = 50.0
-    #: Lift out of the holder after grasping.
-    lift_mm: float = 60.0
-    #: Extra height (base +z) of the transit pose above the approach pose.
-    transit_mm: float = 50.0
-    #: Height of the part's lower tip above the hole's rim at the approach pose.
-    clearance_mm: float = 10.0
-    #: Distance of the lower tip from G along the floor at the approach (capped at half the floor).
-    approach_offset_mm: float = 10.0
-    #: The expedited profile's shorter approach (less search before contact G).
-    expedited_clearance_mm: float = 3.0
-    expedited_approach_offset_mm: float = 4.0
-    #: ... and fewer arm/gripper sync points in its fast regrasp.
-    expedited_regrasp_chunk_s: float = 0.5
-    #: Its contact searches cross the free stretch (all but the last
-    #: ``expedited_search_margin_mm`` before the expected contact) at this speed, guarded as
-    #: the rest, which goes at the scenario's ``search_mm_s``: the press left by a trip grows
-    #: with the speed at contact (~3.5 N per mm/s on the simulated card), the time of the
-    #: free stretch does not need to. 0 = the whole search at ``search_mm_s``.
-    expedited_search_fast_mm_s: float = 30.0
-    expedited_search_margin_mm: float = 2.0
-    #: ... and its release opens the fingers at this speed (the 2F-85's top speed; the cycle
-    #: ends when they are open).
-    expedited_release_mm_s: float = 150.0
-    #: How far past the expected contact a contact search may go.
-    contact_extra_mm: float = 10.0
-    #: After a contact guard trips, back off at this speed until the reading is down to the
-    #: guard's threshold: on a stiff contact the guard's reaction time (a few 100 Hz samples)
-    #: leaves a press several times the threshold (19 N for a 4 N guard on the simulated
-    #: card), which every later pose computed from the contact would keep.
-    relieve_mm_s: float = 1.0
-    #: ... for at most this far (a press that does not relieve is a fault); 0 = no back-off
-    #: (``sdi run`` uses 2 mm).
-    relieve_max_mm: float = 0.0
-    #: Gripper force while the fingers slide over the part in regrasp (clamped to the model's
-    #: range: 20 N is the 2F-85's least).
-    regrasp_force_n: float = 20.0
-    #: Opening beyond the last planned opening at release.
-    release_margin_mm: float = 10.0
-    retreat_mm: float = 40.0
-    #: Downward press during the lego push-slide.
-    push_press_mm: float = 1.0
-    #: A tuck whose planned openings spread wider than this (mm) opens the gripper along the
-    #: arm's stream (the fixed-grasp tuck); otherwise the opening stays as the regrasp left it.
-    tuck_open_tol_mm: float = 0.5
-    #: Compliant tuck (a fixed-opening one, when the scenario sets
-    #: ``thresholds.tuck_soft_force_n``): once the wrist force passes that soft limit the
-    #: stream stops, the fingers open ``tuck_relief_mm`` more (the part's end B, no longer
-    #: squeezed against finger #2, can slide towards its tip) and the tuck goes on from
-    #: ``tuck_backoff_deg`` of θ before where it stopped; after ``tuck_relief_max_mm`` in all
-    #: only ``max_force_n`` is left. (A B that sticks on finger #2 -- more pad friction than
-    #: planned -- turns the tuck into a press of the cell into its receptacle.)
-    tuck_relief_mm: float = 1.0
-    tuck_relief_max_mm: float = 4.0
-    tuck_backoff_deg: float = 2.0
-    #: A regrasp chunk lasts at least this long, so the gripper (Modbus, ~10 ms a request)
-    #: gets a new opening at a pace it can follow while the arm streams the chunk.
-    regrasp_chunk_s: float = 0.25
-    #: Deadline for one camera result (the locator averages several frames at ~30 fps).
-    vision_timeout_s: float = 5.0
-    vision_max_age_s: float = 1.0
-    #: Rotation of the sensor frame in the tool frame (rotation vector, rad).
-    sensor_in_tool_rotvec: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-
-#: Time a motion command may take beyond its planned duration before it counts as stuck:
-#: covers the controller's blend and settle at the end of a stream or a linear move.
-MOTION_MARGIN_S = 2.0
-#: A servo stream may take this much longer than planned before it counts as stuck: the arm
-#: sends one pose per RTDE state it receives, so late states (a loaded host) stretch it (a
-#: 6 s tilt overran the fixed 2 s margin on the simulated cell with other work running).
-#: Measured with two trials' worth of load (2 CPU burners beside one run, load ~3.5 on 2
-#: cores): the vertical tilt planned 4.5 s took 7.3 s (x1.63), tilt2 3.3 s took 5.6 s (x1.7);
-#: at x1.5 a tilt at the bench's load 5-6 ran out (vertical trial #10, a bare TimeoutError).
-#: An arm slower than planned is still on its path (no fault); a stream that stops (no RTDE
-#: states) is caught by the link's silence timeout and by the state's deadline.
-STREAM_TIME_SLACK = 3.0
-
-
-#: A stream whose first pose is further than this from the arm (mm) starts with a short
-#: linear move to it: 0.2 mm is 0.1 m/s over one 2 ms servo period, well inside the arm's limit.
-STREAM_JOIN_MM = 0.2
-
-
-@dataclass
-class Progress:
-    """What the live progress line shows; updated by the phases as they go."""
-
-    theta_deg: float = 90.0
-    psi_deg: float = 0.0
-    # The current streamed segment: start time (monotonic), knot times and angles.
-    seg_t0: float = 0.0
-    seg_t: Sequence[float] = ()
-    seg_theta: Sequence[float] = ()
-    seg_psi: Sequence[float] = ()
-
-    def angles(self, now: float) -> tuple[float, float]:
-        if len(self.seg_t) >= 2 and now >= self.seg_t0:
-            dt = now - self.seg_t0
-            return (
-                float(np.interp(dt, self.seg_t, self.seg_theta)),
-                float(np.interp(dt, self.seg_t, self.seg_psi)),
-            )
-        return self.theta_deg, self.psi_deg
 
 
 @dataclass
@@ -176,67 +56,13 @@ class Learned:
     holding: bool = False
     frame: TaskFrame | None = None
     contact_frame: TaskFrame | None = None
-    trips: dict[str, GuardTrip] = field(default_factory=dict)
     released_at: float | None = None
     #: How far the compliant tuck opened the fingers beyond the plan (mm).
     tuck_relief_mm: float = 0.0
 
 
-def join_poses(
-    here: np.ndarray, there: np.ndarray, step_mm: float, step_deg: float = np.inf
-) -> list[list[float]]:
-    """UR poses from ``here`` to ``there`` (4×4), at most ``step_mm`` and ``step_deg`` (the
-    tool's turn) apart, ``there`` included; none when they are within both already. Position
-    linear, rotation slerp."""
-    from scipy.spatial.transform import Rotation, Slerp
-
-    gap_mm = float(np.linalg.norm(there[:3, 3] - here[:3, 3])) * 1e3
-    gap_deg = float(np.degrees(angle_between_rotations(here[:3, :3], there[:3, :3])))
-    if gap_mm <= step_mm and gap_deg <= step_deg:
-        return []
-    n = max(int(np.ceil(gap_mm / step_mm)), int(np.ceil(gap_deg / step_deg)))
-    slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([here[:3, :3], there[:3, :3]])))
-    out = []
-    for k in range(1, n + 1):
-        f = k / n
-        t = np.eye(4)
-        t[:3, :3] = slerp([f]).as_matrix()[0]
-        t[:3, 3] = here[:3, 3] + f * (there[:3, 3] - here[:3, 3])
-        out.append(to_ur(t))
-    return out
-
-
-def _first_exception(eg: BaseExceptionGroup[Any]) -> BaseException:
-    exc: BaseException = eg
-    while isinstance(exc, BaseExceptionGroup):
-        exc = exc.exceptions[0]
-    return exc
-
-
-async def together(*aws: Awaitable[Any]) -> list[Any]:
-    """Run awaitables concurrently; on the first failure cancel the rest and raise it."""
-    try:
-        async with asyncio.TaskGroup() as tg:
-            tasks = [tg.create_task(_as_coro(a)) for a in aws]
-    except BaseExceptionGroup as eg:
-        raise _first_exception(eg) from None
-    return [t.result() for t in tasks]
-
-
-async def _as_coro(a: Awaitable[Any]) -> Any:
-    return await a
-
-
-class SoftForceLimit(Exception):
-    """The wrist force passed a phase's soft limit (below ``max_force_n``): the phase eases off."""
-
-    def __init__(self, force_n: float) -> None:
-        super().__init__(f"wrist force {force_n:.1f} N over the soft limit")
-        self.force_n = force_n
-
-
-class Procedure:
-    """The insertion's phases against the device ports, for one scenario and plan."""
+class Procedure(Motion):
+    """The insertion's steps against the device ports, for one scenario and plan."""
 
     def __init__(
         self,
@@ -246,163 +72,10 @@ class Procedure:
         options: CellOptions | None = None,
         sink: RecordSink | None = None,
     ) -> None:
-        self.dev = devices
-        self.sc = scenario
-        self.plan = plan
-        self.opt = options or CellOptions()
-        self.sink = sink or NullSink()
+        super().__init__(devices, scenario, plan, options, sink)
         self.learned = Learned()
-        self.progress = Progress()
-        sp = scenario.speeds
-        self.accel_m_s2 = sp.accel_mm_s2 / 1e3 * (2.0 if scenario.variants.expedited else 1.0)
-        from scipy.spatial.transform import Rotation
 
-        self.r_tool_sensor = Rotation.from_rotvec(self.opt.sensor_in_tool_rotvec).as_matrix()
-
-    # --- helpers --------------------------------------------------------------------------
-
-    def log(self, message: str, **extra: Any) -> None:
-        self.sink.write("/log", {"level": "info", "message": message, **extra})
-
-    def _grip(self, width_mm: float, speed_mm_s: float, force_n: float) -> Awaitable[Any]:
-        """A gripper move with speed and force clamped to the model's datasheet range (the
-        driver refuses values outside it) and the width to the stroke."""
-        spec = GRIPPER_MODELS[self.sc.gripper.model]
-        lo_v, hi_v = spec.speed_range_mm_s
-        lo_f, hi_f = spec.force_range_n
-        width = min(max(width_mm, 0.0), self.sc.gripper.max_opening_mm)
-        return self.dev.gripper.move(
-            width, min(max(speed_mm_s, lo_v), hi_v), min(max(force_n, lo_f), hi_f)
-        )
-
-    def _check_safety(self) -> None:
-        fault = self.dev.arm.safety_fault()
-        if fault is not None:
-            raise ArmSafetyStop(f"arm reports {fault}")
-
-    async def _move_l(self, t: np.ndarray, speed_mm_s: float) -> None:
-        self._check_safety()
-        here = np.asarray(self.dev.arm.tcp_pose()[:3], float)
-        dist_mm = float(np.linalg.norm(t[:3, 3] - here)) * 1e3
-        budget = dist_mm / speed_mm_s + 2 * speed_mm_s / 1e3 / self.accel_m_s2 + MOTION_MARGIN_S
-        await self._within(
-            self.dev.arm.move_l(to_ur(t), speed_mm_s / 1e3, self.accel_m_s2),
-            budget,
-            f"linear move of {dist_mm:.1f} mm at {speed_mm_s:g} mm/s",
-        )
-
-    async def _within(self, motion: Awaitable[Any], budget_s: float, what: str) -> Any:
-        """``motion`` within ``budget_s``, else :class:`MotionTimeout` naming it and the arm."""
-        t0 = time.monotonic()
-        try:
-            async with asyncio.timeout(budget_s):
-                return await motion
-        except TimeoutError as exc:
-            if isinstance(exc, SdiError):  # a driver's own, typed timeout says more
-                raise
-            raise MotionTimeout(
-                f"{what} not done after {time.monotonic() - t0:.2f} s (budget {budget_s:.2f} s); "
-                f"{self._where()}"
-            ) from None
-
-    def _where(self) -> str:
-        """Where the arm is, for a timeout's message (the fault adds the last readings)."""
-        try:
-            tcp = np.asarray(self.dev.arm.tcp_pose()[:3], float) * 1e3
-            return "TCP at (" + ", ".join(f"{v:.1f}" for v in tcp) + ") mm"
-        except Exception as exc:  # a dead link must not hide the timeout itself
-            return f"TCP unknown ({type(exc).__name__})"
-
-    def _shifted_here(self, d_base_mm: Sequence[float]) -> np.ndarray:
-        t = to_matrix(self.dev.arm.tcp_pose())
-        t[:3, 3] += np.asarray(d_base_mm, float) / 1e3
-        return t
-
-    async def _watch_force(self, soft_n: float | None = None) -> None:
-        """Raise once the wrist force exceeds the scenario's limit or the arm stops itself
-        (``soft_n``: :class:`SoftForceLimit` first, once it exceeds that)."""
-        limit = self.sc.thresholds.max_force_n
-        with subscription(self.dev.ft) as stream:
-            async for s in stream:
-                f = force_norm_n(s)
-                if soft_n is not None and soft_n < f <= limit:
-                    raise SoftForceLimit(f)
-                if f > limit:
-                    raise ForceLimitExceeded(
-                        f"wrist force {f:.1f} N exceeds max_force_n {limit:.1f} N"
-                    )
-                self._check_safety()
-        raise ExecutiveError("the wrench stream ended during a motion")
-
-    async def watched(self, work: Awaitable[Any], soft_n: float | None = None) -> Any:
-        """Run ``work`` while watching the force limit and the arm's safety status."""
-        watch = asyncio.ensure_future(self._watch_force(soft_n))
-        job = asyncio.ensure_future(work)
-        try:
-            done, _ = await asyncio.wait({watch, job}, return_when=asyncio.FIRST_COMPLETED)
-            if job in done:
-                return job.result()
-            watch.result()
-            raise ExecutiveError("force watch ended")
-        finally:
-            for t in (watch, job):
-                t.cancel()
-            await asyncio.gather(watch, job, return_exceptions=True)
-
-    async def _guarded(
-        self,
-        name: str,
-        guard: Guard,
-        move_plane: Sequence[float],
-        travel_mm: float,
-        speed_mm_s: float,
-        frame: TaskFrame | None,
-        tare: bool = True,
-        relieve_press: bool = False,
-        fast_mm: float = 0.0,
-    ) -> GuardTrip:
-        """A guarded move along a task-plane direction (or a base one when frame is None);
-        ``relieve_press``: then back off until the reading is down to the threshold;
-        ``fast_mm``: the first stretch at ``expedited_search_fast_mm_s`` (``guarded_move``)."""
-        self._check_safety()
-        if frame is not None:
-            move = plane_vector(frame, move_plane)
-            measure = None if guard.direction is None else plane_vector(frame, guard.direction)
-        else:
-            move = np.asarray(move_plane, float)
-            measure = None if guard.direction is None else np.asarray(guard.direction, float)
-        trip = await guarded_move(
-            self.dev.arm,
-            self.dev.ft,
-            name=name,
-            guard=guard,
-            move_dir_base=move,
-            measure_dir_base=measure,
-            speed_mm_s=speed_mm_s,
-            max_travel_mm=travel_mm,
-            accel_m_s2=self.accel_m_s2,
-            r_tool_sensor=self.r_tool_sensor,
-            tare=tare,
-            fast_mm=fast_mm,
-            fast_speed_mm_s=self.opt.expedited_search_fast_mm_s,
-        )
-        if relieve_press and self.opt.relieve_max_mm > 0:
-            trip = await relieve(
-                self.dev.arm,
-                self.dev.ft,
-                trip,
-                guard=guard,
-                move_dir_base=move,
-                measure_dir_base=measure,
-                release_n=guard.threshold_n,
-                speed_mm_s=self.opt.relieve_mm_s,
-                max_travel_mm=self.opt.relieve_max_mm,
-                accel_m_s2=self.accel_m_s2,
-                r_tool_sensor=self.r_tool_sensor,
-            )
-        self.learned.trips[name] = trip
-        self.log(f"guard {name} tripped", value_n=trip.value_n, travelled_mm=trip.travelled_mm)
-        return trip
+    # --- what the plan and the earlier steps say ------------------------------------------
 
     def _waypoints(self, primitive: str) -> list[WaypointLike]:
         return [w for w in self.plan.path if w.primitive == primitive]
@@ -420,72 +93,6 @@ class Procedure:
     def _nearest(self, primitive: str, theta_deg: float) -> WaypointLike:
         ws = self._waypoints(primitive)
         return min(ws, key=lambda w: abs(w.theta_deg - theta_deg))
-
-    async def _stream(
-        self,
-        primitive: str,
-        ws: Sequence[WaypointLike],
-        rate_deg_s: float,
-        frame: TaskFrame,
-        offset_mm: tuple[float, float] = (0.0, 0.0),
-        soft_n: float | None = None,
-    ) -> None:
-        """Stream the arm along waypoints, neither θ nor ψ faster than ``rate_deg_s``
-        (``path_progress``), force-watched (``soft_n``: see :meth:`_watch_force`)."""
-        if len(ws) < 2:
-            return
-        mats = [shift_in_plane(self.plan.tcp_pose(w, frame), frame, *offset_mm) for w in ws]
-        prog = path_progress([w.theta_deg for w in ws], [w.psi_deg for w in ws])
-        ts, poses = resample(mats, prog, rate_deg_s, self.dev.arm.servo_period_s)
-        if not poses:
-            return
-        knots = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(prog)) / rate_deg_s)])
-        thetas = [w.theta_deg for w in ws]
-        psis = [w.psi_deg for w in ws]
-        self._segment(primitive, knots, thetas, psis)
-        self._check_safety()
-        # Start where the arm is: a servo stream ends a little short of its last pose (the
-        # controller's tracking lag; 1.1 mm after the simulated regrasp), and the arm refuses
-        # a first pose that would need more than its top speed in one period.
-        # The stream then starts with a few poses from here to its first pose, at most
-        # STREAM_JOIN_MM apart and turning the tool no faster than the stream's own rate (a
-        # linear move there would cost a command round trip per regrasp chunk). Unbounded in
-        # rotation, a first pose 1 deg on from the arm but within 0.2 mm was one servo period
-        # away: 500 deg/s into a contact (the dry cell's tuck: 6 -> 89 N in 30 ms).
-        period = self.dev.arm.servo_period_s
-        join = join_poses(
-            to_matrix(self.dev.arm.tcp_pose()), mats[0], STREAM_JOIN_MM, rate_deg_s * period
-        )
-        poses = join + list(poses)
-        planned = float(ts[-1]) + len(join) * period
-        await self._within(
-            self.watched(self.dev.arm.servo_path(poses), soft_n),
-            planned * STREAM_TIME_SLACK + MOTION_MARGIN_S,
-            f"{primitive}: servo stream of {len(poses)} poses ({planned:.2f} s planned at "
-            f"{rate_deg_s:g} deg/s; budget x{STREAM_TIME_SLACK:g} + {MOTION_MARGIN_S:g} s)",
-        )
-        self.progress.theta_deg, self.progress.psi_deg = thetas[-1], psis[-1]
-        self.progress.seg_t = ()
-
-    def _segment(
-        self,
-        primitive: str,
-        knots: Sequence[float],
-        thetas: Sequence[float],
-        psis: Sequence[float],
-    ) -> None:
-        p = self.progress
-        p.seg_t0, p.seg_t = time.monotonic(), list(map(float, knots))
-        p.seg_theta, p.seg_psi = list(map(float, thetas)), list(map(float, psis))
-        self.sink.write(
-            "/executive/segment",
-            {
-                "primitive": primitive,
-                "t_s": list(p.seg_t),
-                "theta_deg": list(p.seg_theta),
-                "psi_deg": list(p.seg_psi),
-            },
-        )
 
     # --- phases ---------------------------------------------------------------------------
 
@@ -587,12 +194,9 @@ class Procedure:
         self.learned.contact_frame = None
 
     def _approach_offset(self) -> tuple[float, float]:
-        h, o = self.sc.hole, self.opt
-        fast = self.sc.variants.expedited
-        return (
-            min(o.expedited_approach_offset_mm if fast else o.approach_offset_mm, h.floor_mm / 2),
-            h.depth_mm + (o.expedited_clearance_mm if fast else o.clearance_mm),
-        )
+        """Where the part's lower tip is at the approach, from G: along the floor, above it."""
+        h, prof = self.sc.hole, self.prof
+        return (min(prof.approach_offset_mm, h.floor_mm / 2), h.depth_mm + prof.clearance_mm)
 
     async def approach(self) -> None:
         """Step 4: above the hole, the part perpendicular to it, not touching (pre-tilt: tilted)."""
@@ -629,15 +233,15 @@ class Procedure:
         frame = self.learned.frame
         if frame is None:
             raise ExecutiveError("contact before the hole was located")
-        th, sp, opt = self.sc.thresholds, self.sc.speeds, self.opt
+        th, sp, opt, prof = self.sc.thresholds, self.sc.speeds, self.opt, self.prof
         off_x, off_y = self._approach_offset()
 
         def free_mm(expected_mm: float) -> float:
-            """The stretch of a search crossed fast (expedited only): short of the contact
-            expected from the located hole by the margin."""
-            if not self.sc.variants.expedited or opt.expedited_search_fast_mm_s <= 0:
+            """The stretch of a search crossed fast (a profile with a fast search): short of
+            the contact expected from the located hole by the margin."""
+            if prof.search_fast_mm_s <= 0:
                 return 0.0
-            return max(0.0, expected_mm - opt.expedited_search_margin_mm)
+            return max(0.0, expected_mm - prof.search_margin_mm)
 
         await self._guarded(
             "contact_down",
@@ -684,58 +288,14 @@ class Procedure:
         ws.sort(key=lambda w: -w.theta_deg)
         await self._stream("tilt", ws, self.sc.speeds.tilt_deg_s, self._frame())
 
-    async def _coordinated(
-        self,
-        primitive: str,
-        ws: Sequence[WaypointLike],
-        rate_deg_s: float,
-        chunk_s: float,
-    ) -> None:
-        """Stream the arm and open the gripper along the planned openings, together.
-
-        The path (in its order) is cut into chunks of at least ``chunk_s`` (timed as
-        ``_stream`` times them: ``path_progress``); in each chunk the arm streams its poses
-        while the gripper moves to the chunk's last planned opening, and both must finish
-        before the next chunk starts, so they never drift further apart than one chunk.
-        """
-        frame, opt = self._frame(), self.opt
-        prog = path_progress([w.theta_deg for w in ws], [w.psi_deg for w in ws])
-        chunk_deg = max(rate_deg_s * chunk_s, 1e-6)
-        chunks: list[list[WaypointLike]] = [[ws[0]]]
-        starts, ends = [0.0], []
-        for w, p in zip(ws[1:], prog[1:], strict=True):
-            chunks[-1].append(w)
-            if p - starts[-1] >= chunk_deg - 1e-9:
-                ends.append(float(p))
-                chunks.append([w])
-                starts.append(float(p))
-        ends.append(float(prog[-1]))
-        for chunk, p0, p1 in zip(chunks, starts, ends, strict=True):
-            if len(chunk) < 2:
-                continue
-            dt = (p1 - p0) / rate_deg_s
-            d_open = abs(chunk[-1].opening_mm - chunk[0].opening_mm)
-            speed = max(d_open / max(dt, 1e-3), 1.0)
-            grip = self._grip(chunk[-1].opening_mm, speed, opt.regrasp_force_n)
-            stream = self._stream(primitive, chunk, rate_deg_s, frame)
-            _, out = await together(stream, grip)
-            if out.outcome == "stopped":
-                raise ExecutiveError(
-                    f"{primitive}: the gripper stopped at {out.width_mm:.1f} mm "
-                    f"(planned {chunk[-1].opening_mm:.1f} mm)"
-                )
-
     async def regrasp(self) -> None:
         """Step 7a: ψ → 90° − ε1 about A, the arm's stream and the opening coordinated
-        (``_coordinated``, in chunks of ``regrasp_chunk_s``)."""
+        (``_coordinated``, in chunks of the profile's ``regrasp_chunk_s``)."""
         ws = sorted(self._waypoints("regrasp"), key=lambda w: w.psi_deg)
         if len(ws) < 2:
             return
-        opt = self.opt
-        chunk_s = (
-            opt.expedited_regrasp_chunk_s if self.sc.variants.expedited else opt.regrasp_chunk_s
-        )
-        await self._coordinated("regrasp", ws, self.sc.speeds.regrasp_deg_s, chunk_s)
+        rate = self.sc.speeds.regrasp_deg_s
+        await self._coordinated("regrasp", ws, rate, self.prof.regrasp_chunk_s, self._frame())
 
     async def tilt2(self) -> None:
         """Step 7b: tilt again, θ → ε2 (the dry cell's spring push comes after it)."""
@@ -768,7 +328,7 @@ class Procedure:
             # A tuck that keeps finger #1 where it holds the part (the lego's: the planner's
             # fixed-grasp tuck) opens the fingers as B slides down finger #2, coordinated with
             # the arm's stream as in the regrasp.
-            await self._coordinated("tuck", ws, rate, opt.regrasp_chunk_s)
+            await self._coordinated("tuck", ws, rate, opt.regrasp_chunk_s, frame)
         elif 0 < self.sc.thresholds.tuck_soft_force_n < self.sc.thresholds.max_force_n:
             await self._compliant_tuck(ws, frame)
         else:
@@ -844,9 +404,7 @@ class Procedure:
         """Open the fingers, then retreat out of the hole."""
         last = self.plan.path[-1].opening_mm if self.plan.path else 0.0
         width = min(last + self.opt.release_margin_mm, self.sc.gripper.max_opening_mm)
-        fast = self.sc.variants.expedited
-        speed = self.opt.expedited_release_mm_s if fast else self.opt.grip_speed_mm_s
-        await self._grip(width, speed, self.opt.grasp_force_n)
+        await self._grip(width, self.prof.release_mm_s, self.opt.grasp_force_n)
         self.learned.holding = False
         self.learned.released_at = time.monotonic()
         up = np.asarray(self._frame().wall_dir) * self.opt.retreat_mm
@@ -857,17 +415,3 @@ class Procedure:
         await self._move_l(
             self._shifted_here((0.0, 0.0, self.opt.retreat_mm)), self.sc.speeds.approach_mm_s
         )
-
-
-PHASES: tuple[str, ...] = (
-    "locate_part",
-    "grasp",
-    "locate_hole",
-    "approach",
-    "contact_g",
-    "tilt",
-    "regrasp",
-    "tilt2",
-    "tuck",
-    "release",
-)

@@ -1,8 +1,11 @@
-"""One recorded insertion: the executive with a run record and a PNG report beside it.
+"""One recorded insertion: plan, check, record, run, report — the only way a run is recorded.
 
-This is what ``sdi run`` does around the executive once it has connected devices: open the
-MCAP record, run (under the operator's keys, or straight through), close the record, draw the
-report over the scenario's grasp map. The report is drawn in a thread so the loop stays free.
+``prepare`` plans the scenario (in a thread: the planner is CPU work) and checks it once,
+before any device is touched; ``run_checked`` then opens the MCAP record, runs the executive
+(under the operator's keys, or straight through with one stderr line per state), closes the
+record and draws the PNG report over the scenario's grasp map (in a thread, so the loop stays
+free). ``run_recorded`` is both at once, for devices that are connected already. ``sdi run``
+(``sdi_hw.cli.insertion``) prepares, connects the cell, then runs.
 """
 
 from __future__ import annotations
@@ -10,27 +13,42 @@ from __future__ import annotations
 import asyncio
 import os
 import time
-from dataclasses import dataclass
+from collections.abc import Callable, Coroutine
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 from prompt_toolkit.input import Input
 
 from sdi_hw.config.task import Scenario
-from sdi_hw.executive.console import operate
+from sdi_hw.executive.checks import CheckedRun, checked_run
+from sdi_hw.executive.console import operate, straight_through
 from sdi_hw.executive.machine import Executive, RunSummary
+from sdi_hw.executive.options import CellOptions
 from sdi_hw.executive.ports import Devices, PlanLike
-from sdi_hw.executive.procedure import CellOptions
 from sdi_hw.executive.telemetry import RecordSink, TeeSink
 from sdi_hw.record import RunRecorder
 from sdi_hw.report import gamma_levels, render_report
 
+#: A coroutine run beside the executive (``on_executive``): e.g. a test aborting in a chosen
+#: state and retrying; the run is over when both the first ``run()`` and the hook are.
+ExecutiveHook = Callable[[Executive], Coroutine[Any, Any, None]]
+
 
 @dataclass(frozen=True)
 class RecordedRun:
+    """What one recorded run produced: the summary, the record and (when drawn) the report."""
+
     summary: RunSummary
     record: Path
     report: Path | None
+
+    def to_json(self) -> dict[str, Any]:
+        """The summary's fields plus ``record`` and ``report`` (``sdi run --json``)."""
+        out = dict(asdict(self.summary))
+        out["record"] = str(self.record)
+        out["report"] = None if self.report is None else str(self.report)
+        return out
 
 
 def scenario_grasp_map(sc: Scenario) -> Any:
@@ -60,6 +78,68 @@ def run_paths(out_dir: Path, sc: Scenario) -> tuple[Path, Path]:
         return out_dir / f"{name}.mcap", out_dir / f"{name}.png"
 
 
+async def prepare(
+    scenario: Scenario, *, plan: PlanLike | None = None, options: CellOptions | None = None
+) -> CheckedRun:
+    """Plan (unless ``plan`` is given) and check, in a thread; ``ScenarioRefused`` before any
+    device is touched."""
+    return await asyncio.to_thread(checked_run, scenario, plan, options)
+
+
+async def run_checked(
+    devices: Devices,
+    run: CheckedRun,
+    out_dir: str | Path,
+    *,
+    interactive: bool = True,
+    inp: Input | None = None,
+    grasp_map: Any | None = None,
+    report: bool = True,
+    also: RecordSink | None = None,
+    on_executive: ExecutiveHook | None = None,
+) -> RecordedRun:
+    """Run a prepared insertion with its record and report; returns both paths and the summary.
+
+    ``also`` gets every record message too (a live view, a test's listener)."""
+    sc = run.scenario
+    record_path, png_path = run_paths(Path(out_dir), sc)
+    rec = RunRecorder(record_path, metadata={"scenario": sc.name})
+    try:
+        sink: RecordSink = rec if also is None else TeeSink(rec, also)
+        ex = Executive.for_run(devices, run, sink=sink)
+        try:
+            summary = await _drive(ex, interactive, inp, on_executive)
+        finally:
+            await ex.close()
+    finally:
+        await asyncio.to_thread(rec.close)
+    if not report:
+        return RecordedRun(summary, record_path, None)
+    gm = grasp_map if grasp_map is not None else await asyncio.to_thread(scenario_grasp_map, sc)
+    await asyncio.to_thread(
+        render_report, record_path, png_path, grasp_map=gm, title=f"{sc.name}: {sc.title}"
+    )
+    return RecordedRun(summary, record_path, png_path)
+
+
+async def _drive(
+    ex: Executive, interactive: bool, inp: Input | None, on_executive: ExecutiveHook | None
+) -> RunSummary:
+    """Run ``ex`` under the operator's keys or straight through, with the hook beside it (it
+    may go on, retrying: the run is over when the hook is)."""
+    hook = None if on_executive is None else asyncio.create_task(on_executive(ex))
+    try:
+        summary = await operate(ex, inp=inp) if interactive else await straight_through(ex)
+        if hook is not None:
+            await hook
+            summary = ex.summary()
+        return summary
+    finally:
+        if hook is not None and not hook.done():
+            hook.cancel()
+            await asyncio.gather(hook, return_exceptions=True)
+
+
 async def run_recorded(
     devices: Devices,
     scenario: Scenario,
@@ -67,38 +147,8 @@ async def run_recorded(
     *,
     plan: PlanLike | None = None,
     options: CellOptions | None = None,
-    interactive: bool = True,
-    inp: Input | None = None,
-    grasp_map: Any | None = None,
-    report: bool = True,
-    also: RecordSink | None = None,
+    **kw: Any,
 ) -> RecordedRun:
-    """Run one insertion with its record and report; returns both paths and the summary.
-
-    ``also`` gets every record message too (a live view, a test's listener)."""
-    record_path, png_path = run_paths(Path(out_dir), scenario)
-    rec = RunRecorder(record_path, metadata={"scenario": scenario.name})
-    try:
-        sink: RecordSink = rec if also is None else TeeSink(rec, also)
-        ex = Executive(devices, scenario, plan, options=options, sink=sink)
-        try:
-            summary = await operate(ex, inp=inp) if interactive else await ex.run()
-        finally:
-            await ex.close()
-    finally:
-        await asyncio.to_thread(rec.close)
-    if not report:
-        return RecordedRun(summary, record_path, None)
-    gm = (
-        grasp_map
-        if grasp_map is not None
-        else await asyncio.to_thread(scenario_grasp_map, scenario)
-    )
-    await asyncio.to_thread(
-        render_report,
-        record_path,
-        png_path,
-        grasp_map=gm,
-        title=f"{scenario.name}: {scenario.title}",
-    )
-    return RecordedRun(summary, record_path, png_path)
+    """``prepare`` then ``run_checked`` (keywords as there), on devices connected already."""
+    run = await prepare(scenario, plan=plan, options=options)
+    return await run_checked(devices, run, out_dir, **kw)

@@ -4,7 +4,8 @@ Planned poses are 4×4 base-frame transforms (the planner's ``tcp_pose``); the a
 A path of waypoints is timed by its progress (each step's larger change of θ and ψ, so neither
 angle outruns the scenario's angular speed) and resampled at the servo period with linear
 position and spherical rotation interpolation, so the arm sees a smooth stream whatever the
-planner's resolution.
+planner's resolution; a stream that does not start where the arm is begins with a few
+poses joining the two (``join_poses``).
 """
 
 from __future__ import annotations
@@ -12,10 +13,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
-from sdi_hw.geometry import TaskFrame, matrix_to_pose, pose_to_matrix
+from sdi_hw.geometry import TaskFrame, angle_between_rotations, matrix_to_pose, pose_to_matrix
 
 Matrix = NDArray[np.float64]
 
@@ -36,9 +37,9 @@ def shift_in_plane(t: Matrix, frame: TaskFrame, dx_mm: float, dy_mm: float) -> M
     return out
 
 
-def plane_vector(frame: TaskFrame, v_xyz: Sequence[float]) -> Matrix:
+def plane_vector(frame: TaskFrame, v_xyz: ArrayLike) -> Matrix:
     """A task-plane vector (x floor, y wall, z normal) in the base frame."""
-    x, y, z = (float(c) for c in v_xyz)
+    x, y, z = (float(c) for c in np.asarray(v_xyz, float))
     return (
         x * np.asarray(frame.floor_dir)
         + y * np.asarray(frame.wall_dir)
@@ -55,21 +56,21 @@ def path_progress(thetas_deg: Sequence[float], psis_deg: Sequence[float]) -> NDA
     return np.concatenate([[0.0], np.cumsum(np.maximum(np.abs(np.diff(th)), np.abs(np.diff(ps))))])
 
 
-def knot_times(progress_deg: Sequence[float], rate_deg_s: float) -> NDArray[np.float64]:
+def knot_times(progress_deg: ArrayLike, rate_deg_s: float) -> NDArray[np.float64]:
     """Time (s) at which each waypoint is reached when progress runs at ``rate_deg_s``."""
     prog = np.abs(np.diff(np.asarray(progress_deg, float)))
     return np.concatenate([[0.0], np.cumsum(prog / rate_deg_s)])
 
 
 def resample(
-    poses: Sequence[Matrix], progress_deg: Sequence[float], rate_deg_s: float, dt_s: float
+    poses: Sequence[Matrix], progress_deg: ArrayLike, rate_deg_s: float, dt_s: float
 ) -> tuple[NDArray[np.float64], list[list[float]]]:
     """Times and UR poses along a path timed at ``rate_deg_s`` of progress, one every ``dt_s``.
 
     The first pose is left out (the arm is there already); the last one is always included.
     Waypoints that add no progress are dropped.
     """
-    if len(poses) != len(progress_deg):
+    if len(poses) != np.size(progress_deg):
         raise ValueError("one progress value per pose")
     t_all = knot_times(progress_deg, rate_deg_s)
     keep = np.concatenate([[True], np.diff(t_all) > 1e-9])
@@ -80,13 +81,35 @@ def resample(
     total = float(t_knots[-1])
     n = max(1, int(np.ceil(total / dt_s)))
     ts = np.linspace(0.0, total, n + 1)[1:]
+    return ts, interpolate(mats, t_knots, ts)
+
+
+def interpolate(
+    mats: Sequence[Matrix], t_knots: Sequence[float] | NDArray[np.float64], ts: NDArray[np.float64]
+) -> list[list[float]]:
+    """UR poses at times ``ts`` between 4×4 poses ``mats`` at (increasing) ``t_knots``:
+    position linear, rotation slerp. Whole arrays at once (one interp per axis, one slerp
+    call): a 2 s tilt is 1000 poses, and the per-pose loop cost ~30 ms at the start of every
+    stream."""
     slerp = Slerp(t_knots, Rotation.from_matrix(np.stack([m[:3, :3] for m in mats])))
     pos = np.stack([m[:3, 3] for m in mats])
-    # Whole arrays at once (one interp per axis, one slerp call): a 2 s tilt is 1000 poses,
-    # and the per-pose loop cost ~30 ms at the start of every stream.
     xyz = np.column_stack([np.interp(ts, t_knots, pos[:, k]) for k in range(3)])
     out: list[list[float]] = np.hstack([xyz, slerp(ts).as_rotvec()]).tolist()
-    return ts, out
+    return out
+
+
+def join_poses(
+    here: Matrix, there: Matrix, step_mm: float, step_deg: float = np.inf
+) -> list[list[float]]:
+    """UR poses from ``here`` to ``there`` (4×4), at most ``step_mm`` and ``step_deg`` (the
+    tool's turn) apart, ``there`` included; none when they are within both already. Position
+    linear, rotation slerp (``interpolate``)."""
+    gap_mm = float(np.linalg.norm(there[:3, 3] - here[:3, 3])) * 1e3
+    gap_deg = float(np.degrees(angle_between_rotations(here[:3, :3], there[:3, :3])))
+    if gap_mm <= step_mm and gap_deg <= step_deg:
+        return []
+    n = max(int(np.ceil(gap_mm / step_mm)), int(np.ceil(gap_deg / step_deg)))
+    return interpolate([here, there], [0.0, 1.0], np.arange(1, n + 1) / n)
 
 
 def duration_s(progress_deg: Sequence[float], rate_deg_s: float) -> float:

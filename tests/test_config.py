@@ -77,3 +77,83 @@ def test_cell_config_bad_device_id() -> None:
 def test_cell_config_bad_toml() -> None:
     with pytest.raises(ConfigError, match="not valid TOML"):
         decode_toml("[ur\nhost=1\n", CellConfig)
+
+
+# --- the cell file's [executive] table ---------------------------------------------------------
+
+
+def test_the_executive_table_names_every_tunable() -> None:
+    # The schema (core) and the options (executive) are written apart; they must agree.
+    from dataclasses import fields
+
+    from sdi_hw.config.executive import ExecutiveTable, ProfileTable
+    from sdi_hw.executive.options import CellOptions, Profile
+
+    assert set(ExecutiveTable.__struct_fields__) == {f.name for f in fields(CellOptions)}
+    assert set(ProfileTable.__struct_fields__) == {f.name for f in fields(Profile)}
+
+
+def test_an_executive_override_takes_effect() -> None:
+    from sdi_hw.executive.options import EXPEDITED, CellOptions, run_options
+
+    cfg = decode_toml(
+        "[executive]\nretreat_mm = 30\nvision_max_age_s = 4.5\n"
+        "sensor_in_tool_rotvec = [0.0, 0.0, 1.5]\n"
+        "[executive.expedited]\nrelease_mm_s = 120.0\n",
+        CellConfig,
+    )
+    opt = run_options(cfg.executive)
+    assert opt.retreat_mm == 30.0 and opt.vision_max_age_s == 4.5
+    assert opt.sensor_in_tool_rotvec == (0.0, 0.0, 1.5)
+    assert opt.expedited.release_mm_s == 120.0
+    # What the table leaves out keeps the defaults and the presets of `sdi run`.
+    assert opt.expedited.clearance_mm == EXPEDITED.clearance_mm
+    assert opt.vision_timeout_s == 20.0 and opt.relieve_max_mm == 2.0
+    assert opt.edge_clearance_mm == CellOptions().edge_clearance_mm
+    # The profile a scenario follows comes from the options, chosen by variants.expedited.
+    assert opt.profile(load_scenario("expedited")).release_mm_s == 120.0
+    card = opt.profile(load_scenario("card"))
+    assert card.release_mm_s == opt.grip_speed_mm_s and card.search_fast_mm_s == 0.0
+
+
+def test_sdi_run_options_without_a_table_are_the_presets() -> None:
+    from dataclasses import replace
+
+    from sdi_hw.executive.options import CellOptions, run_options
+
+    assert run_options() == run_options(CellConfig().executive)
+    assert run_options() == replace(
+        CellOptions(),
+        vision_max_age_s=6.0,
+        vision_timeout_s=20.0,
+        grasp_settle_s=0.3,
+        relieve_max_mm=2.0,
+        relieve_mm_s=2.0,
+    )
+
+
+@pytest.mark.parametrize(
+    ("table", "needle"),
+    [
+        ("[executive]\nretreat_m = 30\n", "unknown key 'executive.retreat_m'"),
+        (
+            "[executive.expedited]\nrelease_mms = 1\n",
+            "unknown key 'executive.expedited.release_mms'",
+        ),
+        (
+            "[executive]\nrelieve_mm_s = -2\n",
+            "key 'executive.relieve_mm_s' = -2: Expected `float` > 0",
+        ),
+        ("[executive]\ngrasp_settle_s = 'long'\n", "key 'executive.grasp_settle_s' = 'long'"),
+        (
+            "[executive.expedited]\naccel_factor = 9\n",
+            "key 'executive.expedited.accel_factor' = 9: Expected `float` <= 4",
+        ),
+    ],
+)
+def test_a_bad_executive_table_is_refused_naming_key_value_and_rule(
+    table: str, needle: str
+) -> None:
+    with pytest.raises(ConfigError) as info:
+        decode_toml(table, CellConfig)
+    assert needle in str(info.value)

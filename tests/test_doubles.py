@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from doubles import ArmDouble, DoubleCell, FTDouble, GripperDouble, plan_for
 
-from sdi_hw.executive.errors import GuardNotTripped
+from sdi_hw.errors import GuardNotTripped
 from sdi_hw.executive.trajectory import to_ur
 from sdi_hw.geometry import TaskFrame, se3
 

@@ -23,10 +23,10 @@ from sdi_hw.config import load_scenario
 from sdi_hw.config.robotiq import FT300Config
 from sdi_hw.config.task import Guard
 from sdi_hw.drivers.robotiq.ft300 import FT300, TARE_MIN_SAMPLES
-from sdi_hw.executive.errors import GuardTimeout
+from sdi_hw.errors import GuardNotTripped
 from sdi_hw.executive.guarded import guarded_move
 from sdi_hw.executive.machine import Executive
-from sdi_hw.executive.procedure import CellOptions
+from sdi_hw.executive.options import CellOptions
 from sdi_hw.executive.trajectory import knot_times, resample, to_ur
 from sdi_hw.fakes.robotiq.ft300_fake import NOISE, FakeFT300
 from sdi_hw.geometry import se3
@@ -128,9 +128,9 @@ async def test_a_contact_in_the_fast_stretch_ends_the_search_there():
     assert 3.0 < trip.travelled_mm < 4.0
 
 
-async def test_no_contact_in_either_stage_is_a_guard_timeout():
+async def test_no_contact_in_either_stage_is_a_guard_not_tripped():
     cell, arm, ft = _arm({})
-    with pytest.raises(GuardTimeout, match="'down' never tripped"):
+    with pytest.raises(GuardNotTripped, match="'down' never tripped"):
         await _search(arm, ft, fast_mm=6.0, fast_speed_mm_s=30.0, max_travel_mm=10.0)
     (_, d1), (_, d2) = _moves(cell)
     assert d1 == pytest.approx(6.0) and d2 == pytest.approx(4.0, abs=0.2)
@@ -155,9 +155,9 @@ async def _run(name: str):
         cell.contacts_mm.update(
             {
                 ("contact_g", 0): None,
-                ("contact_g", 1): opt.expedited_search_margin_mm - 1.0,
+                ("contact_g", 1): opt.expedited.search_margin_mm - 1.0,
                 ("contact_g", 2): None,
-                ("contact_g", 3): opt.expedited_search_margin_mm - 1.0,
+                ("contact_g", 3): opt.expedited.search_margin_mm - 1.0,
             }
         )
     cell.rate = 20.0
@@ -175,16 +175,16 @@ async def test_expedited_contact_g_crosses_its_free_stretches_fast():
     sc, opt, cell, summary = await _run("expedited")
     assert summary.success, summary.fault
     moves = _moves(cell)[1:]  # after the edge search
-    clear = sc.hole.depth_mm + opt.expedited_clearance_mm
-    along = opt.expedited_approach_offset_mm
-    fast, slow = opt.expedited_search_fast_mm_s, sc.speeds.search_mm_s
-    m = opt.expedited_search_margin_mm
+    clear = sc.hole.depth_mm + opt.expedited.clearance_mm
+    along = opt.expedited.approach_offset_mm
+    fast, slow = opt.expedited.search_fast_mm_s, sc.speeds.search_mm_s
+    m = opt.expedited.search_margin_mm
     assert [v for v, _ in moves] == pytest.approx([fast, slow, fast, slow])
     assert moves[0][1] == pytest.approx(clear - m)
     assert moves[2][1] == pytest.approx(along - m)
     # The release opens at the expedited speed.
     opens = [a for d, c, a in cell.calls if (d, c) == ("gripper", "move")]
-    assert opens[-1]["speed_mm_s"] == pytest.approx(opt.expedited_release_mm_s)
+    assert opens[-1]["speed_mm_s"] == pytest.approx(opt.expedited.release_mm_s)
 
 
 async def test_other_scenarios_search_in_one_stage_at_their_search_speed():
@@ -214,10 +214,10 @@ def test_expedited_preset_leaves_room_for_the_sync_points():
 
     regrasp = span("regrasp", "psi_deg") / sp.regrasp_deg_s
     assert regrasp <= 2.5 * 0.9
-    clear = sc.hole.depth_mm + opt.expedited_clearance_mm
-    along = opt.expedited_approach_offset_mm
-    m = opt.expedited_search_margin_mm
-    search = (clear - m + along - m) / opt.expedited_search_fast_mm_s + 2 * m / sp.search_mm_s
+    clear = sc.hole.depth_mm + opt.expedited.clearance_mm
+    along = opt.expedited.approach_offset_mm
+    m = opt.expedited.search_margin_mm
+    search = (clear - m + along - m) / opt.expedited.search_fast_mm_s + 2 * m / sp.search_mm_s
     motion = (
         search
         + (span("tilt", "theta_deg") + span("tilt2", "theta_deg")) / sp.tilt_deg_s

@@ -12,7 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sdi_hw.config.task import Guard
-from sdi_hw.executive.errors import GuardTimeout, NoObjectInGripper, NotSeen
+from sdi_hw.errors import GuardNotTripped
+from sdi_hw.executive.errors import NoObjectInGripper, NotSeen
 from sdi_hw.executive.guarded import guarded_move, sensor_direction
 from sdi_hw.executive.guards import ForceGuard, require_object, require_sighting
 from sdi_hw.executive.ports import GripOutcome, Sighting, WrenchSample
@@ -153,7 +154,7 @@ async def test_guarded_move_that_never_trips_names_guard_threshold_and_max():
     cell = DoubleCell(rate=10.0, contacts_mm={})
     arm = ArmDouble(cell, to_ur(se3(np.diag([1.0, -1.0, -1.0]), (0, 0, 0.5))))
     ft = FTDouble(cell, arm)
-    with pytest.raises(GuardTimeout) as ei:
+    with pytest.raises(GuardNotTripped) as ei:
         await guarded_move(
             arm,
             ft,

@@ -198,7 +198,7 @@ async def test_a_guard_that_never_trips_times_out_with_a_clear_error():
     cell.contacts_mm[("contact_g", 0)] = None  # the floor is never found
     summary = await run(ex)
     assert summary.state == "fault" and summary.stopped_in == "contact_g"
-    assert summary.fault["kind"] == "GuardTimeout"
+    assert summary.fault["kind"] == "GuardNotTripped"
     msg = summary.fault["error"]
     assert "contact_down" in msg and "threshold 4.00 N" in msg and "largest reading" in msg
     # The arm's guarded move gave up (it stops itself), then the fault handling stopped it.
@@ -355,7 +355,7 @@ async def test_the_configured_guard_direction_is_the_one_measured():
         "card", {"thresholds": {"contact_down": {"threshold_n": 4.0, "direction": [0, -1, 0]}}}
     )
     summary = await run(ex)
-    assert summary.stopped_in == "contact_g" and summary.fault["kind"] == "GuardTimeout"
+    assert summary.stopped_in == "contact_g" and summary.fault["kind"] == "GuardNotTripped"
     assert "contact_down" in summary.fault["error"]
     # Along +y it trips as the default (against the motion) does.
     _sc, _cell, _sink, ex = setup(

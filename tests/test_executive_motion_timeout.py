@@ -7,7 +7,7 @@ import asyncio
 
 from doubles import ListSink, default_cell, devices_for, plan_for
 
-import sdi_hw.executive.procedure as procedure
+import sdi_hw.executive.motion as motion
 from sdi_hw.config import load_scenario
 from sdi_hw.executive.machine import Executive
 
@@ -17,8 +17,8 @@ async def test_a_servo_stream_past_its_budget_is_a_motion_timeout_naming_it(monk
     cell = default_cell(sc)
     # the arm double streams 10x faster than planned: a budget of 1/100 of the plan runs out
     # (the linear moves keep their own budgets)
-    monkeypatch.setattr(procedure, "STREAM_TIME_SLACK", 0.01)
-    monkeypatch.setattr(procedure, "MOTION_MARGIN_S", 0.0)
+    monkeypatch.setattr(motion, "STREAM_TIME_SLACK", 0.01)
+    monkeypatch.setattr(motion, "MOTION_MARGIN_S", 0.0)
     ex = Executive(devices_for(cell), sc, plan_for(sc), sink=ListSink(cell))
     try:
         async with asyncio.timeout(60.0):

@@ -8,8 +8,8 @@ import inspect
 
 import pytest
 
+from sdi_hw.errors import GuardNotTripped
 from sdi_hw.executive.adapters import UrArm
-from sdi_hw.executive.errors import GuardNotTripped
 from sdi_hw.executive.ports import ArmPort, ForceSensorPort, GripperPort, VisionPort
 
 

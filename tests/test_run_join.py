@@ -1,5 +1,5 @@
-"""``sdi_hw.executive.procedure.join_poses``: the few servo poses that start a stream where the arm
-is (a stream ends ~1 mm short of its last pose on the simulated cell)."""
+"""``sdi_hw.executive.trajectory.join_poses``: the few servo poses that start a stream where the
+arm is (a stream ends ~1 mm short of its last pose on the simulated cell)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import itertools
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from sdi_hw.executive.procedure import join_poses
+from sdi_hw.executive.trajectory import join_poses
 from sdi_hw.geometry import pose_to_matrix
 
 

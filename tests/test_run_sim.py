@@ -17,9 +17,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from sdi_hw.cli.run import cell_options, insert_once
+from sdi_hw.cli.insertion import insert_once
 from sdi_hw.config import load_scenario
 from sdi_hw.executive.machine import Executive
+from sdi_hw.executive.options import run_options
 from sdi_hw.record.reader import read_record
 
 #: Any single step of the run on a busy 2-core machine (a view move plus the frames, a grasp).
@@ -149,13 +150,13 @@ async def test_aborts_decelerate_the_arm_and_retries_resume(tmp_path: Path) -> N
 
 async def test_a_guard_that_never_trips_faults_with_a_clear_error(tmp_path: Path) -> None:
     # The edge search starts 60 mm above the card's top edge with only 20 mm to search.
-    opts = dataclasses.replace(cell_options(), edge_clearance_mm=60.0, edge_search_extra_mm=-40.0)
+    opts = dataclasses.replace(run_options(), edge_clearance_mm=60.0, edge_search_extra_mm=-40.0)
     out = await insert_once(
         load_scenario("card"), out_dir=tmp_path / "runs", options=opts, report=False
     )
     s = out.summary
     assert s.state == "fault" and s.stopped_in == "grasp", s
-    assert s.fault["kind"] == "GuardTimeout"
+    assert s.fault["kind"] == "GuardNotTripped"
     assert "guard 'edge_search' never tripped: threshold 3.00 N" in s.fault["error"]
     assert out.sim is not None and out.sim["world"]["part_grasped"] is False
     assert read_record(out.record).complete

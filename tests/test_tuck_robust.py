@@ -17,7 +17,8 @@ from doubles import DoubleCell, FTDouble, ListSink, devices_for
 
 from sdi_hw.config import load_scenario
 from sdi_hw.executive.errors import ForceLimitExceeded
-from sdi_hw.executive.procedure import CellOptions, Procedure
+from sdi_hw.executive.options import CellOptions
+from sdi_hw.executive.procedure import Procedure
 from sdi_hw.executive.trajectory import to_matrix, to_ur
 from sdi_hw.geometry import TaskFrame
 from sdi_hw.planner import plan as make_plan

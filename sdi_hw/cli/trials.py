@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from sdi_hw.cli.run import insert_once
+from sdi_hw.cli.insertion import insert_once
 from sdi_hw.config import load_scenario, scenario_names
 from sdi_hw.errors import SdiError
 from sdi_hw.output import emit_json, progress

@@ -1,4 +1,5 @@
-"""The cell configuration: where each device is, plus the scenario to run.
+"""The cell configuration: where each device is, the scenario to run, and the executive's
+tunables for this cell (``[executive]``, ``sdi_hw.config.executive``).
 
 The same file shape serves the simulated cell (``sdi sim`` prints one) and real hardware.
 """
@@ -10,13 +11,14 @@ from pathlib import Path
 import msgspec
 
 from sdi_hw.config.camera import CameraConfig
+from sdi_hw.config.executive import ExecutiveTable
 from sdi_hw.config.load import decode_toml
 from sdi_hw.config.robotiq import FT300Config, GripperLinkConfig
 from sdi_hw.config.ur import URConfig
 
 
 class CellConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
-    """Every device of the cell and the run-record folder."""
+    """Every device of the cell, the run-record folder and the executive's overrides."""
 
     ur: URConfig = URConfig()
     gripper: GripperLinkConfig = GripperLinkConfig()
@@ -24,6 +26,7 @@ class CellConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_onl
     camera: CameraConfig = CameraConfig()
     scenario: str = "card"
     records_dir: str = "runs"
+    executive: ExecutiveTable = ExecutiveTable()
 
 
 def load_cell_config(path: str | Path) -> CellConfig:

@@ -26,7 +26,7 @@ class _Strict(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=T
     pass
 
 
-class Gripper(_Strict, kw_only=True):
+class Gripper(_Strict, frozen=True, kw_only=True):
     """Parallel-jaw gripper geometry (defaults: Robotiq 2F-85 on an FT 300)."""
 
     model: Literal["2F-85", "2F-140"] = "2F-85"
@@ -41,7 +41,7 @@ class Gripper(_Strict, kw_only=True):
     mass_kg: Pos = 0.925
 
 
-class Part(_Strict, kw_only=True):
+class Part(_Strict, frozen=True, kw_only=True):
     """The thin part, modelled in the task plane as a segment of length ``length_mm``."""
 
     name: str = "part"
@@ -51,7 +51,7 @@ class Part(_Strict, kw_only=True):
     mass_kg: Annotated[float, msgspec.Meta(gt=0, le=5)] = 0.03
 
 
-class Hole(_Strict, kw_only=True):
+class Hole(_Strict, frozen=True, kw_only=True):
     """The shallow hole; G is the corner where the part's lower tip goes first."""
 
     orientation: Literal["level", "vertical"] = "level"
@@ -66,7 +66,7 @@ class Hole(_Strict, kw_only=True):
     lip_mm: Pos = 3.0
 
 
-class Friction(_Strict, kw_only=True):
+class Friction(_Strict, frozen=True, kw_only=True):
     """Coulomb coefficients: A (finger #1, rubber), B (finger #2, smooth tape), G (hole)."""
 
     mu_a: Mu = 0.2
@@ -74,7 +74,7 @@ class Friction(_Strict, kw_only=True):
     mu_g: Mu = 0.0
 
 
-class Guard(_Strict, kw_only=True):
+class Guard(_Strict, frozen=True, kw_only=True):
     """A force-torque threshold guard: trips after ``samples`` consecutive readings beyond it."""
 
     threshold_n: Pos
@@ -91,7 +91,7 @@ class Guard(_Strict, kw_only=True):
             raise ValueError(f"key 'direction' = {list(self.direction)}: must not be zero")
 
 
-class Thresholds(_Strict, kw_only=True):
+class Thresholds(_Strict, frozen=True, kw_only=True):
     """Force thresholds for the guarded moves of the procedure."""
 
     edge_search: Guard = Guard(threshold_n=3.0)
@@ -105,7 +105,7 @@ class Thresholds(_Strict, kw_only=True):
     tuck_soft_force_n: Annotated[float, msgspec.Meta(ge=0)] = 0.0
 
 
-class Speeds(_Strict, kw_only=True):
+class Speeds(_Strict, frozen=True, kw_only=True):
     """Motion speeds and limits for each phase."""
 
     travel_mm_s: Annotated[float, msgspec.Meta(gt=0, le=500)] = 150.0
@@ -117,7 +117,7 @@ class Speeds(_Strict, kw_only=True):
     accel_mm_s2: Annotated[float, msgspec.Meta(gt=0, le=2000)] = 500.0
 
 
-class PlanParams(_Strict, kw_only=True):
+class PlanParams(_Strict, frozen=True, kw_only=True):
     """The plan's parameters; those left out are chosen by the planner."""
 
     delta0_mm: Annotated[float, msgspec.Meta(gt=0)] | None = None
@@ -132,7 +132,7 @@ class PlanParams(_Strict, kw_only=True):
     margin_deg: Annotated[float, msgspec.Meta(ge=0, le=20)] = 2.0
 
 
-class Variants(_Strict, kw_only=True):
+class Variants(_Strict, frozen=True, kw_only=True):
     """The paper's scenario variants (Section V-C)."""
 
     pre_tilt_deg: Deg90 = 0.0
@@ -141,7 +141,7 @@ class Variants(_Strict, kw_only=True):
     expedited: bool = False
 
 
-class Scenario(_Strict, kw_only=True):
+class Scenario(_Strict, frozen=True, kw_only=True):
     """Everything the planner and the executive need for one kind of insertion."""
 
     name: str

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from sdi_hw.config.task import Scenario
-from sdi_hw.executive.errors import GuardNotTripped
+from sdi_hw.errors import GuardNotTripped
 from sdi_hw.executive.ports import Devices, GripOutcome, Sighting, WrenchSample
 from sdi_hw.executive.trajectory import to_matrix, to_ur
 from sdi_hw.geometry import TaskFrame, rot2, se3
@@ -349,12 +349,11 @@ def default_cell(sc: Scenario) -> DoubleCell:
     from sdi_hw.geometry import hole_pose_matrix
 
     cell.hole_pose = hole_pose_matrix(frame)
-    from sdi_hw.executive.procedure import CellOptions
+    from sdi_hw.executive.options import CellOptions
 
     opt = CellOptions()
-    fast = sc.variants.expedited
-    clearance = opt.expedited_clearance_mm if fast else opt.clearance_mm
-    offset = opt.expedited_approach_offset_mm if fast else opt.approach_offset_mm
+    prof = opt.profile(sc)
+    clearance, offset = prof.clearance_mm, prof.approach_offset_mm
     cell.contacts_mm = {
         ("grasp", 0): opt.edge_clearance_mm,
         ("contact_g", 0): sc.hole.depth_mm + clearance,

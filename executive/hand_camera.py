@@ -1,0 +1,70 @@
+"""A camera on the hand behind the executive's ``VisionPort``: look from a view pose, come back.
+
+The simulated cell's camera rides on the flange and sees neither tag from the start pose; its
+``sdi sim --json`` line gives a flange pose per body from which it does (``views``). Before
+each sighting the arm goes there, lets it settle, locates and goes back where it was, so the
+executive's next move starts from the same place as without a view
+(``sdi_hw.executive.options.HAND_CAMERA`` and ``HAND_CAMERA_VIEW``: the sighting's age and
+the view moves).
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Awaitable, Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from sdi_hw.drivers.camera.camera import Camera
+from sdi_hw.executive.options import HAND_CAMERA_VIEW, ViewMotion
+from sdi_hw.executive.ports import LocatedLike
+from sdi_hw.geometry import matrix_to_pose, pose_to_matrix
+
+
+class ViewingVision:
+    """The tag locator behind the executive's ``VisionPort``, for a camera on the hand.
+
+    ``views`` holds a view pose (a flange pose in the base frame) per body; with none for a
+    body the camera is assumed to see it from where the arm is.
+
+    The camera streams only while a look is on (it starts as the arm sets off for the view and
+    stops once the sighting is in): between looks nobody needs its frames, and decoding 1080p
+    at 15 fps cost the host a tenth of a core for the whole run.
+    """
+
+    def __init__(
+        self,
+        arm: Any,
+        locator: Any,
+        tcp_in_flange: np.ndarray,
+        views: Mapping[str, Sequence[float]],
+        camera: Camera | None = None,
+        motion: ViewMotion = HAND_CAMERA_VIEW,
+    ) -> None:
+        self.arm, self.locator, self.camera, self.motion = arm, locator, camera, motion
+        self.views = {k: pose_to_matrix(v) @ tcp_in_flange for k, v in views.items()}
+
+    async def _look(self, name: str, locate: Callable[[], Awaitable[LocatedLike]]) -> LocatedLike:
+        m = self.motion
+        if self.camera is not None:
+            await self.camera.start()
+        try:
+            view = self.views.get(name)
+            if view is None:
+                return await locate()
+            back = np.asarray(self.arm.tcp_pose(), float).copy()
+            await self.arm.move_l(matrix_to_pose(view), m.speed_m_s, m.accel_m_s2)
+            await asyncio.sleep(m.settle_s)
+            seen = await locate()
+        finally:
+            if self.camera is not None:
+                await self.camera.stop()
+        await self.arm.move_l(back, m.speed_m_s, m.accel_m_s2)
+        return seen
+
+    async def locate_part(self) -> LocatedLike:
+        return await self._look("part", self.locator.locate_part)
+
+    async def locate_hole(self) -> LocatedLike:
+        return await self._look("hole", self.locator.locate_hole)

@@ -1,0 +1,94 @@
+"""One insertion end to end, on the simulated cell or on a cell file's devices: what ``sdi run``
+and ``sdi trials`` run, and what tests and benches call (not a command).
+
+``insert_once`` loads the options (``sdi_hw.executive.options.run_options``, with the cell
+file's ``[executive]`` table), plans and checks the run before anything starts
+(``session.prepare``), starts the simulated cell as a child process unless a cell file is given
+(``sdi_hw.fakes.cell_process.SimChild``), connects the drivers (``sdi_hw.executive.cell``), runs
+and records (``session.run_checked``) and stops everything again, whatever happens. It sits on
+top of the layers: the executive may not import the fakes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from prompt_toolkit.input import Input
+
+from sdi_hw.config.cell import load_cell_config
+from sdi_hw.config.task import Scenario
+from sdi_hw.executive.cell import connect_cell
+from sdi_hw.executive.options import CellOptions, run_options
+from sdi_hw.executive.ports import PlanLike
+from sdi_hw.executive.session import ExecutiveHook, RecordedRun, prepare, run_checked
+from sdi_hw.fakes.cell_process import SimChild
+from sdi_hw.output import progress
+
+
+@dataclass(frozen=True)
+class RunOutcome(RecordedRun):
+    """What one insertion produced; ``sim``: the simulated cell's ground truth
+    (``SimCell.final_report``), None on real devices."""
+
+    sim: dict[str, Any] | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """``RecordedRun.to_json`` plus, on the simulated cell, ``inserted`` and ``dropped``."""
+        out = super().to_json()
+        if self.sim is not None:
+            out["inserted"] = bool(self.sim["world"]["part_inserted"])
+            out["dropped"] = bool(self.sim["world"]["part_dropped"])
+        return out
+
+
+async def insert_once(
+    sc: Scenario,
+    *,
+    out_dir: str | Path = "runs",
+    config: str | Path | None = None,
+    faults: str | None = None,
+    interactive: bool = False,
+    options: CellOptions | None = None,
+    plan: PlanLike | None = None,
+    on_executive: ExecutiveHook | None = None,
+    on_sim: Callable[[SimChild], None] | None = None,
+    sim_args: Sequence[str] | None = None,
+    report: bool = True,
+    inp: Input | None = None,
+) -> RunOutcome:
+    """One insertion of ``sc``: on the simulated cell (a child process), or on ``config``'s
+    devices. The scenario and plan are checked before any device is touched; ``options``
+    replaces ``run_options`` (with the cell file's ``[executive]`` table) when given."""
+    cfg = None if config is None else load_cell_config(config)
+    if options is None:
+        options = run_options(None if cfg is None else cfg.executive)
+    run = await prepare(sc, plan=plan, options=options)
+    async with contextlib.AsyncExitStack() as stack:
+        sim: SimChild | None = None
+        views: dict[str, Any] = {}
+        if cfg is None:
+            sim = SimChild(sc.name, faults=faults, extra_args=list(sim_args or []))
+            stack.push_async_callback(sim.stop)
+            progress(f"starting the simulated cell ({sc.name}) ...")
+            endpoints = await sim.start()
+            progress(f"simulated cell running (pid {sim.pid}; its log: {sim.log_path})")
+            if on_sim is not None:
+                on_sim(sim)
+            cfg = load_cell_config(sim.config_path)
+            views = endpoints.get("views", {})
+        progress("connecting the drivers ...")
+        cell = await connect_cell(cfg, views, stack)
+        done = await run_checked(
+            cell.devices,
+            run,
+            out_dir,
+            interactive=interactive,
+            on_executive=on_executive,
+            report=report,
+            inp=inp,
+        )
+    return RunOutcome(done.summary, done.record, done.report, None if sim is None else sim.final)
