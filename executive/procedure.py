@@ -94,7 +94,7 @@ class Procedure(Motion):
         ws = self._waypoints(primitive)
         return min(ws, key=lambda w: abs(w.theta_deg - theta_deg))
 
-    # --- phases ---------------------------------------------------------------------------
+    # --- the steps (Section V-C) ----------------------------------------------------------
 
     async def locate_part(self) -> None:
         """Step 1: the part's pose from the camera (it stands in its holder)."""
