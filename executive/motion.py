@@ -36,6 +36,7 @@ from sdi_hw.executive.ports import Devices, PlanLike, WaypointLike, force_norm_n
 from sdi_hw.executive.telemetry import NullSink, RecordSink
 from sdi_hw.executive.trajectory import (
     join_poses,
+    knot_times,
     path_progress,
     plane_vector,
     resample,
@@ -292,7 +293,7 @@ class Motion:
         ts, poses = resample(mats, prog, rate_deg_s, self.dev.arm.servo_period_s)
         if not poses:
             return
-        knots = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(prog)) / rate_deg_s)])
+        knots = knot_times(prog, rate_deg_s)
         thetas = [w.theta_deg for w in ws]
         psis = [w.psi_deg for w in ws]
         self._segment(primitive, knots, thetas, psis)

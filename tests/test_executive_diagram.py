@@ -5,8 +5,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from sdi_hw.executive.machine import mermaid_diagram
 from sdi_hw.executive.procedure import PHASES
+from sdi_hw.executive.states import mermaid_diagram
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "executive.md"
 
@@ -19,7 +19,7 @@ def test_the_documented_diagram_is_current():
     assert m, "diagram markers missing in docs/executive.md"
     assert m.group(1).strip() == mermaid_diagram().strip(), (
         "regenerate the diagram in docs/executive.md from "
-        "sdi_hw.executive.machine.mermaid_diagram()"
+        "sdi_hw.executive.states.mermaid_diagram()"
     )
 
 

@@ -181,3 +181,30 @@ def test_the_trials_table_adds_the_overall_rate_and_names_each_failure() -> None
     text = table(rows)
     assert "overall" in text and "2/3" in text and "36/40" in text
     assert "card trial 2: ForceLimitExceeded: wrist force 61.0 N" in text
+
+
+async def test_a_cell_files_executive_table_sets_the_runs_options(
+    tmp_path: Path, monkeypatch
+) -> None:
+    # `sdi run --config cell.toml`: the file's [executive] table over `sdi run`'s presets, read
+    # before anything starts (the run is stopped at its check here: no device is needed).
+    from sdi_hw.cli import insertion
+    from sdi_hw.config import load_scenario
+    from sdi_hw.executive.errors import ScenarioRefused
+    from sdi_hw.executive.options import run_options
+
+    cell = tmp_path / "cell.toml"
+    cell.write_text("[executive]\nretreat_mm = 33.0\n[executive.expedited]\nrelease_mm_s = 99.0\n")
+    seen = []
+
+    async def refuse(sc, *, plan=None, options=None):
+        seen.append(options)
+        raise ScenarioRefused("stop here")
+
+    monkeypatch.setattr(insertion, "prepare", refuse)
+    with pytest.raises(ScenarioRefused):
+        await insertion.insert_once(load_scenario("card"), config=cell, out_dir=tmp_path / "runs")
+    (opt,) = seen
+    assert opt.retreat_mm == 33.0 and opt.expedited.release_mm_s == 99.0
+    assert opt.vision_max_age_s == run_options().vision_max_age_s == 6.0
+    assert not (tmp_path / "runs").exists()
