@@ -18,8 +18,7 @@ def test_the_documented_diagram_is_current():
     )
     assert m, "diagram markers missing in docs/executive.md"
     assert m.group(1).strip() == mermaid_diagram().strip(), (
-        "regenerate the diagram in docs/executive.md from "
-        "sdi_hw.executive.states.mermaid_diagram()"
+        "regenerate the diagram in docs/executive.md from sdi_hw.executive.states.mermaid_diagram()"
     )
 
 
