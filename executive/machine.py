@@ -6,13 +6,15 @@ state whose work runs in its ``on_enter`` callback. A small runner loop fires th
 when a phase returns (no trigger chains inside callbacks). Never wrap a trigger in
 ``asyncio.timeout``: transitions 0.9.3 swallows outside cancellation (the trigger returns False,
 see ``tests/test_executive_transitions_lib.py``), so the runner treats a trigger that returned
-without an outcome as an abort.
+without an outcome as an abort. The states, transitions and deadlines are
+``sdi_hw.executive.states``'.
 """
 
 from __future__ import annotations
 
 import asyncio
 import time
+from collections.abc import Awaitable, Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -20,16 +22,12 @@ from transitions.extensions.asyncio import AsyncMachine, AsyncTimeout
 from transitions.extensions.states import add_state_features
 
 from sdi_hw.config.task import Scenario
-from sdi_hw.executive.checks import check_run
-from sdi_hw.executive.errors import (
-    ArmSafetyStop,
-    ExecutiveError,
-    Fault,
-    ScenarioRefused,
-    StepTimeout,
-)
+from sdi_hw.executive.checks import CheckedRun, checked_run
+from sdi_hw.executive.errors import ArmSafetyStop, ExecutiveError, Fault, StepTimeout
+from sdi_hw.executive.options import CellOptions
 from sdi_hw.executive.ports import Devices, PlanLike, force_norm_n
-from sdi_hw.executive.procedure import PHASES, CellOptions, Procedure
+from sdi_hw.executive.procedure import PHASES, Procedure
+from sdi_hw.executive.states import default_deadlines, machine_definition
 from sdi_hw.executive.telemetry import NullSink, RecordSink, logged, tap_pose, tap_wrench
 
 #: Deadline for the arm to take a stop command during abort/fault handling. The arm must be
@@ -59,8 +57,6 @@ RESUME_FROM = {
     "tilt": "approach",
 }
 
-TERMINAL = ("done", "aborted", "fault")
-
 
 @add_state_features(AsyncTimeout)
 class _Machine(AsyncMachine):
@@ -82,94 +78,20 @@ class RunSummary:
     attempts: int = 1
 
 
-def default_deadlines(sc: Scenario, opt: CellOptions) -> dict[str, float]:
-    """Per-state deadlines (s): the planned motion time at the scenario's speeds, doubled,
-    plus a fixed allowance for the linear moves and gripper commands around it."""
-    sp, v, p = sc.speeds, sc.variants, sc.plan
-    theta0 = p.theta0_deg if p.theta0_deg is not None else 45.0
-    search = (
-        sc.hole.depth_mm + opt.clearance_mm + opt.approach_offset_mm + 2 * opt.contact_extra_mm
-    ) / sp.search_mm_s
-    return {
-        "locate_part": opt.vision_timeout_s + 5.0,
-        "grasp": 30.0 + 2 * (opt.edge_clearance_mm + opt.edge_search_extra_mm) / sp.search_mm_s,
-        "locate_hole": opt.vision_timeout_s + 5.0,
-        "approach": 30.0 + 2 * v.pre_tilt_deg / sp.tilt_deg_s,
-        "contact_g": 10.0 + 2 * search,
-        "tilt": 10.0 + 2 * 90.0 / sp.tilt_deg_s,
-        "regrasp": 10.0 + 2 * 90.0 / sp.regrasp_deg_s,
-        "tilt2": 10.0 + 2 * (theta0 / sp.tilt_deg_s + v.spring_push_mm / sp.search_mm_s),
-        "tuck": 10.0 + 2 * (90.0 / sp.tuck_deg_s + v.push_slide_mm / sp.search_mm_s),
-        "release": 20.0,
-    }
-
-
-def machine_definition(
-    deadlines: dict[str, float],
-) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """The states and transitions (shared by the executive and the diagram)."""
-    states: list[dict[str, Any]] = [
-        {"name": n, "on_enter": "_state_changed"}
-        for n in ("idle", "done", "aborted", "fault", "retry")
-    ]
-    for name in PHASES:
-        states.append(
-            {
-                "name": name,
-                "timeout": deadlines[name],
-                "on_timeout": ["_note_timeout", "timed_out"],
-                "on_enter": ["_state_changed", "_run_phase"],
-            }
-        )
-    trans: list[dict[str, Any]] = [{"trigger": "start", "source": "idle", "dest": PHASES[0]}]
-    for a, b in zip(PHASES, [*PHASES[1:], "done"], strict=True):
-        trans.append({"trigger": "next", "source": a, "dest": b})
-    stop = "_begin_stop"
-    trans += [
-        {"trigger": "abort", "source": [*PHASES, "retry"], "dest": "aborted", "prepare": stop},
-        {"trigger": "fail", "source": list(PHASES), "dest": "fault", "prepare": stop},
-        {"trigger": "timed_out", "source": list(PHASES), "dest": "fault", "prepare": stop},
-        {
-            "trigger": "retry",
-            "source": ["aborted", "fault"],
-            "dest": "retry",
-            "conditions": "_may_retry",
-        },
-    ]
-    for name in PHASES:
-        trans.append(
-            {
-                "trigger": "resume",
-                "source": "retry",
-                "dest": name,
-                "conditions": lambda ev, n=name: ev.model._resume_to == n,
-            }
-        )
-    return states, trans
-
-
-def mermaid_diagram() -> str:
-    """The state machine as a Mermaid ``stateDiagram-v2`` (checked into docs/executive.md)."""
-    from transitions.extensions import AsyncGraphMachine
-
-    states, trans = machine_definition({p: 1.0 for p in PHASES})
-    plain = [{"name": st["name"]} for st in states]
-    edges = [{k: v for k, v in t.items() if k in ("trigger", "source", "dest")} for t in trans]
-    model = type("ExecutiveDiagram", (), {})()
-    m = AsyncGraphMachine(
-        model=model,
-        states=plain,
-        transitions=edges,
-        initial="idle",
-        auto_transitions=False,
-        graph_engine="mermaid",
-        title="executive",
-    )
-    return str(m.get_graph().draw(None)) if m.models else ""
-
-
 class Executive:
-    """One insertion: the state machine's model, its runner, and the operator's verbs."""
+    """One insertion: the state machine's model, its runner, and the operator's verbs.
+
+    ``Executive(devices, scenario, plan=None, ...)`` plans (when ``plan`` is None) and checks
+    the run before anything moves (``checked_run``); ``Executive.for_run`` takes a run that was
+    checked already (``sdi_hw.executive.session``: before it connects anything)."""
+
+    # The machine adds the triggers to the model (``machine_definition``).
+    start: Callable[[], Awaitable[bool]]
+    next: Callable[[], Awaitable[bool]]
+    fail: Callable[[], Awaitable[bool]]
+    abort: Callable[[], Awaitable[bool]]
+    retry: Callable[[], Awaitable[bool]]
+    resume: Callable[[], Awaitable[bool]]
 
     def __init__(
         self,
@@ -181,17 +103,30 @@ class Executive:
         sink: RecordSink | None = None,
         deadlines_s: dict[str, float] | None = None,
     ) -> None:
-        opt = options or CellOptions()
-        if plan is None:
-            from sdi_hw.planner import plan as make_plan  # the lead's planner
+        self._setup(devices, checked_run(scenario, plan, options), sink, deadlines_s)
 
-            try:
-                plan = make_plan(scenario)
-            except (ValueError, ArithmeticError) as exc:
-                raise ScenarioRefused(
-                    f"scenario {scenario.name}: the planner failed: {exc}"
-                ) from exc
-        check_run(scenario, plan, opt)  # refuse before anything moves
+    @classmethod
+    def for_run(
+        cls,
+        devices: Devices,
+        run: CheckedRun,
+        *,
+        sink: RecordSink | None = None,
+        deadlines_s: dict[str, float] | None = None,
+    ) -> Executive:
+        """The executive of a run ``checked_run`` accepted (it is not checked again)."""
+        ex = cls.__new__(cls)
+        ex._setup(devices, run, sink, deadlines_s)
+        return ex
+
+    def _setup(
+        self,
+        devices: Devices,
+        run: CheckedRun,
+        sink: RecordSink | None,
+        deadlines_s: dict[str, float] | None,
+    ) -> None:
+        scenario, plan, opt = run.scenario, run.plan, run.options
         self.sink: RecordSink = sink or NullSink()
         self.raw_devices = devices
         self.devices = logged(devices, self.sink)
@@ -452,7 +387,7 @@ class Executive:
             out["torque_nm"] = [float(v) for v in w.torque]
         if isinstance(self._error, ArmSafetyStop):
             out["cause"] = "arm"
-        trips = self.proc.learned.trips
+        trips = self.proc.trips
         if trips:
             out["guards"] = {k: round(v.value_n, 3) for k, v in trips.items()}
         return out
