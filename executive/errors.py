@@ -1,8 +1,7 @@
 """The executive's errors: each names what failed; a fault keeps where, and the last readings.
 
 A guarded move that never trips is the core's ``sdi_hw.errors.GuardNotTripped`` (one event, one
-name, whether the arm or the executive's own backstop found it); it is imported here only for
-``executive/adapters.py``, which still imports it from this module.
+name, whether the arm or the executive's own backstop found it).
 """
 
 from __future__ import annotations
@@ -11,7 +10,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from sdi_hw.errors import ConfigError, SdiError
-from sdi_hw.errors import GuardNotTripped as GuardNotTripped  # re-export (adapters.py)
 
 
 class ExecutiveError(SdiError):

@@ -144,9 +144,9 @@ async def guarded_move(
     async def stage(sub: SubscriptionLike, mm_s: float, travel_mm: float) -> GuardResultLike | None:
         """One stage of the search; None when the arm covered ``travel_mm`` untripped."""
         speed = mm_s / 1e3
-        budget_s = travel_mm / mm_s + speed / accel_m_s2 + GUARD_SLACK_S
+        budget = asyncio.timeout(travel_mm / mm_s + speed / accel_m_s2 + GUARD_SLACK_S)
         try:
-            async with asyncio.timeout(budget_s):
+            async with budget:
                 return await arm.move_until(
                     [float(v) for v in move],
                     speed,
@@ -159,7 +159,9 @@ async def guarded_move(
             return None
         except TimeoutError:
             await arm.stop(GUARD_STOP_DECEL_M_S2)
-            raise not_tripped() from None
+            if budget.expired():
+                raise not_tripped() from None
+            raise  # a device's own timeout (the FT 300 silent, a command unanswered)
 
     with subscription(ft) as sub:
         res = None
@@ -218,10 +220,10 @@ async def relieve(
 
     t0 = time.monotonic()
     speed = speed_mm_s / 1e3
-    budget_s = max_travel_mm / speed_mm_s + speed / accel_m_s2 + GUARD_SLACK_S
+    budget = asyncio.timeout(max_travel_mm / speed_mm_s + speed / accel_m_s2 + GUARD_SLACK_S)
     with subscription(ft) as sub:
         try:
-            async with asyncio.timeout(budget_s):
+            async with budget:
                 res = await arm.move_until(
                     [float(v) for v in back],
                     speed,
@@ -233,6 +235,8 @@ async def relieve(
         except (GuardNotTripped, TimeoutError) as exc:
             if isinstance(exc, TimeoutError):
                 await arm.stop(GUARD_STOP_DECEL_M_S2)
+                if not budget.expired():
+                    raise  # a device's own timeout, not the back-off's
             seen = fg.value(last[0]) if last else float("nan")
             raise ExecutiveError(
                 f"guard {trip.guard!r}: the press did not come down to {release_n:.2f} N "

@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sdi_hw.config.task import Guard
+from sdi_hw.drivers.robotiq.errors import FTStaleData
 from sdi_hw.errors import GuardNotTripped
 from sdi_hw.executive.errors import NoObjectInGripper, NotSeen
 from sdi_hw.executive.guarded import guarded_move, sensor_direction
@@ -171,3 +172,26 @@ async def test_guarded_move_that_never_trips_names_guard_threshold_and_max():
     assert e.guard == "edge_search" and e.threshold_n == 3.0 and e.max_seen_n == 0.0
     assert "edge_search" in str(e) and "3.00 N" in str(e)
     assert cell.commands("arm") == ["move_until"]
+
+
+async def test_a_silent_sensor_during_a_guarded_move_is_the_sensors_fault_not_a_guard_miss():
+    """The FT 300's stale-data error is a ``TimeoutError``: it must come out as itself (the
+    device and the cause named), with the arm stopped, not as the guard's budget running out."""
+    cell = DoubleCell(rate=10.0, contacts_mm={})
+    arm = ArmDouble(cell, to_ur(se3(np.diag([1.0, -1.0, -1.0]), (0, 0, 0.5))))
+    ft = FTDouble(cell, arm)
+    cell.ft_error = FTStaleData("no valid FT 300 frame for 0.10 s")
+    with pytest.raises(FTStaleData, match="no valid FT 300 frame"):
+        await guarded_move(
+            arm,
+            ft,
+            name="contact_down",
+            guard=Guard(threshold_n=3.0),
+            move_dir_base=(0, 0, -1),
+            measure_dir_base=None,
+            speed_mm_s=10.0,
+            max_travel_mm=20.0,
+            accel_m_s2=0.5,
+            r_tool_sensor=np.eye(3),
+        )
+    assert cell.commands("arm") == ["move_until", "stop"]
