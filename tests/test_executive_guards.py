@@ -151,23 +151,28 @@ async def test_guarded_move_stops_on_contact():
     assert cell.commands() == ["tare", "move_until"]
 
 
-async def test_guarded_move_that_never_trips_names_guard_threshold_and_max():
+def _down_untripped(**kw):
+    """A downward guarded move on the doubles with no contact anywhere: (cell, the move)."""
     cell = DoubleCell(rate=10.0, contacts_mm={})
     arm = ArmDouble(cell, to_ur(se3(np.diag([1.0, -1.0, -1.0]), (0, 0, 0.5))))
     ft = FTDouble(cell, arm)
+    args = dict(
+        name="edge_search",
+        guard=Guard(threshold_n=3.0),
+        move_dir_base=(0, 0, -1),
+        measure_dir_base=None,
+        speed_mm_s=50.0,
+        max_travel_mm=5.0,
+        accel_m_s2=0.5,
+        r_tool_sensor=np.eye(3),
+    )
+    return cell, guarded_move(arm, ft, **{**args, **kw})
+
+
+async def test_guarded_move_that_never_trips_names_guard_threshold_and_max():
+    cell, move = _down_untripped()
     with pytest.raises(GuardNotTripped) as ei:
-        await guarded_move(
-            arm,
-            ft,
-            name="edge_search",
-            guard=Guard(threshold_n=3.0),
-            move_dir_base=(0, 0, -1),
-            measure_dir_base=None,
-            speed_mm_s=50.0,
-            max_travel_mm=5.0,
-            accel_m_s2=0.5,
-            r_tool_sensor=np.eye(3),
-        )
+        await move
     e = ei.value
     assert e.guard == "edge_search" and e.threshold_n == 3.0 and e.max_seen_n == 0.0
     assert "edge_search" in str(e) and "3.00 N" in str(e)
@@ -177,21 +182,8 @@ async def test_guarded_move_that_never_trips_names_guard_threshold_and_max():
 async def test_a_silent_sensor_during_a_guarded_move_is_the_sensors_fault_not_a_guard_miss():
     """The FT 300's stale-data error is a ``TimeoutError``: it must come out as itself (the
     device and the cause named), with the arm stopped, not as the guard's budget running out."""
-    cell = DoubleCell(rate=10.0, contacts_mm={})
-    arm = ArmDouble(cell, to_ur(se3(np.diag([1.0, -1.0, -1.0]), (0, 0, 0.5))))
-    ft = FTDouble(cell, arm)
+    cell, move = _down_untripped(speed_mm_s=10.0, max_travel_mm=20.0)
     cell.ft_error = FTStaleData("no valid FT 300 frame for 0.10 s")
     with pytest.raises(FTStaleData, match="no valid FT 300 frame"):
-        await guarded_move(
-            arm,
-            ft,
-            name="contact_down",
-            guard=Guard(threshold_n=3.0),
-            move_dir_base=(0, 0, -1),
-            measure_dir_base=None,
-            speed_mm_s=10.0,
-            max_travel_mm=20.0,
-            accel_m_s2=0.5,
-            r_tool_sensor=np.eye(3),
-        )
+        await move
     assert cell.commands("arm") == ["move_until", "stop"]
