@@ -56,8 +56,11 @@ async def operate(
     inp: Input | None = None,
     out: TextIO | None = None,
     on_summary: Callable[[RunSummary], None] | None = None,
+    stop: asyncio.Event | None = None,
 ) -> RunSummary:
-    """Run ``ex`` under the operator's keys until it is done or the operator quits."""
+    """Run ``ex`` under the operator's keys until it is done or the operator quits; once
+    ``stop`` is set (the caller has aborted the run: ``sdi run`` on a signal), until the run
+    stands still, whatever the keys."""
     out = out or sys.stderr
     inp = inp or create_input()
     keys: asyncio.Queue[str] = asyncio.Queue()
@@ -94,6 +97,7 @@ async def operate(
         run: asyncio.Task[RunSummary] = asyncio.create_task(ex.run())
         running.append(run)
         ticker = asyncio.create_task(progress())
+        stopped = asyncio.create_task((stop or asyncio.Event()).wait())
         shown: asyncio.Task[RunSummary] | None = None  # the run whose summary was shown
         try:
             while True:
@@ -101,10 +105,16 @@ async def operate(
                 # Once the run has ended (and its summary was shown) only a key can move on:
                 # waiting on the finished run too would return at once, over and over.
                 waiting = {key_task} if run.done() and shown is run else {run, key_task}
-                done, _ = await asyncio.wait(waiting, return_when=asyncio.FIRST_COMPLETED)
+                done, _ = await asyncio.wait(
+                    {*waiting, stopped}, return_when=asyncio.FIRST_COMPLETED
+                )
                 key = key_task.result() if key_task in done else None
                 if key_task not in done:
                     key_task.cancel()
+                if stopped in done:
+                    summary = await run
+                    show(where_it_stopped(summary), final=True)
+                    return summary
                 if run.done():
                     summary = run.result()
                     shown = run
@@ -133,7 +143,8 @@ async def operate(
                     return summary
         finally:
             ticker.cancel()
-            await asyncio.gather(ticker, return_exceptions=True)
+            stopped.cancel()
+            await asyncio.gather(ticker, stopped, return_exceptions=True)
             if not run.done():
                 await ex.request_abort("console closed")
                 await asyncio.gather(run, return_exceptions=True)

@@ -343,7 +343,7 @@ class Executive:
         arm, grip = self.devices.arm, self.devices.gripper
         try:
             async with asyncio.timeout(STOP_DEADLINE_S):
-                await arm.stop(decel_m_s2=self._stop_decel())
+                await arm.stop(decel_m_s2=self.stop_decel_m_s2())
         except Exception as exc:
             self._log_error(f"arm stop failed: {exc!r}")
         try:
@@ -360,7 +360,9 @@ class Executive:
             except Exception as exc:
                 self._log_error(f"retreat failed: {exc!r}")
 
-    def _stop_decel(self) -> float:
+    def stop_decel_m_s2(self) -> float:
+        """The deceleration of an abort's or a fault's stop (m/s²; the service sends its own
+        stop at this one before the executive's)."""
         # Stop as firmly as the controller allows for tool motion (UR default max 2.5 m/s²,
         # and at least the scenario's own acceleration).
         return max(2.5, self.proc.accel_m_s2)

@@ -97,39 +97,63 @@ async def run_checked(
     report: bool = True,
     also: RecordSink | None = None,
     on_executive: ExecutiveHook | None = None,
+    paths: tuple[Path, Path] | None = None,
+    quiet: bool = False,
+    stop: asyncio.Event | None = None,
 ) -> RecordedRun:
     """Run a prepared insertion with its record and report; returns both paths and the summary.
 
-    ``also`` gets every record message too (a live view, a test's listener)."""
+    ``also`` gets every record message too (a live view, a test's listener). ``paths``: the
+    record and report paths (``run_paths``) when the caller must know them before the run
+    ends (the service shows them while it runs). ``quiet``: no stderr line per state without a
+    terminal (the service logs its own). ``stop``: once set, the run is aborted if it still
+    goes and ends as it stands, whatever the keys (``sdi run`` on a signal)."""
     sc = run.scenario
-    record_path, png_path = run_paths(Path(out_dir), sc)
+    record_path, png_path = paths or run_paths(Path(out_dir), sc)
     rec = RunRecorder(record_path, metadata={"scenario": sc.name})
     try:
         sink: RecordSink = rec if also is None else TeeSink(rec, also)
         ex = Executive.for_run(devices, run, sink=sink)
         try:
-            summary = await _drive(ex, interactive, inp, on_executive)
+            summary = await _drive(ex, interactive, inp, on_executive, quiet, stop)
         finally:
             await ex.close()
     finally:
         await asyncio.to_thread(rec.close)
     if not report:
         return RecordedRun(summary, record_path, None)
+    await draw_report(sc, record_path, png_path, grasp_map)
+    return RecordedRun(summary, record_path, png_path)
+
+
+async def draw_report(
+    sc: Scenario, record_path: Path, png_path: Path, grasp_map: Any | None = None
+) -> Path:
+    """The PNG report of a closed record over the scenario's grasp map (in threads: the loop
+    stays free)."""
     gm = grasp_map if grasp_map is not None else await asyncio.to_thread(scenario_grasp_map, sc)
     await asyncio.to_thread(
         render_report, record_path, png_path, grasp_map=gm, title=f"{sc.name}: {sc.title}"
     )
-    return RecordedRun(summary, record_path, png_path)
+    return png_path
 
 
 async def _drive(
-    ex: Executive, interactive: bool, inp: Input | None, on_executive: ExecutiveHook | None
+    ex: Executive,
+    interactive: bool,
+    inp: Input | None,
+    on_executive: ExecutiveHook | None,
+    quiet: bool = False,
+    stop: asyncio.Event | None = None,
 ) -> RunSummary:
     """Run ``ex`` under the operator's keys or straight through, with the hook beside it (it
     may go on, retrying: the run is over when the hook is)."""
     hook = None if on_executive is None else asyncio.create_task(on_executive(ex))
     try:
-        summary = await operate(ex, inp=inp) if interactive else await straight_through(ex)
+        if interactive:
+            summary = await operate(ex, inp=inp, stop=stop)
+        else:
+            summary = await (ex.run() if quiet else straight_through(ex))
         if hook is not None:
             await hook
             summary = ex.summary()

@@ -9,6 +9,7 @@ or ``journalctl -g`` never sees half an event.
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import os
 import sys
@@ -18,6 +19,8 @@ from typing import Any, TextIO
 #: Level when neither ``--log-level`` nor the cell file says.
 DEFAULT_LEVEL = "INFO"
 LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
+#: Libraries whose INFO lines are per-callback detail: WARNING and up unless at DEBUG.
+QUIET_LIBRARIES = ("transitions",)
 #: syslog priorities (sd-daemon(3)): the journal reads them from a ``<N>`` prefix.
 _PRIORITY = {
     logging.DEBUG: 7,
@@ -52,6 +55,15 @@ class _OneLine(logging.Formatter):
         return text
 
 
+class _NotCancelled(logging.Filter):
+    """Drops ``transitions``' ERROR line for a trigger cancelled by an abort: the executive
+    aborts by cancelling the running phase, on purpose."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        args = record.args if isinstance(record.args, tuple) else ()
+        return not any(isinstance(a, asyncio.CancelledError) for a in args)
+
+
 def parse_level(level: str | int | None) -> int:
     """``"info"``, ``"INFO"``, ``20`` or None (the default) as a ``logging`` level."""
     if level is None:
@@ -77,6 +89,14 @@ def configure(
     global _configured
     root = logging.getLogger()
     root.setLevel(parse_level(level))
+    # ``transitions`` logs every callback it finishes at INFO: the service's own ``run`` lines
+    # say the same once per state; its detail is for DEBUG.
+    quiet = logging.WARNING if root.level > logging.DEBUG else logging.NOTSET
+    for name in QUIET_LIBRARIES:
+        lib = logging.getLogger(name)
+        lib.setLevel(quiet)
+        if not any(isinstance(f, _NotCancelled) for f in lib.filters):
+            lib.addFilter(_NotCancelled())
     if _configured is not None:
         return _configured
     journal = under_journal(env)

@@ -139,18 +139,22 @@ def test_sdi_service_documents_its_flags(capsys: pytest.CaptureFixture[str]) -> 
         assert flag in out
 
 
-def test_sdi_service_refuses_to_run_with_no_cell_runner_wired(tmp_path: Path) -> None:
+def test_sdi_service_with_an_unknown_scenario_exits_1_before_the_simulated_cell(
+    tmp_path: Path,
+) -> None:
     sock = tmp_path / "c.sock"
+    argv = ["service", "--sim", "--scenario", "nope", "--socket", str(sock)]
     done = subprocess.run(
-        [sys.executable, "-m", "sdi_hw.cli.main", "service", "--sim", "--socket", str(sock)],
+        [sys.executable, "-m", "sdi_hw.cli.main", *argv],
         capture_output=True,
         text=True,
-        timeout=20,
+        timeout=30,
         cwd=tmp_path,
     )
     assert done.returncode == 1
-    assert "`sdi service` has no cell runner yet" in done.stderr
+    assert "sdi service: error:" in done.stderr and "nope" in done.stderr
     assert not sock.exists()
+    assert not (tmp_path / "runs" / "sim").exists()  # no simulated cell was started
 
 
 def _status() -> Status:

@@ -249,7 +249,8 @@ async def test_refusals_say_why_and_what_to_do(
     assert "run      r2  hold" in out and "last runs" in out and "r1-protective.json" in out
     await wait_until(lambda: served.runner.status().run.state == "tilt", "r2 in tilt")  # type: ignore[union-attr]
     rc, out, err = await served.cli(capsys, "abort")
-    assert (rc, out) == (0, "abort sent: r2: aborted in tilt: operator (arm stopped)\n")
+    # The request's reason reaches the runner (and the record): `sdi abort`'s default.
+    assert (rc, out) == (0, "abort sent: r2: aborted in tilt: operator (sdi abort) (arm stopped)\n")
 
 
 async def test_watch_without_json_is_a_progress_line_on_stderr(served: Served) -> None:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from sdi_hw.logs import LEVELS, configure
 from sdi_hw.service.paths import listen_path, records_dir
-from sdi_hw.service.runner import RunnerFactory, ServiceOptions, cell_runner_factory
+from sdi_hw.service.runner import RunnerFactory, ServiceOptions
 
 HELP = "serve the cell: a long-running process driven by sdi start / abort / retry / status"
 
@@ -61,7 +61,7 @@ def options_from_args(args: argparse.Namespace) -> tuple[ServiceOptions, str | N
 
         cfg = load_cell_config(config)
         cell_records = cfg.records_dir
-        level = level or getattr(cfg, "log_level", None)
+        level = level or cfg.log_level
     options = ServiceOptions(
         config=config,
         sim=bool(args.sim),
@@ -73,14 +73,17 @@ def options_from_args(args: argparse.Namespace) -> tuple[ServiceOptions, str | N
 
 def run(args: argparse.Namespace, factory: RunnerFactory | None = None) -> int:
     """Serve until SIGTERM / SIGINT; ``factory`` builds the cell's runner (default: the
-    runner over the executive, ``sdi_hw.service.runner.cell_runner_factory``)."""
+    runner over the real drivers, ``sdi_hw.service.cell_runner.cell_runner_factory``)."""
     from sdi_hw.service.daemon import run_service
+
+    if factory is None:
+        from sdi_hw.service.cell_runner import cell_runner_factory as factory
 
     options, level = options_from_args(args)
     configure(level)
     return run_service(
         options,
-        factory or cell_runner_factory,
+        factory,
         listen_path(args.socket),
         group=args.group,
     )

@@ -7,6 +7,7 @@ The same file shape serves the simulated cell (``sdi sim`` prints one) and real 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 import msgspec
 
@@ -18,7 +19,8 @@ from sdi_hw.config.ur import URConfig
 
 
 class CellConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
-    """Every device of the cell, the run-record folder and the executive's overrides."""
+    """Every device of the cell, the run-record folder, the service's log level and the
+    executive's overrides."""
 
     ur: URConfig = URConfig()
     gripper: GripperLinkConfig = GripperLinkConfig()
@@ -26,6 +28,8 @@ class CellConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_onl
     camera: CameraConfig = CameraConfig()
     scenario: str = "card"
     records_dir: str = "runs"
+    #: ``sdi service``'s log level unless ``--log-level`` says otherwise.
+    log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL"] | None = None
     executive: ExecutiveTable = ExecutiveTable()
 
 

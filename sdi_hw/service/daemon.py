@@ -179,7 +179,7 @@ class Daemon:
             event(log, "signal: stopping", level=logging.WARNING, signal=name)
             self.notifier.stopping("stopping")
             if self.runner is not None:
-                self._abort_task = asyncio.create_task(self._abort_now(self.runner))
+                self._abort_task = asyncio.create_task(self._abort_now(self.runner, name))
                 self._stop.set()
             elif self._main is not None:
                 self._main.cancel()  # still starting: stop trying the devices
@@ -195,13 +195,13 @@ class Daemon:
         logging.shutdown()
         os._exit(128 + sig)
 
-    async def _abort_now(self, runner: CellRunner) -> None:
+    async def _abort_now(self, runner: CellRunner, signal_name: str) -> None:
         run = runner.status().run
         if run is None or run.ended:
             return
         try:
             async with asyncio.timeout(ABORT_DEADLINE_S):
-                await runner.abort()
+                await runner.abort(f"{signal_name}: the service is stopping")
         except (SdiError, TimeoutError) as exc:
             event(log, "abort on shutdown failed", level=logging.ERROR, reason=str(exc))
 

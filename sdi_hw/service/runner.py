@@ -4,7 +4,8 @@ The service process (``daemon``) owns the socket, the lock and systemd; everythi
 is behind a ``CellRunner``, built by a ``RunnerFactory``: an async context manager that
 connects (or tries) every device on entry — a device that is down shows as down in
 ``status``, it does not fail the entry — and closes them on exit. ``sdi service`` uses
-``cell_runner_factory``; tests pass a double.
+``sdi_hw.service.cell_runner.cell_runner_factory`` (the runner over the real drivers); tests
+pass a double.
 
 The contract, which the server relies on:
 
@@ -13,8 +14,8 @@ The contract, which the server relies on:
   ``status().run`` shows that run in a state that is not an ending (``RUN_ENDINGS``), so a
   client waiting for the end cannot mistake the previous ending for it. ``retry`` keeps the
   run's id and raises ``attempt``.
-- ``abort`` sends the stop before its first ``await`` and returns once the arm reports that
-  it is stopping.
+- ``abort(reason)`` sends the stop before its first ``await`` and returns once the arm
+  reports that it is stopping; the reason is logged and recorded.
 - A request the cell cannot honour now raises ``Refused`` whose text says why and what to do;
   a bad scenario or override raises ``ConfigError``. Both reach the client as a refusal.
 - ``updates()`` is iterated by one consumer (the server), which never blocks it: it yields
@@ -32,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
-from sdi_hw.service.errors import Refused, ServiceError
+from sdi_hw.service.errors import Refused
 from sdi_hw.service.protocol import Start
 from sdi_hw.service.status import CellStatus
 
@@ -44,7 +45,7 @@ class CellRunner(Protocol):
 
     async def start(self, request: Start) -> str: ...
 
-    async def abort(self) -> None: ...
+    async def abort(self, reason: str = "operator") -> None: ...
 
     async def retry(self) -> str: ...
 
@@ -69,7 +70,7 @@ class StartingRunner:
     async def start(self, request: Start) -> str:
         raise self._refuse("start")
 
-    async def abort(self) -> None:
+    async def abort(self, reason: str = "operator") -> None:
         raise self._refuse("abort")
 
     async def retry(self) -> str:
@@ -99,13 +100,3 @@ class ServiceOptions:
 
 #: Builds the runner for the options; entering it tries every device.
 RunnerFactory = Callable[[ServiceOptions], AbstractAsyncContextManager[CellRunner]]
-
-
-def cell_runner_factory(options: ServiceOptions) -> AbstractAsyncContextManager[CellRunner]:
-    """The runner over the real drivers (or the simulated cell's), built on the executive's
-    composition root. Not wired in yet: it needs ``sdi_hw.executive.cell.connect_cell`` and
-    the one recorded run of ``sdi_hw.executive.session``."""
-    raise ServiceError(
-        "`sdi service` has no cell runner yet: the runner over the executive's "
-        "composition root is still to be wired in (issue 14); nothing was started"
-    )

@@ -324,7 +324,7 @@ class ControlServer:
             run_id = await r.retry()
             return {"run_id": run_id, "run": r.status().run}
         if isinstance(req, p.Abort):
-            await r.abort()
+            await r.abort(req.reason)
             return self.status()
         if isinstance(req, p.Recover):
             await r.recover()

@@ -123,7 +123,7 @@ class ScriptedRunner:
         self._go(0)
         return self.run.id
 
-    async def abort(self) -> None:
+    async def abort(self, reason: str = "operator") -> None:
         if not self._running():
             raise Refused("abort refused: no run is going (the cell is idle)")
         assert self.run is not None and self._task is not None
@@ -134,7 +134,7 @@ class ScriptedRunner:
             await asyncio.sleep(SLOW_STOP_S)
         self._task.cancel()
         await asyncio.gather(self._task, return_exceptions=True)
-        self._end("aborted", reason="operator", stopped_in=self.run.state)
+        self._end("aborted", reason=reason, stopped_in=self.run.state)
 
     async def retry(self) -> str:
         run = self.run

@@ -86,6 +86,7 @@ class RTDEClient(StateFeed):
         self._replies: dict[int, asyncio.Future[bytes]] = {}
         self._closing = False
         self._fatal: URError | None = None
+        self._resumed = False
 
     # --- lifecycle ------------------------------------------------------------------------
 
@@ -280,7 +281,7 @@ class RTDEClient(StateFeed):
         values = codec.decode_data_package(payload, recipe, self.protocol == codec.PROTOCOL_V2)
         state = RTDEState(dict(zip(recipe.names, values, strict=True)), now)
         prev = self.latest
-        if prev is not None and self.stats.packages:
+        if prev is not None and self.stats.packages and not self._resumed:
             period = 1.0 / self.frequency_hz
             missed = max(0, round((state.timestamp - prev.timestamp) / period) - 1)
             if missed:
@@ -288,6 +289,7 @@ class RTDEClient(StateFeed):
                 self.stats.gaps += 1
                 state = RTDEState(state.values, now, missed)
         self.stats.packages += 1
+        self._resumed = False
         self._publish(state)
 
     def _on_text(self, payload: bytes) -> None:
@@ -326,6 +328,33 @@ class RTDEClient(StateFeed):
 
     async def start(self) -> None:
         """Send START again after a pause."""
+        await self._start(live=True)
+
+    async def set_frequency(self, frequency_hz: float) -> None:
+        """Stream the output recipe at another rate from now on (and after any reconnect):
+        PAUSE, the output setup again at the new rate, START; the input recipes stay. The
+        service idles at a few Hz (decoding 500 states a second costs a tenth of a core) and
+        goes back to the full rate before anything moves."""
+        if not self._live():
+            raise self._down()
+        self.requested_frequency_hz = frequency_hz
+        version = self.controller_version
+        rate = frequency_hz if version is None else min(frequency_hz, version.max_frequency_hz)
+        if rate == self.frequency_hz:
+            return
+        await self.pause()
+        self._streaming = False
+        reply = await self._request(
+            codec.encode_setup_outputs_request(self.output_names, rate, self.protocol),
+            PackageType.CONTROL_PACKAGE_SETUP_OUTPUTS,
+            live=True,
+        )
+        setup = codec.decode_setup_outputs_reply(reply, self.protocol)
+        self.output_recipe = self._check_setup(self.output_names, setup, "output")
+        self.frequency_hz = rate
+        # The pause is no gap of the stream: the next state is not compared with the last.
+        self._resumed = True
+        self._streaming = True
         await self._start(live=True)
 
     async def _start(self, *, live: bool) -> None:
