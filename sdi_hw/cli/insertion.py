@@ -6,7 +6,8 @@ file's ``[executive]`` table), plans and checks the run before anything starts
 (``session.prepare``), starts the simulated cell as a child process unless a cell file is given
 (``sdi_hw.fakes.cell_process.SimChild``), connects the drivers (``sdi_hw.executive.cell``), runs
 and records (``session.run_checked``) and stops everything again, whatever happens. It sits on
-top of the layers: the executive may not import the fakes.
+top of the layers: the executive may not import the fakes. With a cell file it holds the cell
+(``sdi_hw.service.lock``), so that it and a running ``sdi service`` never drive one arm.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import Any
 
 from prompt_toolkit.input import Input
 
+from sdi_hw.cli.run_signals import RunSignals
 from sdi_hw.config.cell import load_cell_config
 from sdi_hw.config.task import Scenario
 from sdi_hw.executive.cell import connect_cell
@@ -27,6 +29,7 @@ from sdi_hw.executive.ports import PlanLike
 from sdi_hw.executive.session import ExecutiveHook, RecordedRun, prepare, run_checked
 from sdi_hw.fakes.cell_process import SimChild
 from sdi_hw.output import progress
+from sdi_hw.service.lock import hold_cell
 
 
 @dataclass(frozen=True)
@@ -59,15 +62,24 @@ async def insert_once(
     sim_args: Sequence[str] | None = None,
     report: bool = True,
     inp: Input | None = None,
+    signals: RunSignals | None = None,
 ) -> RunOutcome:
     """One insertion of ``sc``: on the simulated cell (a child process), or on ``config``'s
-    devices. The scenario and plan are checked before any device is touched; ``options``
-    replaces ``run_options`` (with the cell file's ``[executive]`` table) when given."""
+    devices, whose cell is held meanwhile (``hold_cell``: refused while a service or another
+    ``sdi run`` holds it). The scenario and plan are checked before any device is touched;
+    ``options`` replaces ``run_options`` (with the cell file's ``[executive]`` table) when
+    given. ``signals``: SIGINT / SIGTERM abort the run and end it (``RunSignals``)."""
     cfg = None if config is None else load_cell_config(config)
     if options is None:
         options = run_options(None if cfg is None else cfg.executive)
-    run = await prepare(sc, plan=plan, options=options)
     async with contextlib.AsyncExitStack() as stack:
+        if config is not None:
+            stack.enter_context(hold_cell(config))
+        if signals is not None:
+            signals.install()
+            stack.callback(signals.remove)
+            on_executive = signals.hook(on_executive)
+        run = await prepare(sc, plan=plan, options=options)
         sim: SimChild | None = None
         views: dict[str, Any] = {}
         if cfg is None:
@@ -82,6 +94,8 @@ async def insert_once(
             views = endpoints.get("views", {})
         progress("connecting the drivers ...")
         cell = await connect_cell(cfg, views, stack)
+        if signals is not None:
+            signals.arm = cell.arm
         done = await run_checked(
             cell.devices,
             run,
@@ -90,5 +104,6 @@ async def insert_once(
             on_executive=on_executive,
             report=report,
             inp=inp,
+            stop=None if signals is None else signals.stop,
         )
     return RunOutcome(done.summary, done.record, done.report, None if sim is None else sim.final)

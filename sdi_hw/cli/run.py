@@ -6,7 +6,9 @@ stops the child again, whatever happens (error, Ctrl-C). With ``--config cell.to
 code runs on the devices that file names (and with its ``[executive]`` table). Every run writes
 an MCAP run record and a PNG report into ``--out`` and prints their paths. The work is
 ``sdi_hw.cli.insertion.insert_once``; this module is the arguments, the summary and the exit
-code.
+code. SIGINT and SIGTERM abort the run safely and end it (``sdi_hw.cli.run_signals``): the
+summary is printed and the exit code is 130 / 143; a second signal exits at once. With
+``--config`` the cell is held for the run: refused while ``sdi service`` holds that cell file.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import asyncio
 import sys
 
 from sdi_hw.cli.insertion import RunOutcome, insert_once
+from sdi_hw.cli.run_signals import RunSignals
 from sdi_hw.cli.scenario_args import add_scenario_arguments, scenario_from_args
 from sdi_hw.errors import ConfigError
 from sdi_hw.output import emit_json
@@ -55,14 +58,28 @@ def run(args: argparse.Namespace) -> int:
     if args.faults and args.config:
         raise ConfigError("--faults applies to the simulated cell only (drop --config)")
     interactive = sys.stdin.isatty()
-    outcome = asyncio.run(
-        insert_once(
-            sc, out_dir=args.out, config=args.config, faults=args.faults, interactive=interactive
+    signals = RunSignals()
+    try:
+        outcome = asyncio.run(
+            insert_once(
+                sc,
+                out_dir=args.out,
+                config=args.config,
+                faults=args.faults,
+                interactive=interactive,
+                signals=signals,
+            )
         )
-    )
+    except asyncio.CancelledError:
+        if signals.exit_code is None:
+            raise
+        print("sdi run: stopped before anything moved", file=sys.stderr, flush=True)
+        return signals.exit_code
     if args.json:
         emit_json(outcome.to_json())
     else:
         print(summary_text(outcome), flush=True)
+    if signals.exit_code is not None:
+        return signals.exit_code  # aborted on SIGINT / SIGTERM: 130 / 143
     ok = outcome.summary.success and (outcome.sim is None or outcome.to_json()["inserted"])
     return 0 if ok else 1
