@@ -6,91 +6,25 @@ record written, a second signal exits at once, and a second service on the cell 
 
 from __future__ import annotations
 
-import asyncio
 import itertools
 import json
-import os
 import signal
-import socket
-import sys
 import time
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator
 from pathlib import Path
 
 import pytest
 from doubles.service_runner import STALL_S
+from doubles.systemd import Service, launch, stop_all
 
 from sdi_hw.service import protocol as p
-from sdi_hw.service.client import Client
 from sdi_hw.service.errors import ErrorReply
 
 pytestmark = pytest.mark.timeout(90)
 
-TESTS = Path(__file__).resolve().parent
 WAIT_S = 30.0
 #: WATCHDOG_USEC given to the service: a ping every 50 ms.
 WATCHDOG_USEC = 100_000
-
-
-class Systemd(asyncio.DatagramProtocol):
-    """The notify socket's other end: every datagram with the time it came."""
-
-    def __init__(self) -> None:
-        self.messages: list[tuple[float, str]] = []
-        self._arrived = asyncio.Event()
-        self.transport: asyncio.BaseTransport | None = None
-
-    def connection_made(self, transport: asyncio.BaseTransport) -> None:
-        self.transport = transport
-
-    def datagram_received(self, data: bytes, addr: object) -> None:
-        self.messages.append((time.monotonic(), data.decode()))
-        self._arrived.set()
-
-    def times(self, msg: str, after: float = 0.0) -> list[float]:
-        return [t for t, m in self.messages if msg in m.splitlines() and t >= after]
-
-    def statuses(self) -> list[str]:
-        return [line for _, m in self.messages for line in m.splitlines() if "STATUS=" in line]
-
-    async def wait_for(self, cond: Callable[[], bool], what: str) -> None:
-        try:
-            async with asyncio.timeout(WAIT_S):
-                while not cond():
-                    self._arrived.clear()
-                    await self._arrived.wait()
-        except TimeoutError:
-            raise AssertionError(f"no {what}; got {self.messages[-10:]}") from None
-
-
-class Service:
-    def __init__(
-        self, proc: asyncio.subprocess.Process, socket: Path, systemd: Systemd, log: Path
-    ) -> None:
-        self.proc, self.socket, self.systemd, self.log = proc, socket, systemd, log
-
-    async def request(self, message: p.Request) -> object:
-        async with await Client.connect(self.socket) as client:
-            return await client.request(message)
-
-    async def exit_code(self) -> int:
-        async with asyncio.timeout(WAIT_S):
-            return await self.proc.wait()
-
-    async def stderr(self) -> str:
-        """Its stderr, once it has exited."""
-        await self.exit_code()
-        return await asyncio.to_thread(self.log.read_text)
-
-
-def _env(tmp_path: Path, notify: str | None) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if k not in ("NOTIFY_SOCKET", "SDI_SOCKET")}
-    env["PYTHONPATH"] = os.pathsep.join([str(TESTS), env.get("PYTHONPATH", "")])
-    env["RUNTIME_DIRECTORY"] = str(tmp_path / "rt")  # the cell locks: this test's own
-    if notify is not None:
-        env["NOTIFY_SOCKET"] = notify
-        env["WATCHDOG_USEC"] = str(WATCHDOG_USEC)
-    return env
 
 
 async def start_service(
@@ -101,51 +35,24 @@ async def start_service(
     control: str | None = None,
     until: str = "READY=1",
 ) -> Service:
-    """``sdi service`` (scripted double) with its own notify socket, added to ``services``;
-    waits for a line starting with ``until`` (or its exit). ``control``: the control socket's
-    name."""
-    notify = str(tmp_path / f"notify-{name}.sock")
-    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-    sock.bind(notify)
-    loop = asyncio.get_running_loop()
-    _, systemd = await loop.create_datagram_endpoint(Systemd, sock=sock)
-    path = tmp_path / f"{control or name}.sock"
-    log = tmp_path / f"{name}.log"  # a file, not a pipe: a pipe nobody reads fills up
-    with log.open("wb") as err:
-        proc = await asyncio.create_subprocess_exec(
-            *(sys.executable, "-m", "doubles.service_runner", *argv, "--socket", str(path)),
-            env=_env(tmp_path, notify),
-            cwd=tmp_path,
-            stdout=asyncio.subprocess.DEVNULL,
-            stderr=err,
-        )
-    service = Service(proc, path, systemd, log)
-    services.append(service)  # stopped by the fixture whatever happens next
-
-    def started() -> bool:
-        return any(line.startswith(until) for _, m in systemd.messages for line in m.splitlines())
-
-    ready = asyncio.create_task(systemd.wait_for(started, until))
-    exited = asyncio.create_task(proc.wait())
-    done, _ = await asyncio.wait({ready, exited}, return_when=asyncio.FIRST_COMPLETED)
-    for task in (ready, exited):
-        task.cancel()
-    await asyncio.gather(ready, exited, return_exceptions=True)
-    if ready in done:
-        ready.result()  # READY=1, or the timeout's AssertionError
-    return service
+    """``sdi service`` (scripted double) under a fake systemd (``doubles.systemd.launch``)."""
+    return await launch(
+        services,
+        tmp_path,
+        ["-m", "doubles.service_runner", *argv],
+        name=name,
+        control=control,
+        until=until,
+        watchdog_usec=WATCHDOG_USEC,
+        wait_s=WAIT_S,
+    )
 
 
 @pytest.fixture
 async def services() -> AsyncIterator[list[Service]]:
     started: list[Service] = []
     yield started
-    for s in started:  # whatever a test left running
-        if s.proc.returncode is None:
-            s.proc.kill()
-            await s.proc.wait()
-        if s.systemd.transport is not None:
-            s.systemd.transport.close()
+    await stop_all(started)
 
 
 async def test_ready_watchdog_status_then_sigterm_aborts_the_run_and_exits_0(

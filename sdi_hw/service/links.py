@@ -53,6 +53,9 @@ PROBE_TIMEOUT_S = 3.0
 CONNECT_TIMEOUT_S = 30.0
 #: How often the keeper looks at the links (s).
 KEEP_PERIOD_S = 1.0
+#: Tries of each device when the service starts, and the pause between them (s).
+OPEN_TRIES = 2
+OPEN_RETRY_S = 0.5
 
 
 @dataclass
@@ -133,8 +136,19 @@ class CellLinks:
     # --- life -----------------------------------------------------------------------------
 
     async def open(self) -> None:
-        """Try every device once, at once; then keep them (``RETRY_S``, ``PROBE_S``)."""
-        await asyncio.gather(*(self._connect(link) for link in self.links.values()))
+        """Try every device, at once (a device that fails gets ``OPEN_TRIES`` at first: one
+        glitch of a loaded serial line is no reason to start with it down); then keep them
+        (``RETRY_S``, ``PROBE_S``)."""
+
+        async def first(link: Link) -> None:
+            for attempt in range(OPEN_TRIES):
+                if attempt:
+                    await asyncio.sleep(OPEN_RETRY_S)
+                await self._connect(link)
+                if link.up:
+                    return
+
+        await asyncio.gather(*(first(link) for link in self.links.values()))
         self._keeper = asyncio.create_task(self._keep(), name="service-links")
 
     async def close(self) -> None:

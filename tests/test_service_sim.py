@@ -1,0 +1,194 @@
+"""The real ``sdi service --sim`` (the simulated cell as its child, the real drivers, the
+executive) under a test playing systemd, driven by ``sdi`` commands in processes of their own:
+READY, WATCHDOG pings, ``sdi start``, ``sdi status --json``, ``sdi abort`` in tilt (the run
+aborted there, the arm stopped), ``sdi retry --wait`` (the run completes), STOPPING and exit 0
+on SIGTERM; SIGTERM during the regrasp aborts the run, closes its record with its summary and
+leaves no child process.
+
+The card scenario: its searches go at one speed, so a loaded 2-core machine does not turn
+contact G into a protective stop (the expedited card's fast stretch sometimes does); one run
+is ~60 s here.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import signal
+import sys
+from collections.abc import AsyncIterator, Callable
+from pathlib import Path
+from typing import Any
+
+import pytest
+from doubles.systemd import Service, launch, stop_all
+
+from sdi_hw.record.reader import read_record
+from sdi_hw.service.client import Client
+from sdi_hw.service.status import RunInfo, Status
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(420)]
+
+SCENARIO = "card"
+#: The simulated cell's start and every device's connection, then READY.
+READY_S = 120.0
+#: One step of a run on a busy machine (a view move and the frames, a grasp, a phase).
+STEP_S = 120.0
+#: WATCHDOG_USEC: a ping every 100 ms.
+WATCHDOG_USEC = 200_000
+
+
+@pytest.fixture
+async def services() -> AsyncIterator[list[Service]]:
+    started: list[Service] = []
+    yield started
+    await stop_all(started)
+
+
+async def start_service(services: list[Service], tmp_path: Path) -> Service:
+    """The service, READY, and every device up (READY does not wait for a device that is
+    down: on a loaded machine a serial line's glitch may need the service's next try)."""
+    svc = await launch(
+        services,
+        tmp_path,
+        ["-m", "sdi_hw.cli.main", "service", "--sim", "--scenario", SCENARIO],
+        watchdog_usec=WATCHDOG_USEC,
+        wait_s=READY_S,
+    )
+    try:
+        async with asyncio.timeout(STEP_S), await Client.connect(svc.socket) as client:
+            async for status in client.watch():
+                if status.cell.devices and all(d.connected for d in status.cell.devices):
+                    return svc
+    except TimeoutError:
+        raise AssertionError(f"a device stayed down: {await status_json(svc)}") from None
+    raise AssertionError("the watch ended")  # pragma: no cover
+
+
+async def sdi(svc: Service, *args: str) -> tuple[int, str, str]:
+    """One ``sdi`` command in a process of its own, against this service's socket."""
+    proc = await asyncio.create_subprocess_exec(
+        *(sys.executable, "-m", "sdi_hw.cli.main", *args, "--socket", str(svc.socket)),
+        stdin=asyncio.subprocess.DEVNULL,
+        stdout=asyncio.subprocess.PIPE,
+        stderr=asyncio.subprocess.PIPE,
+    )
+    async with asyncio.timeout(STEP_S * 2):
+        out, err = await proc.communicate()
+    return proc.returncode or 0, out.decode(), err.decode()
+
+
+async def status_json(svc: Service) -> dict[str, Any]:
+    rc, out, err = await sdi(svc, "status", "--json")
+    assert rc == 0, err
+    return json.loads(out)
+
+
+async def watch_until(svc: Service, cond: Callable[[RunInfo], bool], what: str) -> Status:
+    """Follow the service's updates until the current run meets ``cond``."""
+    try:
+        async with asyncio.timeout(STEP_S), await Client.connect(svc.socket) as client:
+            async for status in client.watch():
+                run = status.cell.run
+                if run is not None and cond(run):
+                    return status
+    except TimeoutError:
+        raise AssertionError(f"no {what}: {await status_json(svc)}") from None
+    raise AssertionError("the watch ended")  # pragma: no cover
+
+
+def children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid``."""
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                stat = Path(f"/proc/{entry}/stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(entry))
+    return out
+
+
+def gone(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except FileNotFoundError:
+        return True
+    return stat.rsplit(")", 1)[1].split()[0] == "Z"
+
+
+async def test_start_status_abort_in_tilt_retry_to_done_and_stop(
+    tmp_path: Path, services: list[Service]
+) -> None:
+    svc = await start_service(services, tmp_path)
+    systemd = svc.systemd
+    ((t_ready, ready),) = [(t, m) for t, m in systemd.messages if "READY=1" in m]
+    assert all(f"{d} " in ready for d in ("arm", "gripper", "ft300", "camera")), ready
+    assert svc.socket.stat().st_mode & 0o777 == 0o660
+    await systemd.wait_for(lambda: len(systemd.times("WATCHDOG=1", t_ready)) >= 5, "pings")
+
+    rc, out, err = await sdi(svc, "start")
+    assert (rc, out) == (0, f"start accepted: run r1 ({SCENARIO})\n"), err
+    status = await status_json(svc)
+    assert status["cell"]["run"]["id"] == "r1" and status["cell"]["run"]["state"] != "done"
+
+    await watch_until(svc, lambda r: r.state == "tilt" and r.arm == "moving", "tilt, moving")
+    rc, out, err = await sdi(svc, "abort")
+    assert rc == 0 and out.startswith("abort sent: r1: aborted in tilt"), (out, err)
+    await watch_until(svc, lambda r: r.arm == "stopped", "the arm at rest")
+    run = (await status_json(svc))["cell"]["run"]
+    assert (run["state"], run["stopped_in"], run["arm"]) == ("aborted", "tilt", "stopped"), run
+    assert run["reason"] == "operator (sdi abort)" and run["attempt"] == 1
+    assert any("cell stopped" in s and "run r1 (card) aborted" in s for s in systemd.statuses())
+
+    rc, out, err = await sdi(svc, "retry", "--wait", "--json")
+    final = json.loads(out)
+    assert rc == 0, err[-2000:]
+    assert (final["id"], final["state"], final["success"], final["attempt"]) == (
+        "r1",
+        "done",
+        True,
+        2,
+    ), final
+    rec = read_record(final["record"])
+    assert rec.complete
+    states = [m["to"] for m in rec.topic("/executive/state")]
+    assert "aborted" in states and states[-1] == "done"  # both attempts in one record
+    assert [s["state"] for s in rec.topic("/executive/summary")] == ["aborted", "done"]
+
+    pids = children(svc.proc.pid)
+    assert pids  # the simulated cell
+    svc.proc.send_signal(signal.SIGTERM)
+    assert await svc.exit_code() == 0
+    assert systemd.times("STOPPING=1")
+    assert all(gone(pid) for pid in pids)
+    assert not svc.socket.exists()
+
+
+async def test_sigterm_in_the_regrasp_aborts_closes_the_record_and_leaves_no_child(
+    tmp_path: Path, services: list[Service]
+) -> None:
+    svc = await start_service(services, tmp_path)
+    rc, _, err = await sdi(svc, "start")
+    assert rc == 0, err
+    status = await watch_until(
+        svc, lambda r: r.state == "regrasp" and r.arm == "moving", "regrasp, moving"
+    )
+    record = status.cell.run.record if status.cell.run else None
+    pids = children(svc.proc.pid)
+    assert pids and record
+    svc.proc.send_signal(signal.SIGTERM)
+    assert await svc.exit_code() == 0
+    assert svc.systemd.times("STOPPING=1")
+    err = await svc.stderr()
+    assert "run state=aborted run=r1" in err and "why='SIGTERM: the service is stopping'" in err
+    rec = read_record(record)
+    assert rec.complete  # closed with its summary
+    (last,) = rec.topic("/executive/summary")
+    assert (last["state"], last["stopped_in"]) == ("aborted", "regrasp")
+    assert all(gone(pid) for pid in pids)
+    truth = list((tmp_path / "runs" / "sim").glob("*.json"))
+    assert truth and json.loads(truth[0].read_text())["stopped"]  # the child's last word
