@@ -3,7 +3,8 @@ executive) under a test playing systemd, driven by ``sdi`` commands in processes
 READY, WATCHDOG pings, ``sdi start``, ``sdi status --json``, ``sdi abort`` in tilt (the run
 aborted there, the arm stopped), ``sdi retry --wait`` (the run completes), STOPPING and exit 0
 on SIGTERM; SIGTERM during the regrasp aborts the run, closes its record with its summary and
-leaves no child process.
+leaves no child process. And with a cell file whose devices are all missing, READY comes all
+the same, each device down with the reason, and a ``start`` is refused naming them.
 
 The card scenario: its searches go at one speed, so a loaded 2-core machine does not turn
 contact G into a protective stop (the expedited card's fast stretch sometimes does); one run
@@ -16,6 +17,7 @@ import asyncio
 import json
 import os
 import signal
+import socket
 import sys
 from collections.abc import AsyncIterator, Callable
 from pathlib import Path
@@ -27,8 +29,6 @@ from doubles.systemd import Service, launch, stop_all
 from sdi_hw.record.reader import read_record
 from sdi_hw.service.client import Client
 from sdi_hw.service.status import RunInfo, Status
-
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(420)]
 
 SCENARIO = "card"
 #: The simulated cell's start and every device's connection, then READY.
@@ -120,6 +120,8 @@ def gone(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] == "Z"
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(420)
 async def test_start_status_abort_in_tilt_retry_to_done_and_stop(
     tmp_path: Path, services: list[Service]
 ) -> None:
@@ -168,6 +170,8 @@ async def test_start_status_abort_in_tilt_retry_to_done_and_stop(
     assert not svc.socket.exists()
 
 
+@pytest.mark.slow
+@pytest.mark.timeout(420)
 async def test_sigterm_in_the_regrasp_aborts_closes_the_record_and_leaves_no_child(
     tmp_path: Path, services: list[Service]
 ) -> None:
@@ -192,3 +196,33 @@ async def test_sigterm_in_the_regrasp_aborts_closes_the_record_and_leaves_no_chi
     assert all(gone(pid) for pid in pids)
     truth = list((tmp_path / "runs" / "sim").glob("*.json"))
     assert truth and json.loads(truth[0].read_text())["stopped"]  # the child's last word
+
+
+@pytest.mark.timeout(120)
+async def test_devices_down_at_start_show_as_down_and_do_not_hold_ready(
+    tmp_path: Path, services: list[Service]
+) -> None:
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    cell = tmp_path / "cell.toml"
+    cell.write_text(
+        f'[ur]\nhost = "127.0.0.1"\nrtde_port = {port}\nconnect_timeout_s = 1.0\n'
+        f'[gripper]\nport = "{tmp_path}/no-2f"\n[ft300]\nport = "{tmp_path}/no-ft300"\n'
+        f'[camera]\nsource = "{tmp_path}/no-video"\nopen_timeout_s = 0.5\n'
+    )
+    svc = await launch(
+        services, tmp_path, ["-m", "sdi_hw.cli.main", "service", "--config", str(cell)]
+    )
+    ((_, ready),) = [(t, m) for t, m in svc.systemd.messages if "READY=1" in m]
+    assert "cell down" in ready and "arm DOWN" in ready and "camera DOWN" in ready, ready
+    status = await status_json(svc)
+    devices = {d["name"]: d for d in status["cell"]["devices"]}
+    assert sorted(devices) == ["arm", "camera", "ft300", "gripper"]
+    assert not any(d["connected"] for d in devices.values())
+    assert all(d["detail"] for d in devices.values()), devices  # each says why
+    rc, _, err = await sdi(svc, "start", "--json")
+    assert rc == 1 and "start refused: arm is down (" in err and "gripper is down (" in err
+    assert "The service tries again every 5 s" in err
+    svc.proc.send_signal(signal.SIGTERM)
+    assert await svc.exit_code() == 0

@@ -77,7 +77,9 @@ def run(args: argparse.Namespace, factory: RunnerFactory | None = None) -> int:
     from sdi_hw.service.daemon import run_service
 
     if factory is None:
-        from sdi_hw.service.cell_runner import cell_runner_factory as factory
+        from sdi_hw.service.cell_runner import cell_runner_factory
+
+        factory = cell_runner_factory
 
     options, level = options_from_args(args)
     configure(level)

@@ -201,6 +201,8 @@ class CellServiceRunner:
                     "(`sdi abort`)"
                 )
             sc = scenario_for(request, self.scenario)
+            if self.sim is None:
+                await self._ready("start")  # before planning: a device down is the news
             self._cancel = None
             try:
                 self._activity = "preparing"

@@ -1,0 +1,103 @@
+"""The service's side of the arm, against the fake controller in this process: the idle state
+rate (``RTDEClient.set_frequency``: 10 Hz between runs, kept over a reconnect, the full rate
+back before a move), the checks before a run (``ready_arm``: refusals that say what to do, a
+stopped control program restarted) and ``sdi recover`` (``recover_arm``)."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import AsyncIterator
+
+import pytest
+from test_ur_arm_fake import WAIT, config_for
+
+from sdi_hw.drivers.ur.arm import Arm
+from sdi_hw.fakes.ur.controller import FakeURController
+from sdi_hw.service.errors import Refused
+from sdi_hw.service.recovery import ESTOP_HELP, PSTOP_HELP, ready_arm, recover_arm
+
+
+@pytest.fixture
+async def ctrl() -> AsyncIterator[FakeURController]:
+    c = FakeURController(version="5.x", unlock_delay_s=0.2)
+    await c.start()
+    try:
+        yield c
+    finally:
+        await c.stop()
+
+
+@pytest.fixture
+async def arm(ctrl: FakeURController) -> AsyncIterator[Arm]:
+    a = Arm(config_for(ctrl.ports))
+    await a.connect()
+    try:
+        yield a
+    finally:
+        await a.close()
+
+
+async def _rate_hz(arm: Arm, seconds: float = 1.0) -> float:
+    n0 = arm.rtde.stats.packages
+    await asyncio.sleep(seconds)
+    return (arm.rtde.stats.packages - n0) / seconds
+
+
+async def test_the_state_rate_goes_down_between_runs_and_back_before_a_move(
+    ctrl: FakeURController, arm: Arm
+) -> None:
+    await arm.rtde.set_frequency(10.0)
+    assert arm.rtde.frequency_hz == 10.0
+    assert 5.0 <= await _rate_hz(arm) <= 15.0
+    missed = arm.rtde.stats.missed_cycles
+    # A reconnect keeps the rate asked for.
+    arm.rtde.handshaken.clear()
+    ctrl.faults.drop("rtde")
+    async with asyncio.timeout(WAIT):
+        await arm.rtde.handshaken.wait()
+    assert arm.rtde.frequency_hz == 10.0
+    await arm.rtde.set_frequency(500.0)
+    assert await _rate_hz(arm, 0.5) > 100.0
+    assert arm.rtde.stats.missed_cycles - missed < 50  # the pauses are no gaps
+    await arm.idle()
+    target = arm.tcp_pose()
+    target[2] -= 0.01
+    await arm.move_l(target, speed_m_s=0.1, timeout_s=WAIT)
+
+
+async def test_ready_arm_refuses_a_stop_and_restarts_a_stopped_program(
+    ctrl: FakeURController, arm: Arm
+) -> None:
+    await ready_arm(arm, "start")  # free: nothing to do
+    with pytest.raises(Refused, match="recover refused: the arm is not protective-stopped"):
+        await recover_arm(arm)
+    await arm.dashboard.stop()  # the program stops (a controller restart, a pendant's stop)
+    await arm.rtde.wait_for(lambda s: s.integer("runtime_state") != 2, WAIT)
+    await ready_arm(arm, "start")
+    assert arm.runtime_state() == "PLAYING"
+    await arm.idle()
+
+
+async def test_recover_after_a_protective_stop_and_refused_while_estopped(
+    ctrl: FakeURController, arm: Arm
+) -> None:
+    ctrl.faults.protective_stop()
+    async with asyncio.timeout(WAIT):
+        await arm.protective_stopped.wait()
+    with pytest.raises(Refused) as refused:
+        await ready_arm(arm, "retry")
+    assert str(refused.value) == f"retry refused: {PSTOP_HELP}"
+    t0 = time.monotonic()
+    await recover_arm(arm)
+    assert time.monotonic() - t0 < WAIT
+    assert arm.safety_mode() == "NORMAL" and arm.runtime_state() == "PLAYING"
+    await ready_arm(arm, "retry")
+    ctrl.faults.estop()
+    async with asyncio.timeout(WAIT):
+        await arm.emergency_stopped.wait()
+    with pytest.raises(Refused, match="recover refused: the arm is emergency-stopped"):
+        await recover_arm(arm)
+    with pytest.raises(Refused) as refused:
+        await ready_arm(arm, "start")
+    assert str(refused.value) == f"start refused: {ESTOP_HELP}"
