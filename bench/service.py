@@ -1,0 +1,353 @@
+"""Figures of ``sdi service --sim`` driven from other processes (issue 14).
+
+One service process (the simulated cell as its child, the real drivers, the executive), this
+bench as the operators' terminals:
+
+- ``abort``: the abort from another process, from the client's write of the request on the
+  control socket to the fake UR controller's ``decel_start`` (its event log, the system's
+  monotonic clock, read back from the simulated cell's ground truth the service keeps in
+  ``<records>/sim/``): 7 states of the procedure (the arm moving in each; a retry between
+  them where it resumes, a new run after the regrasp), three runs. Goal: p99 ≤ 10 ms.
+- ``cli``: the same from ``sdi abort`` launched (Python's start-up included), one run.
+- ``watchers``: the abort again with 10 ``sdi status --watch --json`` processes attached, two
+  runs; goal: the latency changes by < 1 ms.
+- ``status``: every ``status`` round trip this bench makes (20 Hz) while a run streams; goal
+  ≤ 5 ms.
+- ``idle``: the service's CPU time (``/proc/PID/stat``) over 20 s with every device connected
+  and no run; goal ≤ 3 % of a core.
+
+The expedited card (the shortest run); a run that faults on its own (a loaded host) is noted
+and the next one started. Run: ``.venv/bin/python bench/service.py`` (~10 min); writes
+``bench/results/service.json`` and prints the README's table. ``--quick``: one short run per
+section, nothing written (to try the bench itself).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench"))
+from _machine import machine  # noqa: E402
+
+from sdi_hw.service import protocol as p  # noqa: E402
+from sdi_hw.service.client import Client  # noqa: E402
+from sdi_hw.service.status import RunInfo, Status  # noqa: E402
+
+RESULTS = ROOT / "bench" / "results" / "service.json"
+SCENARIO = "expedited"
+#: Where to abort, in order, in one run: a retry resumes up to the tilt; the regrasp ends it.
+SCHEDULE = ("locate_part", "grasp", "locate_hole", "approach", "contact_g", "tilt", "regrasp")
+#: Streamed phases: abort once the phase's own stream is under way (not the last move's end).
+STREAMED = frozenset({"tilt", "regrasp", "tilt2", "tuck"})
+PHASES = (*SCHEDULE, "tilt2", "tuck", "release")
+STREAM_UNDER_WAY_S = 0.15
+POLL_S = 0.05
+STEP_TIMEOUT_S = 120.0
+WATCHERS = 10
+IDLE_S = 20.0
+#: A deceleration this long after the abort is not its (the arm stopped otherwise): none (s).
+MATCH_S = 2.0
+GOALS = {"abort_p99_ms": 10.0, "status_ms": 5.0, "watchers_delta_ms": 1.0, "idle_pct": 3.0}
+
+
+def pct(xs: list[float], q: float) -> float | None:
+    if not xs:
+        return None
+    s = sorted(xs)
+    return s[min(len(s) - 1, max(0, round(q / 100 * (len(s) - 1))))]
+
+
+def stats_ms(xs: list[float]) -> dict[str, Any]:
+    return {
+        "n": len(xs),
+        "median": None if not xs else round(statistics.median(xs), 3),
+        "p99": None if not xs else round(pct(xs, 99) or 0.0, 3),
+        "max": None if not xs else round(max(xs), 3),
+    }
+
+
+class Bench:
+    def __init__(self, folder: Path, schedule: tuple[str, ...] = SCHEDULE) -> None:
+        self.folder = folder
+        self.schedule = schedule
+        self.sock = folder / "control.sock"
+        self.proc: asyncio.subprocess.Process | None = None
+        self.client: Client | None = None
+        self.status_ms: list[float] = []
+        self.aborts: list[dict[str, Any]] = []
+        self.faults: list[str] = []
+
+    # --- the service ----------------------------------------------------------------------
+
+    async def start(self) -> None:
+        log = (self.folder / "service.log").open("wb")
+        self.proc = await asyncio.create_subprocess_exec(
+            *(sys.executable, "-m", "sdi_hw.cli.main", "service", "--sim", "--scenario"),
+            SCENARIO,
+            "--socket",
+            str(self.sock),
+            cwd=self.folder,
+            stdin=asyncio.subprocess.DEVNULL,
+            stdout=asyncio.subprocess.DEVNULL,
+            stderr=log,
+        )
+        log.close()
+        async with asyncio.timeout(STEP_TIMEOUT_S):
+            while not self.sock.exists():  # noqa: ASYNC110 - another process makes the file
+                await asyncio.sleep(0.2)
+            self.client = await Client.connect(self.sock)
+            async with await Client.connect(self.sock) as watching:
+                async for status in watching.watch():
+                    if self._all_up(status):
+                        break
+
+    @staticmethod
+    def _all_up(status: Status) -> bool:
+        return status.service.state == "ready" and all(d.connected for d in status.cell.devices)
+
+    async def stop(self) -> None:
+        if self.client is not None:
+            await self.client.close()
+        if self.proc is not None and self.proc.returncode is None:
+            self.proc.terminate()
+            async with asyncio.timeout(60):
+                await self.proc.wait()
+
+    async def status(self, *, timed: bool = True) -> Status:
+        assert self.client is not None
+        t0 = time.perf_counter()
+        status = await self.client.status()
+        run = status.cell.run
+        if timed and run is not None and run.state in PHASES:
+            self.status_ms.append((time.perf_counter() - t0) * 1e3)
+        return status
+
+    async def until(self, cond: Any, what: str) -> RunInfo | None:
+        """Poll ``status`` until the run meets ``cond``; None if it ended otherwise."""
+        async with asyncio.timeout(STEP_TIMEOUT_S):
+            while True:
+                run = (await self.status()).cell.run
+                if run is not None and cond(run):
+                    return run
+                if run is not None and run.ended and not cond(run):
+                    if run.state != "aborted":
+                        self.faults.append(
+                            f"{run.id} {run.state} in {run.stopped_in}: {run.reason}"
+                        )
+                    return None
+                await asyncio.sleep(POLL_S)
+
+    # --- aborts ---------------------------------------------------------------------------
+
+    async def moving_in(self, state: str) -> bool:
+        run = await self.until(lambda r: r.state == state and r.arm == "moving", state)
+        if run is None:
+            return False
+        if state in STREAMED:
+            await asyncio.sleep(STREAM_UNDER_WAY_S)
+            run = (await self.status()).cell.run
+            return run is not None and run.state == state and run.arm == "moving"
+        return True
+
+    async def abort_raw(self) -> tuple[float, bool, float]:
+        """The abort request written on a connection of its own: the time of the write,
+        whether it was taken, and the reply's time after the write (ms)."""
+        reader, writer = await asyncio.open_unix_connection(str(self.sock))
+        line = p.encode(p.Abort(reason="bench"))
+        t = time.monotonic()
+        writer.write(line)
+        reply = p.decode_reply(await reader.readline())
+        back = (time.monotonic() - t) * 1e3
+        writer.close()
+        await writer.wait_closed()
+        return t, isinstance(reply, p.Ok), back
+
+    async def abort_cli(self) -> tuple[float, bool, float]:
+        t = time.monotonic()
+        proc = await asyncio.create_subprocess_exec(
+            *(sys.executable, "-m", "sdi_hw.cli.main", "abort", "--socket", str(self.sock)),
+            stdout=asyncio.subprocess.DEVNULL,
+            stderr=asyncio.subprocess.DEVNULL,
+        )
+        await proc.wait()
+        return t, proc.returncode == 0, (time.monotonic() - t) * 1e3
+
+    async def one_run(self, section: str, cli: bool = False) -> None:
+        assert self.client is not None
+        await self.client.request(p.Start())
+        for i, state in enumerate(self.schedule):
+            if not await self.moving_in(state):
+                return
+            t, taken, back = await (self.abort_cli() if cli else self.abort_raw())
+            self.aborts.append(
+                {"section": section, "state": state, "t": t, "taken": taken, "reply_ms": back}
+            )
+            if await self.until(lambda r: r.state == "aborted", "aborted") is None:
+                return
+            if i < len(self.schedule) - 1:
+                await asyncio.sleep(0.5)
+                await self.until(lambda r: r.arm == "stopped", "at rest")
+                await self.client.request(p.Retry())
+
+    async def watchers_attached(self, n: int) -> int:
+        """Until ``n`` watchers are attached (other processes': asked, not awaited)."""
+        async with asyncio.timeout(60):
+            while True:
+                attached = (await self.status(timed=False)).service.watchers
+                if attached >= n:
+                    return attached
+                await asyncio.sleep(0.5)
+
+    async def idle_cpu(self, seconds: float = IDLE_S) -> dict[str, Any]:
+        assert self.proc is not None
+        await asyncio.sleep(3.0)  # the links settled, the rates down
+        tick = os.sysconf("SC_CLK_TCK")
+
+        def cpu_s() -> float:
+            fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            return (int(fields[11]) + int(fields[12])) / tick  # utime, stime
+
+        c0, t0 = cpu_s(), time.monotonic()
+        await asyncio.sleep(seconds)
+        c1, t1 = cpu_s(), time.monotonic()
+        devices = {d.name: d.connected for d in (await self.status(timed=False)).cell.devices}
+        pct_core = 100 * (c1 - c0) / (t1 - t0)
+        return {
+            "seconds": round(t1 - t0, 1),
+            "cpu_pct_of_a_core": round(pct_core, 2),
+            "devices": devices,
+        }
+
+
+async def watchers(sock: Path, n: int) -> list[asyncio.subprocess.Process]:
+    procs = []
+    for _ in range(n):
+        procs.append(
+            await asyncio.create_subprocess_exec(
+                *(sys.executable, "-m", "sdi_hw.cli.main", "status", "--watch", "--json"),
+                "--socket",
+                str(sock),
+                stdout=asyncio.subprocess.DEVNULL,
+                stderr=asyncio.subprocess.DEVNULL,
+            )
+        )
+    return procs
+
+
+def decels(folder: Path) -> list[float]:
+    out = []
+    for path in sorted((folder / "runs" / "sim").glob("*.json")):
+        final = json.loads(path.read_text())
+        out += [e["t"] for e in final.get("ur_events", []) if e["kind"] == "decel_start"]
+    return sorted(out)
+
+
+async def main(quick: bool = False) -> dict[str, Any]:
+    runs = 1 if quick else 3
+    with tempfile.TemporaryDirectory(prefix="bench-service-") as tmp:
+        b = Bench(Path(tmp), SCHEDULE[:2] if quick else SCHEDULE)
+        t_start = time.monotonic()
+        await b.start()
+        idle = await b.idle_cpu(3.0 if quick else IDLE_S)
+        for _ in range(runs):
+            await b.one_run("abort")
+        await b.one_run("cli", cli=True)
+        procs = await watchers(b.sock, WATCHERS)
+        attached = await b.watchers_attached(WATCHERS)
+        for _ in range(max(1, runs - 1)):
+            await b.one_run("watchers")
+        for proc in procs:
+            proc.terminate()
+        await asyncio.gather(*(proc.wait() for proc in procs))
+        await b.stop()
+        ds = decels(Path(tmp))
+        for a in b.aborts:
+            after = [d for d in ds if a["t"] <= d <= a["t"] + MATCH_S]
+            a["to_decel_ms"] = round((after[0] - a["t"]) * 1e3, 3) if after else None
+            a["reply_ms"] = round(a["reply_ms"], 3)
+            del a["t"]
+        wall = time.monotonic() - t_start
+    by: dict[str, list[float]] = {"abort": [], "cli": [], "watchers": []}
+    for a in b.aborts:
+        if a["taken"] and a["to_decel_ms"] is not None:
+            by[a["section"]].append(a["to_decel_ms"])
+    raw, watched = stats_ms(by["abort"]), stats_ms(by["watchers"])
+    delta = {
+        k: None if raw[k] is None or watched[k] is None else round(watched[k] - raw[k], 3)
+        for k in ("median", "p99")
+    }
+    status = stats_ms(b.status_ms)
+    return {
+        "machine": machine(),
+        "scenario": SCENARIO,
+        "goals": GOALS,
+        "abort": {
+            "what": "client's write of the abort on the control socket → decel_start at the "
+            "fake UR controller (no watcher)",
+            **raw,
+            "pass": raw["p99"] is not None and raw["p99"] <= GOALS["abort_p99_ms"],
+        },
+        "cli": {
+            "what": "`sdi abort` launched → decel_start (Python start-up included)",
+            **stats_ms(by["cli"]),
+        },
+        "watchers": {
+            "what": f"as abort, {WATCHERS} `sdi status --watch --json` attached",
+            "attached": attached,
+            **watched,
+            "delta_ms": delta,
+            "pass": delta["p99"] is not None
+            and abs(delta["median"] or 0) < GOALS["watchers_delta_ms"],
+        },
+        "status": {
+            "what": "`status` round trip (request written → reply read) while a run streams",
+            **status,
+            "pass": status["p99"] is not None and status["p99"] <= GOALS["status_ms"],
+        },
+        "idle": {**idle, "pass": idle["cpu_pct_of_a_core"] <= GOALS["idle_pct"]},
+        "runs_faulted": b.faults,
+        "aborts": b.aborts,
+        "wall_s": round(wall, 1),
+    }
+
+
+def table(r: dict[str, Any]) -> str:
+    a, c, w, s, i = r["abort"], r["cli"], r["watchers"], r["status"], r["idle"]
+    return "\n".join(
+        [
+            "| figure | measured | goal |",
+            "|---|---|---|",
+            f"| abort from another process → decelerating (n={a['n']}) | p99 {a['p99']} ms, "
+            f"median {a['median']} ms | p99 ≤ 10 ms |",
+            f"| `sdi abort` launched → decelerating (n={c['n']}) | median {c['median']} ms, "
+            f"max {c['max']} ms | — |",
+            f"| `sdi status` round trip while a run streams (n={s['n']}) | p99 {s['p99']} ms, "
+            f"median {s['median']} ms | ≤ 5 ms |",
+            f"| 10 watchers attached: abort latency change | median "
+            f"{w['delta_ms']['median']:+} ms, p99 {w['delta_ms']['p99']:+} ms | < 1 ms |",
+            f"| service idle, every device connected, no run | "
+            f"{i['cpu_pct_of_a_core']} % of a core | ≤ 3 % |",
+        ]
+    )
+
+
+if __name__ == "__main__":
+    quick = "--quick" in sys.argv[1:]
+    results = asyncio.run(main(quick))
+    results["table_md"] = table(results)
+    if not quick:
+        RESULTS.parent.mkdir(parents=True, exist_ok=True)
+        RESULTS.write_text(json.dumps(results, indent=2) + "\n")
+    print(results["table_md"])
+    print(
+        json.dumps({k: v for k, v in results.items() if k not in ("aborts", "table_md")}, indent=2)
+    )
