@@ -1,10 +1,11 @@
 """The real ``sdi service --sim`` (the simulated cell as its child, the real drivers, the
 executive) under a test playing systemd, driven by ``sdi`` commands in processes of their own:
 READY, WATCHDOG pings, ``sdi start``, ``sdi status --json``, ``sdi abort`` in tilt (the run
-aborted there, the arm stopped), ``sdi retry --wait`` (the run completes), STOPPING and exit 0
-on SIGTERM; SIGTERM during the regrasp aborts the run, closes its record with its summary and
-leaves no child process. And with a cell file whose devices are all missing, READY comes all
-the same, each device down with the reason, and a ``start`` is refused naming them.
+aborted there, the arm stopped), ``sdi retry --wait`` (the run completes), a ``start`` for
+another scenario (a new simulated cell), STOPPING and exit 0 on SIGTERM; SIGTERM during the
+regrasp aborts the run, closes its record with its summary and leaves no child process. And
+with a cell file whose devices are all missing, READY comes all the same, each device down
+with the reason, and a ``start`` is refused naming them.
 
 The card scenario: its searches go at one speed, so a loaded 2-core machine does not turn
 contact G into a protective stop (the expedited card's fast stretch sometimes does); one run
@@ -161,12 +162,23 @@ async def test_start_status_abort_in_tilt_retry_to_done_and_stop(
     assert "aborted" in states and states[-1] == "done"  # both attempts in one record
     assert [s["state"] for s in rec.topic("/executive/summary")] == ["aborted", "done"]
 
-    pids = children(svc.proc.pid)
-    assert pids  # the simulated cell
+    # A start for another scenario rebuilds the simulated cell (a new child) for it.
+    first = children(svc.proc.pid)
+    assert first  # the simulated cell
+    rc, out, err = await sdi(svc, "start", "--scenario", "expedited")
+    assert (rc, out) == (0, "start accepted: run r2 (expedited)\n"), err
+    status = await status_json(svc)
+    assert status["cell"]["cell"] == "sim:expedited"
+    assert all(gone(pid) for pid in first)
+    second = children(svc.proc.pid)
+    assert second and not set(second) & set(first)
+    rc, out, err = await sdi(svc, "abort")
+    assert rc == 0, err
+
     svc.proc.send_signal(signal.SIGTERM)
     assert await svc.exit_code() == 0
     assert systemd.times("STOPPING=1")
-    assert all(gone(pid) for pid in pids)
+    assert all(gone(pid) for pid in second)
     assert not svc.socket.exists()
 
 
