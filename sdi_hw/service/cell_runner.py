@@ -218,10 +218,13 @@ class CellServiceRunner:
                     await self._build(sc.name)
                     self._check_cancel()
                 links = await self._ready("start")
-                await links.full_rate()
-                if self._cancel is not None:
-                    await links.idle_rate()
+                try:
+                    await links.full_rate()
                     self._check_cancel()
+                except BaseException:
+                    with contextlib.suppress(Exception):  # back to idle, whatever failed
+                        await links.idle_rate()
+                    raise
             finally:
                 self._activity = None
                 self._publish()
@@ -304,9 +307,9 @@ class CellServiceRunner:
         await run.wait_stopped_state(ABORT_STATE_S)
         if arm is None or err is not None:
             raise ServiceError(
-                f"abort: the arm's link is down ({err or 'not connected'}), so no stop could be "
-                "sent; the control program's heartbeat watchdog stops the arm once the PC is "
-                "silent. Use the e-stop if in doubt"
+                f"the arm's link is down ({err or 'not connected'}), so no stop could be sent; "
+                "the control program's heartbeat watchdog stops the arm once the PC is silent. "
+                "Use the e-stop if in doubt"
             )
 
     async def retry(self) -> str:
