@@ -13,16 +13,13 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
-from sdi_hw.executive.ports import (
-    Devices,
-    ForceSensorPort,
-    GripperPort,
-    GuardResultLike,
-    Pose,
-    VisionPort,
-)
+from sdi_hw.executive.health import HealthLimits, driver_monitors
+from sdi_hw.executive.ports import Devices, GuardResultLike, Pose, VisionPort
 
 if TYPE_CHECKING:
+    from sdi_hw.drivers.camera.camera import Camera
+    from sdi_hw.drivers.robotiq.ft300 import FT300
+    from sdi_hw.drivers.robotiq.gripper import Gripper
     from sdi_hw.drivers.ur.arm import Arm
 
 
@@ -77,7 +74,15 @@ class UrArm:
 
 
 def devices_from_drivers(
-    arm: Arm, gripper: GripperPort, ft: ForceSensorPort, locator: VisionPort
+    arm: Arm,
+    gripper: Gripper,
+    ft: FT300,
+    locator: VisionPort,
+    *,
+    camera: Camera | None = None,
+    limits: HealthLimits | None = None,
 ) -> Devices:
-    """The four connected drivers as the executive's ``Devices``."""
-    return Devices(arm=UrArm(arm), gripper=gripper, ft=ft, vision=locator)
+    """The four connected drivers as the executive's ``Devices``, with their health monitors
+    (``sdi_hw.executive.health``; the camera's when ``camera`` is given)."""
+    health = driver_monitors(arm, gripper, ft, camera, limits)
+    return Devices(arm=UrArm(arm), gripper=gripper, ft=ft, vision=locator, health=health)

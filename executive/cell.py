@@ -30,6 +30,7 @@ from sdi_hw.drivers.robotiq.gripper import Gripper
 from sdi_hw.drivers.ur.arm import Arm
 from sdi_hw.executive.adapters import devices_from_drivers
 from sdi_hw.executive.hand_camera import ViewingVision
+from sdi_hw.executive.health import HealthLimits
 from sdi_hw.executive.ports import Devices
 from sdi_hw.geometry import invert, pose_to_matrix
 
@@ -127,12 +128,16 @@ async def connect_cell(
     cfg: CellConfig,
     views: Mapping[str, Sequence[float]],
     stack: contextlib.AsyncExitStack,
+    *,
+    limits: HealthLimits | None = None,
 ) -> Cell:
     """Connect every driver named by ``cfg``; ``stack`` closes them (reverse order).
-    ``views``: the hand camera's view pose per body (``hand_camera.ViewingVision``)."""
+    ``views``: the hand camera's view pose per body (``hand_camera.ViewingVision``);
+    ``limits``: the health watcher's (``sdi_hw.executive.health``; default the real cell's)."""
     arm = await connect_arm(cfg.ur, stack)
     gripper = await connect_gripper(cfg.gripper, stack)
     ft = await connect_ft(cfg.ft300, stack)
     camera = await start_camera(cfg.camera, stack)
     locator, vision = hand_vision(arm, camera, views, stack)
-    return Cell(devices_from_drivers(arm, gripper, ft, vision), arm, gripper, ft, camera, locator)
+    devices = devices_from_drivers(arm, gripper, ft, vision, camera=camera, limits=limits)
+    return Cell(devices, arm, gripper, ft, camera, locator)

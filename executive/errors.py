@@ -25,7 +25,12 @@ class ForceLimitExceeded(ExecutiveError):
 
 
 class NoObjectInGripper(ExecutiveError):
-    """The gripper closed without detecting the part (or lost it)."""
+    """The gripper closed without detecting the part."""
+
+
+class PartLost(ExecutiveError):
+    """The part left the fingers between the grasp and the release (the health watcher's
+    part presence: the 2F's object status, its finger position)."""
 
 
 class NotSeen(ExecutiveError):

@@ -24,8 +24,9 @@ from transitions.extensions.states import add_state_features
 from sdi_hw.config.task import Scenario
 from sdi_hw.executive.checks import CheckedRun, checked_run
 from sdi_hw.executive.errors import ArmSafetyStop, ExecutiveError, Fault, StepTimeout
+from sdi_hw.executive.health import HealthWatcher, part_min_width_mm
 from sdi_hw.executive.options import CellOptions
-from sdi_hw.executive.ports import Devices, PlanLike, force_norm_n
+from sdi_hw.executive.ports import Devices, PlanLike, RunView, force_norm_n
 from sdi_hw.executive.procedure import PHASES, Procedure
 from sdi_hw.executive.states import default_deadlines, machine_definition
 from sdi_hw.executive.telemetry import NullSink, RecordSink, logged, tap_pose, tap_wrench
@@ -156,6 +157,15 @@ class Executive:
         self.fault: Fault | None = None
         self.attempts = 0
         self._taps: list[asyncio.Task[None]] = []
+        self.part_min_width_mm = part_min_width_mm(scenario.part.thickness_mm, plan)
+        #: The devices' health beside the run (``sdi_hw.executive.health``); None without
+        #: monitors (doubles).
+        self.health = (
+            HealthWatcher(devices.health, self.run_view, self._health_fault)
+            if devices.health
+            else None
+        )
+        self._health_device: str | None = None
 
     # --- operator verbs -------------------------------------------------------------------
 
@@ -213,6 +223,8 @@ class Executive:
                 asyncio.create_task(tap_wrench(self.raw_devices.ft, self.sink)),
                 asyncio.create_task(tap_pose(self.raw_devices.arm, self.sink)),
             ]
+            if self.health is not None:
+                self._taps.append(asyncio.create_task(self.health.run(), name="health"))
         if self._t0 is None:
             self._t0 = time.monotonic()
             self._record_plan()
@@ -248,6 +260,38 @@ class Executive:
                 await self._settled.wait()
         except TimeoutError:
             self.sink.write("/log", {"level": "error", "message": "abort handling overran"})
+
+    # --- health (``sdi_hw.executive.health``) ---------------------------------------------
+
+    def run_view(self) -> RunView | None:
+        """What the health monitors may know now; None while no phase's work runs (between
+        phases, aborted, fault, done)."""
+        st = self.state
+        if st not in PHASES or not self._settled.is_set():
+            return None
+        if self._outcome is not None and self._outcome[0] == st:
+            return None  # the phase is over; the runner moves on
+        proc, learned = self.proc, self.proc.learned
+        holding = learned.holding
+        still = holding and proc.grip_in_flight == 0 and proc.grip_commands == learned.hold_commands
+        return RunView(
+            state=st,
+            holding=holding,
+            grip_still=still,
+            held_at=learned.held_at,
+            part_min_width_mm=self.part_min_width_mm,
+        )
+
+    async def _health_fault(self, device: str, err: Exception) -> None:
+        """A device's health failed while a phase runs: fault the run there, with ``err``."""
+        if self.run_view() is None:
+            return
+        self._error = err
+        self._health_device = device
+        try:
+            await self.fail()
+        except Exception as exc:  # the fault path must not die in the watcher's task
+            self._log_error(f"health fault handling failed: {exc!r}")
 
     # --- callbacks (called by the machine) ------------------------------------------------
 
@@ -317,6 +361,7 @@ class Executive:
         failed = self._failed_in or PHASES[0]
         self._resume_to = RESUME_FROM.get(failed, PHASES[0])
         self._error = None
+        self._health_device = None
         self.fault = None
         self._outcome = None
         self.sink.write(
@@ -346,6 +391,8 @@ class Executive:
                 await arm.stop(decel_m_s2=self.stop_decel_m_s2())
         except Exception as exc:
             self._log_error(f"arm stop failed: {exc!r}")
+        # The hold below is a gripper command: the 2F's object status no longer is the grasp's.
+        self.proc.grip_commands += 1
         try:
             async with asyncio.timeout(HOLD_DEADLINE_S):
                 await grip.stop()
@@ -389,6 +436,8 @@ class Executive:
             out["torque_nm"] = [float(v) for v in w.torque]
         if isinstance(self._error, ArmSafetyStop):
             out["cause"] = "arm"
+        if self._health_device is not None:
+            out["device"] = self._health_device
         trips = self.proc.trips
         if trips:
             out["guards"] = {k: round(v.value_n, 3) for k, v in trips.items()}

@@ -131,20 +131,29 @@ class Motion:
         self.trips: dict[str, GuardTrip] = {}
         self.accel_m_s2 = scenario.speeds.accel_mm_s2 / 1e3 * self.prof.accel_factor
         self.r_tool_sensor = Rotation.from_rotvec(self.opt.sensor_in_tool_rotvec).as_matrix()
+        #: Gripper commands sent so far, and moves not yet ended.
+        self.grip_commands = 0
+        self.grip_in_flight = 0
 
     def log(self, message: str, **extra: Any) -> None:
         self.sink.write("/log", {"level": "info", "message": message, **extra})
 
-    def _grip(self, width_mm: float, speed_mm_s: float, force_n: float) -> Awaitable[Any]:
+    async def _grip(self, width_mm: float, speed_mm_s: float, force_n: float) -> Any:
         """A gripper move with speed and force clamped to the model's datasheet range (the
-        driver refuses values outside it) and the width to the stroke."""
+        driver refuses values outside it) and the width to the stroke; counted in
+        ``grip_commands`` and ``grip_in_flight`` (the health watcher's part presence)."""
         spec = GRIPPER_MODELS[self.sc.gripper.model]
         lo_v, hi_v = spec.speed_range_mm_s
         lo_f, hi_f = spec.force_range_n
         width = min(max(width_mm, 0.0), self.sc.gripper.max_opening_mm)
-        return self.dev.gripper.move(
-            width, min(max(speed_mm_s, lo_v), hi_v), min(max(force_n, lo_f), hi_f)
-        )
+        self.grip_commands += 1
+        self.grip_in_flight += 1
+        try:
+            return await self.dev.gripper.move(
+                width, min(max(speed_mm_s, lo_v), hi_v), min(max(force_n, lo_f), hi_f)
+            )
+        finally:
+            self.grip_in_flight -= 1
 
     def _check_safety(self) -> None:
         fault = self.dev.arm.safety_fault()

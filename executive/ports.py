@@ -284,11 +284,51 @@ class PlanLike(Protocol):
         ...
 
 
+# --- health ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class RunView:
+    """What a device monitor may know of the run at one moment (``Executive.run_view``).
+
+    ``holding``: the part is in the fingers (from the grasp's object detection to the release's
+    opening). ``grip_still``: holding, and the fingers have not been commanded since the grasp
+    closed them (no move in flight), so the 2F's object status is the grasp's. ``held_at``:
+    ``time.monotonic()`` when the hold began. ``part_min_width_mm``: fingers reported closer
+    than this while holding have closed through where the part must be."""
+
+    state: str
+    holding: bool = False
+    grip_still: bool = False
+    held_at: float = 0.0
+    part_min_width_mm: float = 0.0
+
+
+@runtime_checkable
+class DeviceMonitor(Protocol):
+    """One device's link and freshness, or the part's presence, as the health watcher sees it
+    (``sdi_hw.executive.health``)."""
+
+    #: The device it watches, as faults name it ("FT 300", "2F", ...).
+    device: str
+
+    def check(self, now: float, run: RunView) -> Exception | None:
+        """The error the run must fault with now, or None; cheap and synchronous."""
+        ...
+
+    async def keep_alive(self) -> None:
+        """Background I/O the check needs (a status poll where the device is otherwise idle),
+        until cancelled; return at once when there is none."""
+        ...
+
+
 @dataclass(frozen=True, slots=True)
 class Devices:
-    """The four devices the executive drives."""
+    """The four devices the executive drives, and the monitors of their health (none for
+    doubles that have no link to lose)."""
 
     arm: ArmPort
     gripper: GripperPort
     ft: ForceSensorPort
     vision: VisionPort
+    health: tuple[DeviceMonitor, ...] = ()

@@ -54,6 +54,9 @@ class Learned:
     top_edge_tcp: list[float] | None = None
     grasp_tcp: list[float] | None = None
     holding: bool = False
+    #: When the hold began (monotonic), and the gripper commands sent up to then.
+    held_at: float = 0.0
+    hold_commands: int = 0
     frame: TaskFrame | None = None
     contact_frame: TaskFrame | None = None
     released_at: float | None = None
@@ -173,6 +176,8 @@ class Procedure(Motion):
         if opt.grasp_settle_s > 0:
             await asyncio.sleep(opt.grasp_settle_s)
         self.learned.holding = True
+        self.learned.held_at = time.monotonic()
+        self.learned.hold_commands = self.grip_commands
         self.learned.grasp_tcp = [float(v) for v in self.dev.arm.tcp_pose()]
         await self._move_l(self._shifted_here(up * opt.lift_mm), sp.approach_mm_s)
 

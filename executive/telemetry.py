@@ -218,6 +218,7 @@ def logged(devices: Devices, sink: RecordSink) -> Devices:
         gripper=LoggedGripper(devices.gripper, sink),
         ft=LoggedForceSensor(devices.ft, sink),
         vision=LoggedVision(devices.vision, sink),
+        health=devices.health,
     )
 
 

@@ -195,3 +195,8 @@ class FTLinkLost(FTError, RobotiqLinkError):
 
 class FTNotStreaming(FTError):
     """A stream operation was asked for while the sensor is not streaming."""
+
+
+class FTStreamLost(FTError, RobotiqLinkError):
+    """The wrench stream is gone for good: silent past the executive's health bound, or its
+    port lost or the stream stopped (``sdi_hw.executive.health``)."""

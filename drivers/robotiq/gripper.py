@@ -84,6 +84,8 @@ class Gripper:
         self._last_command: list[int] | None = None
         self._stop_requested = asyncio.Event()
         self.last_status: GripperStatus | None = None
+        #: ``time.monotonic()`` when ``last_status`` came in (None before the first reply).
+        self.last_status_at: float | None = None
         self.reconnects = 0
         #: Status reads that came back well framed but of the wrong length (then retried).
         self.short_replies = 0
@@ -193,9 +195,17 @@ class Gripper:
                 f"status read returned {len(reply.registers)} registers "
                 f"({self.config.retries + 1} tries)"
             )
-        status = decode_status(reply.registers)
-        self.last_status = status
+        return self._got(decode_status(reply.registers))
+
+    def _got(self, status: GripperStatus) -> GripperStatus:
+        self.last_status, self.last_status_at = status, time.monotonic()
         return status
+
+    def status_age_s(self) -> float:
+        """Seconds since the last status reply (inf before the first): how long the gripper
+        has not been heard (``sdi_hw.executive.health`` polls it when otherwise idle)."""
+        at = self.last_status_at
+        return float("inf") if at is None else time.monotonic() - at
 
     async def write_command(self, registers: list[int]) -> None:
         """One FC16 write of the command registers at 1000."""
@@ -216,9 +226,7 @@ class Gripper:
             values=registers,
         )
         self._last_command = list(registers)
-        status = decode_status(reply.registers)
-        self.last_status = status
-        return status
+        return self._got(decode_status(reply.registers))
 
     # --- device API ---------------------------------------------------------------------
     async def status_stream(self, hz: float | None = None) -> AsyncIterator[GripperStatus]:

@@ -24,6 +24,7 @@ from sdi_hw.cli.run_signals import RunSignals
 from sdi_hw.config.cell import load_cell_config
 from sdi_hw.config.task import Scenario
 from sdi_hw.executive.cell import connect_cell
+from sdi_hw.executive.health import SHARED_HOST
 from sdi_hw.executive.options import CellOptions, run_options
 from sdi_hw.executive.ports import PlanLike
 from sdi_hw.executive.session import ExecutiveHook, RecordedRun, prepare, run_checked
@@ -93,7 +94,9 @@ async def insert_once(
             cfg = load_cell_config(sim.config_path)
             views = endpoints.get("views", {})
         progress("connecting the drivers ...")
-        cell = await connect_cell(cfg, views, stack)
+        # The simulated cell shares this host's cores: its streams pause for scheduling.
+        limits = SHARED_HOST if sim is not None else None
+        cell = await connect_cell(cfg, views, stack, limits=limits)
         if signals is not None:
             signals.arm = cell.arm
         done = await run_checked(

@@ -1,0 +1,106 @@
+"""Issue 16's two failures through ``sdi run --faults`` on the simulated cell (a child ``sdi
+sim``, the real drivers over the wire): the FT 300 unplugged 4 s after the grasp, and the part
+slipping out of the fingers 12 s after it, each fault the run where it happens — named ("FT 300
+stream lost", "part lost"), the arm stopped, the record complete — not at a later state (they
+faulted at contact G before the health watcher).
+
+Timings (fault → fault raised, → arm decelerating) are ``bench/health.py``'s; here the name, the
+state and the order of events.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from sdi_hw.cli.insertion import RunOutcome, insert_once
+from sdi_hw.config import load_scenario
+from sdi_hw.record import read_record
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
+
+
+def faults_file(tmp_path: Path, device: str, hook: str, delay_s: float) -> Path:
+    p = tmp_path / "faults.toml"
+    p.write_text(
+        f'[[fault]]\non = "part_grasped"\ndelay_s = {delay_s}\n'
+        f'device = "{device}"\nhook = "{hook}"\n'
+    )
+    return p
+
+
+async def run_with(tmp_path: Path, device: str, hook: str, delay_s: float) -> RunOutcome:
+    return await insert_once(
+        load_scenario("card"),
+        out_dir=tmp_path / "runs",
+        faults=str(faults_file(tmp_path, device, hook, delay_s)),
+        report=False,
+    )
+
+
+def timeline(rec: Any) -> list[tuple[float, str]]:
+    """(time, state entered) from the record."""
+    return [
+        (t, m["to"])
+        for m, t in zip(rec.topic("/executive/state"), rec.times_s("/executive/state"), strict=True)
+    ]
+
+
+def assert_stopped_after_the_fault(out: RunOutcome, rec: Any) -> float:
+    """The fault's log, then the arm's stop and the gripper's hold; the controller started no
+    motion after it. The fault's time (record clock)."""
+    logs = list(zip(rec.topic("/log"), rec.times_s("/log"), strict=True))
+    t_fault = next(t for m, t in logs if m["message"].startswith("fault in "))
+    cmds = [
+        ((m["device"], m["command"]), t)
+        for m, t in zip(rec.topic("/commands"), rec.times_s("/commands"), strict=True)
+        if t >= t_fault
+    ]
+    assert [c for c, _ in cmds[:2]] == [("arm", "stop"), ("gripper", "stop")], cmds
+    assert out.sim is not None
+    # The controller's events are stamped on the monotonic clock; the record's on the epoch.
+    # The stop is the last command: nothing after it may have started a motion.
+    kinds = [e["kind"] for e in out.sim["ur_events"]]
+    last_start = max((i for i, k in enumerate(kinds) if k == "motion_start"), default=-1)
+    assert any(k in ("decel_start", "at_rest", "motion_end") for k in kinds[last_start + 1 :])
+    return t_fault
+
+
+async def test_ft300_unplugged_after_the_grasp_faults_before_contact_g(tmp_path: Path) -> None:
+    out = await run_with(tmp_path, "ft300", "unplug", 4.0)
+    s = out.summary
+    assert s.state == "fault", s
+    assert s.fault is not None and s.fault["kind"] == "FTStreamLost", s.fault
+    assert s.fault["error"].startswith("FT 300 stream lost"), s.fault
+    assert s.fault["readings"]["device"] == "FT 300"
+    rec = read_record(out.record)
+    assert rec.complete
+    states = [st for _, st in timeline(rec)]
+    assert "contact_g" not in states, states
+    assert s.stopped_in in ("grasp", "locate_hole", "approach") and states[-1] == "fault"
+    assert_stopped_after_the_fault(out, rec)
+
+
+async def test_part_slipping_after_the_grasp_faults_part_lost_where_it_happens(
+    tmp_path: Path,
+) -> None:
+    out = await run_with(tmp_path, "gripper", "slip_part", 12.0)
+    s = out.summary
+    assert s.state == "fault", s
+    assert s.fault is not None and s.fault["kind"] == "PartLost", s.fault
+    assert s.fault["error"].startswith("part lost"), s.fault
+    assert out.sim is not None and out.sim["world"]["part_grasped"] is False
+    rec = read_record(out.record)
+    assert rec.complete
+    t_fault = assert_stopped_after_the_fault(out, rec)
+    # Where it happens: the slip fired 12 s after the world saw the part grasped (the grasp's
+    # object detection, within a poll); the run faulted in the state it was in then, and went
+    # no further (before the watcher: at contact G, seconds later).
+    grips = zip(rec.topic("/gripper/status"), rec.times_s("/gripper/status"), strict=True)
+    t_slip = next(t for m, t in grips if m["object"]) + 12.0
+    tl = timeline(rec)
+    at_slip = [st for t, st in tl if t <= t_slip][-1]
+    assert at_slip == s.stopped_in, (at_slip, s.stopped_in, tl)
+    assert [st for t, st in tl if t <= t_fault][-1] == s.stopped_in and tl[-1][1] == "fault"
