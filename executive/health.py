@@ -187,18 +187,14 @@ class CameraMonitor:
 
     def __init__(self, camera: Camera, stalled_s: float, open_s: float) -> None:
         self.camera, self.stalled_s, self.open_s = camera, stalled_s, open_s
-        self._started: float | None = None
 
     def check(self, now: float, run: RunView) -> Exception | None:
         cam = self.camera
         if not cam.streaming:
-            self._started = None
             return None
-        if self._started is None:
-            self._started = now
         f = cam.latest()
         if f is None:
-            age = now - self._started - self.open_s
+            age = now - (cam.started_at or now) - self.open_s
             what = f"no frame {self.open_s + age:.1f} s after it started"
         else:
             age = now - f.stamp

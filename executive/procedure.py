@@ -100,7 +100,9 @@ class Procedure(Motion):
     # --- the steps (Section V-C) ----------------------------------------------------------
 
     async def locate_part(self) -> None:
-        """Step 1: the part's pose from the camera (it stands in its holder)."""
+        """Step 1: the part's pose from the camera (it stands in its holder, not in the
+        fingers: a retry from here starts with the part put back)."""
+        self.learned.holding = False
         async with asyncio.timeout(self.opt.vision_timeout_s):
             s = await self.dev.vision.locate_part()
         pose = require_sighting(s, "part", time.monotonic(), self.opt.vision_max_age_s)

@@ -22,6 +22,8 @@ class Camera:
         self._grabber = FrameGrabber(cfg, source, on_frame=self._from_thread)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._new = asyncio.Event()
+        #: ``time.monotonic()`` when streaming last started (None before the first start).
+        self.started_at: float | None = None
 
     @property
     def source(self) -> str:
@@ -49,6 +51,8 @@ class Camera:
         """Start streaming (again): a camera that is only needed now and then is stopped in
         between, so that neither it nor the host decodes frames nobody looks at."""
         self._loop = asyncio.get_running_loop()
+        if not self._grabber.running:
+            self.started_at = time.monotonic()
         self._grabber.start()
 
     async def stop(self) -> None:

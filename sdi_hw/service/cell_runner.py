@@ -25,6 +25,7 @@ from sdi_hw.config.task import load_scenario
 from sdi_hw.drivers.ur.errors import CommandPreempted, URError
 from sdi_hw.drivers.ur.program_client import ACK_TIMEOUT_S
 from sdi_hw.errors import SdiError
+from sdi_hw.executive.health import SHARED_HOST
 from sdi_hw.executive.options import CellOptions, run_options
 from sdi_hw.executive.session import draw_report, prepare, run_checked, run_paths
 from sdi_hw.logs import event
@@ -103,7 +104,7 @@ class CellServiceRunner:
             event(log, "simulated cell failed", level=logging.ERROR, why=exc)
             return
         self.cell_options = run_options(cfg.executive)
-        self.links = CellLinks(cfg, views)
+        self.links = CellLinks(cfg, views, limits=SHARED_HOST)  # shares this host's cores
         await self.links.open()
 
     async def close(self) -> None:

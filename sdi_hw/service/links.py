@@ -32,6 +32,7 @@ from sdi_hw.drivers.robotiq.gripper import Gripper
 from sdi_hw.drivers.ur.arm import Arm
 from sdi_hw.drivers.ur.safety import fault_in
 from sdi_hw.executive.adapters import devices_from_drivers
+from sdi_hw.executive.health import HealthLimits
 from sdi_hw.executive.cell import connect_arm, connect_ft, connect_gripper, hand_vision
 from sdi_hw.executive.ports import Devices
 from sdi_hw.logs import event
@@ -85,9 +86,16 @@ class Link:
 class CellLinks:
     """The four devices of ``cfg`` (``views``: the hand camera's view poses)."""
 
-    def __init__(self, cfg: CellConfig, views: Mapping[str, Sequence[float]]) -> None:
+    def __init__(
+        self,
+        cfg: CellConfig,
+        views: Mapping[str, Sequence[float]],
+        limits: HealthLimits | None = None,
+    ) -> None:
         self.cfg = cfg
         self.views = dict(views)
+        #: The runs' health watcher limits (``sdi_hw.executive.health``; None: a real cell's).
+        self.limits = limits
         self.links = {name: Link(name) for name in DEVICES}
         #: Set by the runner while a run's attempt goes (no probes then, full rates).
         self.busy = False
@@ -131,7 +139,7 @@ class CellLinks:
         arm, gripper, ft, camera = self.arm, self.gripper, self.ft, self.camera
         assert arm is not None and gripper is not None and ft is not None and camera is not None
         _, vision = hand_vision(arm, camera, self.views, stack)
-        return devices_from_drivers(arm, gripper, ft, vision)
+        return devices_from_drivers(arm, gripper, ft, vision, camera=camera, limits=self.limits)
 
     # --- life -----------------------------------------------------------------------------
 
