@@ -71,7 +71,7 @@ Fault = Callable[[], None]
 
 async def _until(cond: Callable[[], Any], timeout_s: float = WAIT_S) -> None:
     async with asyncio.timeout(timeout_s):
-        while not cond():
+        while not cond():  # noqa: ASYNC110 - a monitor's check is a function of the clock
             await asyncio.sleep(0.005)
 
 
@@ -251,9 +251,7 @@ async def sim_run(device: str, hook: str, delay_s: float) -> dict[str, Any]:
         m, t_rec = fault[0]
         res["detect_ms_approx"] = round((t_rec - (t_grasp + delay_s)) * 1e3, 1)
         t_mono = float(m["t_s"])
-        decel = [
-            e["t"] for e in (out.sim or {}).get("ur_events", []) if e["kind"] == "decel_start"
-        ]
+        decel = [e["t"] for e in (out.sim or {}).get("ur_events", []) if e["kind"] == "decel_start"]
         after = [t for t in decel if t >= t_mono - 0.001]
         res["fault_to_decel_ms"] = round((after[0] - t_mono) * 1e3, 1) if after else None
         res["decel_met"] = None if not after else after[0] - t_mono <= DECEL_GOAL_S

@@ -28,8 +28,9 @@ arrived meanwhile: a stall of this process (every stream looks old at once) is n
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import time
-from collections.abc import Awaitable, Callable, Sequence
+from collections.abc import Callable, Coroutine, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -50,9 +51,17 @@ TICK_S = 0.01
 #: Before a violation faults the run: one more look this much later (s), the loop having read
 #: what arrived meanwhile.
 CONFIRM_S = 0.005
+#: How long a gap in the RTDE stream that has already ended stays reported (s): past a tick
+#: and the confirmation, not into a retry.
+GAP_KEPT_S = 0.1
 #: The 2F's object status (gOBJ) values that mean "holding an object" (spec §2.4).
 OBJECT_HELD = (1, 2)
-_GOBJ = {0: "fingers moving", 1: "object while opening", 2: "object while closing", 3: "at position"}
+_GOBJ = {
+    0: "fingers moving",
+    1: "object while opening",
+    2: "object while closing",
+    3: "at position",
+}
 #: Fingers reported closer than this fraction of the part's thickness (or of the plan's least
 #: opening, if smaller) while they hold it have closed through where the part must be: the part
 #: is lost. Half leaves room for pads that give and a stroke map a little off.
@@ -111,7 +120,10 @@ class FTMonitor:
 
 
 class RTDEMonitor:
-    """The UR's RTDE state stream: the newest state's age."""
+    """The UR's RTDE state stream: the newest state's age, and gaps in the controller's own
+    ``timestamp`` between consecutive states — a drop the client reconnected from within a
+    tick or two is still a silence on the wire, while states that waited in this host's
+    socket buffer (a stall here) leave no gap in the controller's time."""
 
     device = "UR RTDE"
 
@@ -119,6 +131,8 @@ class RTDEMonitor:
         #: ``sdi_hw.drivers.ur.rtde.state.StateFeed`` (the arm's ``rtde``).
         self.feed = feed
         self._silent_s = silent_s
+        self._last_ts: float | None = None
+        self._gap: tuple[float, float] | None = None  # (controller s, local time it ended)
 
     @property
     def silent_s(self) -> float:
@@ -126,19 +140,40 @@ class RTDEMonitor:
             return self._silent_s
         return 0.05 if self.feed.frequency_hz >= 500 else 0.1
 
+    def _lost(self, gap_s: float, what: str) -> LinkLost:
+        return LinkLost(
+            f"RTDE stream lost: no state for {_ms(gap_s)}{what} (bound {_ms(self.silent_s)} "
+            f"at {self.feed.frequency_hz:g} Hz)"
+        )
+
     def check(self, now: float, run: RunView) -> Exception | None:
         latest = self.feed.latest
         age = float("inf") if latest is None else now - latest.received_at
-        limit = self.silent_s
-        if age >= limit:
-            return LinkLost(
-                f"RTDE stream lost: no state for {_ms(age)} (bound {_ms(limit)} at "
-                f"{self.feed.frequency_hz:g} Hz)"
-            )
+        if age >= self.silent_s:
+            return self._lost(age, "")
+        gap = self._gap
+        if gap is not None and now - gap[1] < GAP_KEPT_S:
+            return self._lost(gap[0], " (a gap in the controller's timestamps)")
         return None
 
+    def _on_state(self, state: Any) -> None:
+        try:
+            ts = float(state.timestamp)
+        except (KeyError, TypeError, ValueError):
+            return
+        last, self._last_ts = self._last_ts, ts
+        if last is not None and ts - last >= self.silent_s:
+            self._gap = (ts - last, float(state.received_at))
+
     async def keep_alive(self) -> None:
-        return None
+        """Listen to every state (in the receive path) for gaps, until cancelled."""
+        self._last_ts = None
+        self.feed.listeners.append(self._on_state)
+        try:
+            await asyncio.Event().wait()
+        finally:
+            with contextlib.suppress(ValueError):
+                self.feed.listeners.remove(self._on_state)
 
 
 class GripperMonitor:
@@ -287,7 +322,7 @@ class HealthWatcher:
         self,
         monitors: Sequence[DeviceMonitor],
         view: Callable[[], RunView | None],
-        on_fault: Callable[[str, Exception], Awaitable[None]],
+        on_fault: Callable[[str, Exception], Coroutine[Any, Any, None]],
         tick_s: float = TICK_S,
     ) -> None:
         self.monitors = tuple(monitors)

@@ -71,9 +71,26 @@ pytestmark = pytest.mark.timeout(60)
 async def until(cond: Callable[[], Any], timeout_s: float = WAIT_S) -> Any:
     """Until ``cond()`` returns something truthy (looked at every 10 ms); that value."""
     async with asyncio.timeout(timeout_s):
-        while not (v := cond()):
+        while not (v := cond()):  # noqa: ASYNC110 - a check is a function of the clock
             await asyncio.sleep(0.01)
         return v
+
+
+async def fault_of(monitors: list[Any], view: RunView = RUNNING) -> tuple[str, Exception]:
+    """The first fault a watcher over ``monitors`` raises (their polls running)."""
+    got: asyncio.Future[tuple[str, Exception]] = asyncio.get_running_loop().create_future()
+
+    async def on_fault(device: str, err: Exception) -> None:
+        if not got.done():
+            got.set_result((device, err))
+
+    task = asyncio.create_task(HealthWatcher(monitors, lambda: view, on_fault).run())
+    try:
+        async with asyncio.timeout(WAIT_S):
+            return await got
+    finally:
+        task.cancel()
+        await asyncio.gather(task, return_exceptions=True)
 
 
 # --- the devices over the wire ----------------------------------------------------------------
@@ -153,12 +170,13 @@ async def test_ft_monitor_names_a_silent_stream_then_a_lost_port(ft) -> None:
     now = asyncio.get_running_loop().time
     await until(lambda: m.check(now(), RUNNING) is None)
     fake.stall(1.0)
-    err = await until(lambda: m.check(now(), RUNNING))
+    device, err = await fault_of([m])
+    assert device == "FT 300"
     assert isinstance(err, FTStreamLost) and isinstance(err, ConnectionError)
     assert str(err).startswith("FT 300 stream lost: no frame for ")
     await until(lambda: m.check(now(), RUNNING) is None)  # frames again
     fake.unplug()
-    err = await until(lambda: m.check(now(), RUNNING))
+    _, err = await fault_of([m])
     assert isinstance(err, FTStreamLost) and str(err).startswith("FT 300 stream lost: ")
 
 
@@ -170,7 +188,8 @@ async def test_rtde_monitor_names_a_quiet_stream_and_a_drop(rtde) -> None:
     for fault in (lambda: ctrl.faults.stall("rtde", 1.0), lambda: ctrl.faults.drop("rtde")):
         await until(lambda: m.check(asyncio.get_running_loop().time(), RUNNING) is None)
         fault()
-        err = await until(lambda: m.check(asyncio.get_running_loop().time(), RUNNING))
+        device, err = await fault_of([m])
+        assert device == "UR RTDE"
         assert isinstance(err, LinkLost) and str(err).startswith("RTDE stream lost: no state for")
         assert "bound 50 ms at 500 Hz" in str(err)
     assert RTDEMonitor(type("CB3", (), {"frequency_hz": 125.0})()).silent_s == 0.1
@@ -182,17 +201,18 @@ async def test_gripper_monitor_polls_an_idle_2f_and_names_one_that_stops_answeri
     fake, g = gripper
     m = GripperMonitor(g, silent_s=0.3, poll_s=0.025)
     async with polling(m):
-        await until(lambda: m.polls >= 3)
+        await until(lambda: m.polls >= 3)  # idle: the monitor reads the status itself
         assert m.check(asyncio.get_running_loop().time(), RUNNING) is None
-        fake.stalled = True
-        err = await until(lambda: m.check(asyncio.get_running_loop().time(), RUNNING))
-        assert isinstance(err, RobotiqNoResponse) and isinstance(err, ConnectionError)
-        assert str(err).startswith("2F not answering: no status reply for ")
-        fake.stalled = False
-        await until(lambda: m.check(asyncio.get_running_loop().time(), RUNNING) is None)
-        fake.unplug()
-        err = await until(lambda: m.check(asyncio.get_running_loop().time(), RUNNING))
-        assert str(err).startswith("2F not answering")
+    fake.stalled = True
+    device, err = await fault_of([m])
+    assert device == "2F"
+    assert isinstance(err, RobotiqNoResponse) and isinstance(err, ConnectionError)
+    assert str(err).startswith("2F not answering: no status reply for ")
+    fake.stalled = False
+    await g.read_status()
+    fake.unplug()
+    _, err = await fault_of([m])
+    assert str(err).startswith("2F not answering")
 
 
 async def test_camera_monitor_watches_only_while_the_camera_streams(camera) -> None:
@@ -204,7 +224,8 @@ async def test_camera_monitor_watches_only_while_the_camera_streams(camera) -> N
     await cam.next_frame()
     assert m.check(now(), RUNNING) is None
     fake.faults.stall(True)
-    err = await until(lambda: m.check(now(), RUNNING), 15.0)
+    device, err = await fault_of([m])
+    assert device == "camera"
     assert isinstance(err, CameraStalled) and isinstance(err, TimeoutError)
     assert str(err).startswith("camera stalled: no frame for ")
     await cam.stop()
@@ -278,7 +299,7 @@ async def run_until_fault(
     tmp_path: Path,
     state: str,
     monitors: tuple[DeviceMonitor, ...],
-    fault: Callable[[], None | Awaitable[None]],
+    fault: Callable[[], Awaitable[None] | None],
 ) -> tuple[Any, Any, Any]:
     """A card run on the doubles, blocked inside ``state``; ``fault()`` there; the summary, the
     doubles' cell and the record."""
@@ -408,7 +429,8 @@ async def test_a_healthy_cell_runs_through(gripper, ft) -> None:
     cell = default_cell(sc)
     d = devices_for(cell)
     mons = (FTMonitor(sensor, 0.1), GripperMonitor(g, 0.3, 0.025), PartMonitor(g))
-    ex = Executive(Devices(d.arm, d.gripper, d.ft, d.vision, health=mons), sc, plan_for(sc))
+    devices = Devices(d.arm, d.gripper, d.ft, d.vision, health=mons)
+    ex = Executive(devices, sc, plan_for(sc), sink=ListSink(cell))
     try:
         async with asyncio.timeout(60):
             summary = await ex.run()

@@ -32,8 +32,8 @@ from sdi_hw.drivers.robotiq.gripper import Gripper
 from sdi_hw.drivers.ur.arm import Arm
 from sdi_hw.drivers.ur.safety import fault_in
 from sdi_hw.executive.adapters import devices_from_drivers
-from sdi_hw.executive.health import HealthLimits
 from sdi_hw.executive.cell import connect_arm, connect_ft, connect_gripper, hand_vision
+from sdi_hw.executive.health import HealthLimits
 from sdi_hw.executive.ports import Devices
 from sdi_hw.logs import event
 from sdi_hw.service.status import DeviceHealth
