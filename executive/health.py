@@ -14,8 +14,8 @@ Monitors (``DeviceMonitor``, one per device, built from the drivers by :func:`dr
 - UR RTDE: no state for ``rtde_silent_s`` (by default 50 ms at the e-Series' 500 Hz, 100 ms at
   a CB3's 125 Hz: the rate the controller granted) → ``LinkLost`` "RTDE stream lost: ...".
 - 2F: no status reply for ``gripper_silent_s`` → ``RobotiqNoResponse`` "2F not answering: ...";
-  where no move polls it, the monitor reads the status every ``gripper_poll_s`` (40 Hz: a fifth
-  of the bus's 100 Hz status budget, and never beside a move's own polling).
+  where no move polls it, the monitor reads the status every ``gripper_poll_s`` (50 Hz: half
+  the 100 Hz a move polls at, and never beside a move's own polling).
 - camera, while it streams (a look): no frame for ``camera_stalled_s`` → ``CameraStalled``.
 - the part, while held: fingers closed through the part's thickness, or — while they hold
   still as the grasp left them — the 2F's object status no longer "object detected"
@@ -77,7 +77,7 @@ class HealthLimits:
     rtde_silent_s: float | None = None
     gripper_silent_s: float = 0.3
     camera_stalled_s: float = 1.0
-    gripper_poll_s: float = 0.025
+    gripper_poll_s: float = 0.02
 
 
 #: The simulated cell's: its fakes share the executive's 2 cores with the MuJoCo world, and in

@@ -199,7 +199,7 @@ async def test_gripper_monitor_polls_an_idle_2f_and_names_one_that_stops_answeri
     gripper,
 ) -> None:
     fake, g = gripper
-    m = GripperMonitor(g, silent_s=0.3, poll_s=0.025)
+    m = GripperMonitor(g, silent_s=0.3, poll_s=0.02)
     async with polling(m):
         await until(lambda: m.polls >= 3)  # idle: the monitor reads the status itself
         assert m.check(asyncio.get_running_loop().time(), RUNNING) is None
@@ -366,7 +366,7 @@ async def test_ft_stalled_in_locate_hole_faults_there(tmp_path: Path, ft) -> Non
 
 async def test_2f_silent_in_tilt_faults_there(tmp_path: Path, gripper) -> None:
     fake, g = gripper
-    mons = (GripperMonitor(g, 0.3, 0.025),)
+    mons = (GripperMonitor(g, 0.3, 0.02),)
 
     def stall() -> None:
         fake.stalled = True
@@ -377,7 +377,7 @@ async def test_2f_silent_in_tilt_faults_there(tmp_path: Path, gripper) -> None:
 
 async def test_2f_unplugged_in_contact_g_faults_there(tmp_path: Path, gripper) -> None:
     fake, g = gripper
-    mons = (GripperMonitor(g, 0.3, 0.025),)
+    mons = (GripperMonitor(g, 0.3, 0.02),)
     s, cell, rec = await run_until_fault(tmp_path, "contact_g", mons, fake.unplug)
     assert_faulted_in(s, cell, rec, "contact_g", RobotiqNoResponse, "2F not answering")
 
@@ -413,7 +413,7 @@ async def test_part_slipping_in_approach_faults_part_lost_there(tmp_path: Path, 
     fake, g = gripper
     out = await g.move(0.0, 150.0, 40.0)  # the real fingers hold the world's part
     assert out.object_detected
-    mons = (GripperMonitor(g, 0.3, 0.025), PartMonitor(g))
+    mons = (GripperMonitor(g, 0.3, 0.02), PartMonitor(g))
     s, cell, rec = await run_until_fault(tmp_path, "approach", mons, fake.slip_part)
     assert_faulted_in(s, cell, rec, "approach", PartLost, "part lost")
     assert s.fault["readings"]["device"] == "part"
@@ -428,7 +428,7 @@ async def test_a_healthy_cell_runs_through(gripper, ft) -> None:
     sc = load_scenario("card", FAST)
     cell = default_cell(sc)
     d = devices_for(cell)
-    mons = (FTMonitor(sensor, 0.1), GripperMonitor(g, 0.3, 0.025), PartMonitor(g))
+    mons = (FTMonitor(sensor, 0.1), GripperMonitor(g, 0.3, 0.02), PartMonitor(g))
     devices = Devices(d.arm, d.gripper, d.ft, d.vision, health=mons)
     ex = Executive(devices, sc, plan_for(sc), sink=ListSink(cell))
     try:
