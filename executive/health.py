@@ -133,6 +133,8 @@ class RTDEMonitor:
         self._silent_s = silent_s
         self._last_ts: float | None = None
         self._gap: tuple[float, float] | None = None  # (controller s, local time it ended)
+        self._conns: int | None = None
+        self._dropped: float | None = None
 
     @property
     def silent_s(self) -> float:
@@ -154,9 +156,15 @@ class RTDEMonitor:
         gap = self._gap
         if gap is not None and now - gap[1] < GAP_KEPT_S:
             return self._lost(gap[0], " (a gap in the controller's timestamps)")
+        if self._dropped is not None and now - self._dropped < GAP_KEPT_S:
+            return LinkLost("RTDE stream lost: the connection dropped (the client reconnected)")
         return None
 
     def _on_state(self, state: Any) -> None:
+        conns = self._connections()
+        if self._conns is not None and conns > self._conns:
+            self._dropped = float(state.received_at)  # the link dropped; the client redialled
+        self._conns = conns
         try:
             ts = float(state.timestamp)
         except (KeyError, TypeError, ValueError):
@@ -165,9 +173,13 @@ class RTDEMonitor:
         if last is not None and ts - last >= self.silent_s:
             self._gap = (ts - last, float(state.received_at))
 
+    def _connections(self) -> int:
+        stats = getattr(self.feed, "stats", None)
+        return int(getattr(stats, "connections", 0))
+
     async def keep_alive(self) -> None:
         """Listen to every state (in the receive path) for gaps, until cancelled."""
-        self._last_ts = None
+        self._last_ts, self._conns = None, self._connections()
         self.feed.listeners.append(self._on_state)
         try:
             await asyncio.Event().wait()
