@@ -195,13 +195,17 @@ class GripperMonitor:
 
     def __init__(self, gripper: Gripper, silent_s: float, poll_s: float) -> None:
         self.gripper, self.silent_s, self.poll_s = gripper, silent_s, poll_s
-        self.since = time.monotonic()
+        #: When the read now in flight (or failed, unanswered) was asked; None when answered.
+        self.asked_at: float | None = None
         self.last_error = ""
         self.polls = 0
 
     def check(self, now: float, run: RunView) -> Exception | None:
+        asked = self.asked_at
+        if asked is None:
+            return None  # nothing asked of it now (a move's own polls have their timeouts)
         at = self.gripper.last_status_at
-        age = now - max(at if at is not None else self.since, self.since)
+        age = now - max(at if at is not None else asked, asked)
         if age >= self.silent_s:
             why = f"; {self.last_error}" if self.last_error else ""
             return RobotiqNoResponse(
@@ -211,16 +215,20 @@ class GripperMonitor:
         return None
 
     async def keep_alive(self) -> None:
-        """Read the status whenever nobody else has for ``poll_s`` (a move polls at 100 Hz)."""
-        self.since = time.monotonic()
+        """Read the status whenever nobody else has for ``poll_s`` (a move polls at 100 Hz);
+        the silence counts from a read asked and not answered (a poll this host was too busy
+        to send is not the gripper's)."""
         while True:
             await asyncio.sleep(self.poll_s)
             if self.gripper.status_age_s() < self.poll_s:
                 continue
+            if self.asked_at is None:
+                self.asked_at = time.monotonic()
             try:
                 await self.gripper.read_status()
                 self.polls += 1
                 self.last_error = ""
+                self.asked_at = None
             except Exception as exc:  # the check names it once the silence is long enough
                 self.last_error = f"{type(exc).__name__}: {exc}"
                 await asyncio.sleep(self.poll_s)
