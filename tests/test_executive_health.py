@@ -250,7 +250,7 @@ async def test_part_monitor_from_the_object_status_and_the_finger_position(gripp
     # The object status alone, fingers not through the part: only while they hold still.
     moving = RunView("regrasp", holding=True, grip_still=False, held_at=t0, part_min_width_mm=0)
     assert m.check(t0, moving) is None
-    err = m.check(t0, RunView("approach", True, True, t0, 1e-6))
+    err = m.check(t0, RunView("approach", True, True, t0, 0.0))
     assert isinstance(err, PartLost) and "reports no object (at position)" in str(err)
 
 
