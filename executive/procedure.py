@@ -54,6 +54,9 @@ class Learned:
     top_edge_tcp: list[float] | None = None
     grasp_tcp: list[float] | None = None
     holding: bool = False
+    #: When the hold began (monotonic), and the gripper commands sent up to then.
+    held_at: float = 0.0
+    hold_commands: int = 0
     frame: TaskFrame | None = None
     contact_frame: TaskFrame | None = None
     released_at: float | None = None
@@ -97,7 +100,9 @@ class Procedure(Motion):
     # --- the steps (Section V-C) ----------------------------------------------------------
 
     async def locate_part(self) -> None:
-        """Step 1: the part's pose from the camera (it stands in its holder)."""
+        """Step 1: the part's pose from the camera (it stands in its holder, not in the
+        fingers: a retry from here starts with the part put back)."""
+        self.learned.holding = False
         async with asyncio.timeout(self.opt.vision_timeout_s):
             s = await self.dev.vision.locate_part()
         pose = require_sighting(s, "part", time.monotonic(), self.opt.vision_max_age_s)
@@ -173,6 +178,8 @@ class Procedure(Motion):
         if opt.grasp_settle_s > 0:
             await asyncio.sleep(opt.grasp_settle_s)
         self.learned.holding = True
+        self.learned.held_at = time.monotonic()
+        self.learned.hold_commands = self.grip_commands
         self.learned.grasp_tcp = [float(v) for v in self.dev.arm.tcp_pose()]
         await self._move_l(self._shifted_here(up * opt.lift_mm), sp.approach_mm_s)
 
