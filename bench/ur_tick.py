@@ -25,8 +25,9 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from sdi_hw.fakes.ur import kinematics
 from sdi_hw.fakes.ur.controller import FakeURController
+from sdi_hw.fakes.ur.kinematics import for_model
+from sdi_hw.fakes.ur.models import DEFAULT_MODEL
 from sdi_hw.fakes.ur.motion import Idle, JointMove, LinearMove, Servo, SpeedL
 from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 
@@ -55,13 +56,13 @@ def _controller() -> FakeURController:
 
 def _motion(kind: str, ctrl: FakeURController, n: int):
     """The motion and a per-cycle hook (servoj: a new target each cycle)."""
-    t0 = kinematics.forward(ctrl.q)
+    t0 = ctrl.kinematics.forward(ctrl.q)
     if kind == "movel":
         t1 = t0.copy()
         t1[:3, 3] += [0.12, -0.1, -0.12]
         t1[:3, :3] = _rot([0.3, 1.0, 0.2], 0.5) @ t0[:3, :3]
         # long enough to cover the n cycles: duration = n·dt·1.2
-        return LinearMove(t0, t1, ctrl.q, a=1.2, v=0.25, t=n * ctrl.dt * 1.2), None
+        return LinearMove(t0, t1, ctrl.q, a=1.2, v=0.25, t=n * ctrl.dt * 1.2, kin=ctrl.kinematics), None
     if kind == "movej":
         return JointMove(
             ctrl.q,
@@ -71,7 +72,7 @@ def _motion(kind: str, ctrl: FakeURController, n: int):
             t=n * ctrl.dt * 1.2,
         ), None
     if kind == "servoj":
-        m = Servo(ctrl.q.copy(), 0.008)
+        m = Servo(ctrl.q.copy(), 0.008, qd_max=ctrl.kinematics.QD_MAX)
         q_start = ctrl.q.copy()
 
         def hook(i: int) -> None:
@@ -81,7 +82,7 @@ def _motion(kind: str, ctrl: FakeURController, n: int):
         return m, hook
     if kind == "speedl":
         twist = np.array([0.02, -0.01, 0.015, 0.05, -0.03, 0.08])
-        return SpeedL(t0, ctrl.tcp_matrix, np.zeros(6), twist, a=1.0), None
+        return SpeedL(t0, ctrl.tcp_matrix, np.zeros(6), twist, a=1.0, kin=ctrl.kinematics), None
     return Idle(), None
 
 
@@ -110,7 +111,8 @@ def run_kind(kind: str, n: int, repeats: int):
 
 def _rotvec_error(trace: np.ndarray) -> float:
     r_pub = Rotation.from_rotvec(trace[:, 15:18])
-    r_fk = Rotation.from_matrix(np.stack([kinematics.forward(q)[:3, :3] for q in trace[:, :6]]))
+    kin = for_model(DEFAULT_MODEL)  # the controller's (``_controller`` takes the default)
+    r_fk = Rotation.from_matrix(np.stack([kin.forward(q)[:3, :3] for q in trace[:, :6]]))
     return float((r_pub.inv() * r_fk).magnitude().max())
 
 

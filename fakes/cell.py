@@ -36,6 +36,7 @@ from sdi_hw.errors import ConfigError
 from sdi_hw.fakes.robotiq.ft300_fake import NOISE, FakeFT300
 from sdi_hw.fakes.robotiq.gripper_fake import FakeGripper
 from sdi_hw.fakes.ur.controller import FakeURController
+from sdi_hw.fakes.ur.models import DEFAULT_MODEL
 from sdi_hw.fakes.webcam.fake import WebcamFake
 from sdi_hw.fakes.webcam.render import RenderSettings
 from sdi_hw.fakes.webcam.scene import camera_facing, flange_for_camera
@@ -167,13 +168,14 @@ class SimCell:
         intrinsics: Intrinsics | None = None,
         webcam_fps: float = WEBCAM_FPS,
         variation: Variation | None = None,
+        model: str = DEFAULT_MODEL,
     ) -> None:
         self.scenario = load_scenario(scenario)
         self.variation = v = variation or Variation()
         world_sc = self.scenario if variation is None else v.world_scenario(self.scenario.name)
         self.world = MujocoWorld(world_sc, layout=v.layout(layout) if variation else layout)
         self.intrinsics = intrinsics or Intrinsics()
-        self.ur = FakeURController(self.world)
+        self.ur = FakeURController(self.world, model=model)
         self.gripper = FakeGripper(self.world, model=self.scenario.gripper.model)
         self.ft300 = FakeFT300(
             self.world, noise=tuple(x * v.ft_noise_scale for x in NOISE), seed=v.seed
@@ -364,6 +366,7 @@ class SimCell:
             "",
             "[ur]",
             'host = "127.0.0.1"',
+            f'model = "{self.ur.model.name}"',
             f"rtde_port = {ur['rtde']}",
             f"primary_port = {ur['primary']}",
             f"secondary_port = {ur['secondary']}",

@@ -11,6 +11,7 @@ import numpy as np
 
 from sdi_hw.config import scenario_names
 from sdi_hw.fakes.cell import SimCell, Variation, load_faults
+from sdi_hw.fakes.ur.models import DEFAULT_MODEL, MODELS
 from sdi_hw.geometry import matrix_to_pose
 from sdi_hw.output import emit_json, progress
 
@@ -20,6 +21,12 @@ HELP = "start the simulated cell: every device fake around one MuJoCo world"
 def add_arguments(parser: argparse.ArgumentParser, name: str = "sim") -> None:
     parser.add_argument("--scenario", default="card", choices=scenario_names())
     parser.add_argument("--faults", help="TOML file scheduling fault hooks (see docs/world.md)")
+    parser.add_argument(
+        "--model",
+        default=DEFAULT_MODEL,
+        choices=list(MODELS),
+        help=f"the arm (default {DEFAULT_MODEL}; UR10 is the CB3 one, on software 3.x)",
+    )
     parser.add_argument(
         "--config-out", help="write the drivers' cell configuration for these endpoints here"
     )
@@ -79,5 +86,5 @@ def run(args: argparse.Namespace) -> int:
         friction_scale=tuple(args.friction_scale),
         seed=args.seed,
     )
-    cell = SimCell(args.scenario, faults=faults, variation=variation)
+    cell = SimCell(args.scenario, faults=faults, variation=variation, model=args.model)
     return asyncio.run(serve(cell, args.json, args.config_out))

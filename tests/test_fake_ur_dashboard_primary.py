@@ -43,7 +43,7 @@ async def test_dashboard_replies():
         assert await cmd("PolyscopeVersion") == "URSoftware 5.11.1.108318 (Dec 06 2021)"
         assert await cmd("is in remote control") == "true"
         assert await cmd("get robot model") == "UR10"
-        assert await cmd("get serial number") == "20185500001"
+        assert await cmd("get serial number") == ctrl.model.serial_number == "20201000001"
         assert await cmd("load /programs/x.urp") == "File not found: /programs/x.urp"
         assert await cmd("frobnicate") == "could not understand: 'frobnicate'"
         t0 = time.monotonic()

@@ -11,10 +11,13 @@ import numpy as np
 import pytest
 from test_fake_ur_helpers import WAIT, RawRTDE, running, send_script
 
-from sdi_hw.fakes.ur import kinematics
+from sdi_hw.fakes.ur.kinematics import for_model
 from sdi_hw.fakes.ur.errors import IKError
 from sdi_hw.fakes.ur.motion import Trapezoid
 from sdi_hw.fakes.world.kinematic import KinematicWorld
+
+#: The CB3 UR10's kinematics: its zero pose is checked against the published DH offsets.
+kinematics = for_model("UR10")
 
 
 class PushWorld(KinematicWorld):

@@ -15,10 +15,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
-from sdi_hw.drivers.ur.kinematics import UR10_A, UR10_ALPHA, UR10_D, flange_matrix
-from sdi_hw.fakes.ur import kinematics
+from sdi_hw.drivers.ur.kinematics import ALPHA, arm_model, flange_matrix
+from sdi_hw.fakes.ur import kinematics as fk
 from sdi_hw.fakes.ur.controller import FakeURController
 from sdi_hw.fakes.ur.errors import IKError
+from sdi_hw.fakes.ur.models import DEFAULT_MODEL
 from sdi_hw.fakes.ur.motion import LinearMove
 from sdi_hw.fakes.world.errors import WorldInputError
 from sdi_hw.fakes.world.inputs import check_pose
@@ -26,17 +27,20 @@ from sdi_hw.fakes.world.kinematic import KinematicWorld
 from sdi_hw.geometry import axis_angle_rows
 
 TOL = 1e-9
+#: The default arm, on both sides (the other models: tests/test_ur_models.py).
+kinematics = fk.for_model(DEFAULT_MODEL)
+ARM = arm_model(DEFAULT_MODEL)
 
 
 def _dh_reference(q: np.ndarray) -> np.ndarray:
     """The textbook DH product in numpy: the driver's own kinematics (written separately;
     the two must agree, as the driver checks the fake's joint targets with it)."""
-    return flange_matrix(q)
+    return flange_matrix(q, ARM)
 
 
 def test_forward_matches_the_dh_product() -> None:
-    assert np.allclose(kinematics.D, UR10_D) and np.allclose(kinematics.A, UR10_A)
-    assert np.allclose(kinematics.ALPHA, UR10_ALPHA)
+    assert np.allclose(kinematics.D, ARM.d) and np.allclose(kinematics.A, ARM.a)
+    assert np.allclose(kinematics.ALPHA, ALPHA)
     rng = np.random.default_rng(11)
     for _ in range(500):
         q = rng.uniform(-2 * math.pi, 2 * math.pi, 6)
@@ -102,14 +106,14 @@ def test_rotvec_matches_scipy_over_the_whole_range() -> None:
             else rng.uniform(0, math.pi)
         )
         m = Rotation.from_rotvec(axis * angle).as_matrix()
-        v = kinematics.rotvec(m)
+        v = fk.rotvec(m)
         assert np.linalg.norm(v) <= math.pi + 1e-12
         err = (Rotation.from_rotvec(v).inv() * Rotation.from_matrix(m)).magnitude()
         assert err < TOL
         t = np.eye(4)
         t[:3, :3] = m
         t[:3, 3] = rng.uniform(-1, 1, 3)
-        pose = kinematics.matrix_to_pose(t)
+        pose = fk.matrix_to_pose(t)
         assert np.array_equal(pose[:3], t[:3, 3]) and np.array_equal(pose[3:], v)
 
 
@@ -122,7 +126,7 @@ def test_linear_move_slerp_matches_scipy() -> None:
         t1[:3, 3] += rng.uniform(-0.1, 0.1, 3)
         turn = Rotation.from_rotvec(rng.uniform(-1.0, 1.0, 3))
         t1[:3, :3] = turn.as_matrix() @ t0[:3, :3]
-        m = LinearMove(t0, t1, q0, a=1.2, v=0.25)
+        m = LinearMove(t0, t1, q0, a=1.2, v=0.25, kin=kinematics)
         ref = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([t0[:3, :3], t1[:3, :3]])))
         for u in np.linspace(0.0, 1.0, 13):
             pose = m.pose_at(float(u))
@@ -148,7 +152,7 @@ def test_movel_cycles_publish_the_slerped_pose() -> None:
     t1 = t0.copy()
     t1[:3, 3] += [0.05, -0.04, -0.06]
     t1[:3, :3] = Rotation.from_rotvec([0.1, 0.3, -0.2]).as_matrix() @ t0[:3, :3]
-    m = LinearMove(t0, t1, ctrl.q, a=1.2, v=0.25)
+    m = LinearMove(t0, t1, ctrl.q, a=1.2, v=0.25, kin=ctrl.kinematics)
     ref = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([t0[:3, :3], t1[:3, :3]])))
     ctrl.start_motion(m)
     prev = t0

@@ -26,10 +26,14 @@ from sdi_hw.drivers.ur.dashboard import DashboardClient
 from sdi_hw.drivers.ur.errors import (
     CommandPreempted,
     CommandTimeout,
+    ControllerRefused,
     IllegalRequest,
     LinkLost,
+    ModelMismatch,
+    UnsupportedModel,
     URError,
 )
+from sdi_hw.drivers.ur.kinematics import ArmModel, arm_model, reported_model
 from sdi_hw.drivers.ur.limits import MotionLimits, Vector, finite
 from sdi_hw.drivers.ur.modes import RobotMode, RuntimeState, SafetyMode, name_of
 from sdi_hw.drivers.ur.primary import PrimaryClient
@@ -93,6 +97,7 @@ class Arm:
             await self.secondary.connect()
             self.secondary.listeners.append(self.program.on_robot_message)
             await self.dashboard.connect()
+            self.limits.use_model(await self._identify_model())
         except BaseException:
             await self.close()
             raise
@@ -104,6 +109,34 @@ class Arm:
             except BaseException:
                 await self.close()
                 raise
+
+    async def _identify_model(self) -> ArmModel:
+        """The arm the controller reports (``get robot model``, its series from the software
+        version); ``ModelMismatch`` when the cell file names another."""
+        v = self.rtde.controller_version
+        assert v is not None  # the RTDE handshake asked for it
+        configured = None if self.config.model is None else arm_model(self.config.model)
+        try:
+            said = await self.dashboard.robot_model()
+        except ControllerRefused as exc:  # software before 3.12 / 5.6 has no such command
+            if configured is None:
+                raise UnsupportedModel(
+                    f"the controller (software {v}) does not report its arm ({exc}): "
+                    "set [ur] model in the cell file"
+                ) from None
+            return configured
+        model = reported_model(said, v.major)
+        if configured is not None and configured != model:
+            raise ModelMismatch(
+                f"the controller reports a {model.name} ('get robot model': {said}, software "
+                f"{v}) but the cell file's [ur] model is {configured.name}"
+            )
+        return model
+
+    @property
+    def model(self) -> ArmModel | None:
+        """The arm's model: the controller's, once connected (before: the cell file's)."""
+        return self.limits.model
 
     async def close(self) -> None:
         """Stop the heartbeat and close every connection (the program's watchdog then stops

@@ -163,6 +163,19 @@ class DashboardClient:
     async def polyscope_version(self) -> str:
         return await self._expect("PolyscopeVersion", "URSoftware")
 
+    async def robot_model(self) -> str:
+        """``get robot model`` (3.12/5.6+): the arm without its series (``UR10`` on a UR10e).
+
+        ``ControllerRefused`` on older software, which does not know the command."""
+        return (await self._expect("get robot model", "UR")).strip()
+
+    async def serial_number(self) -> str:
+        """``get serial number`` (3.12/5.6+): the arm's serial number, digits."""
+        reply = (await self.command("get serial number")).strip()
+        if not reply.isdigit():
+            raise ControllerRefused(f"dashboard refused 'get serial number': {reply}")
+        return reply
+
     async def popup(self, text: str) -> None:
         await self._expect(f"popup {text}", "showing popup")
 

@@ -3,6 +3,8 @@
 - the link (``LinkLost``): TCP closed, reset or silent too long;
 - the peer (``ProtocolError``): bytes that do not follow the protocol;
 - the versions (``VersionMismatch``): the controller refuses or lacks what we need;
+- the arm (``UnsupportedModel``, ``ModelMismatch``): one the driver has no kinematics for, or
+  not the one the cell file names;
 - the controller (``ControllerRefused``, ``ControllerFault``): it understood and said no, or the
   arm stopped (protective stop, e-stop, script exception, watchdog);
 - the caller (``IllegalRequest``): a command outside the configured limits, refused before
@@ -31,6 +33,14 @@ class ProtocolError(URError):
 
 class VersionMismatch(URError):
     """The controller does not speak the protocol version or lacks a feature we need."""
+
+
+class UnsupportedModel(URError):
+    """The controller reports an arm the driver has no kinematics for (or names none)."""
+
+
+class ModelMismatch(URError):
+    """The controller's arm is not the model the cell file names (``[ur] model``)."""
 
 
 class ControllerRefused(URError):

@@ -3,7 +3,9 @@
 Each check returns the values it checked (as floats and arrays), so the motion API sends
 exactly what passed: finite numbers of the right shape, speeds and accelerations within their
 bounds (a missing one is the bound), joint positions within ±2π, Cartesian targets inside the
-workspace box.
+workspace box. The arm's model (the one its controller reports, :meth:`MotionLimits.use_model`)
+gives the joint targets' forward kinematics, the rated payload and the workspace box's axes
+the cell file leaves out.
 """
 
 from __future__ import annotations
@@ -15,12 +17,14 @@ import numpy as np
 
 from sdi_hw.config.ur import URConfig
 from sdi_hw.drivers.ur.errors import IllegalRequest
+from sdi_hw.drivers.ur.kinematics import ArmModel, arm_model
 from sdi_hw.drivers.ur.kinematics import tcp_pose as fk_tcp_pose
 
-#: Joint position limit of every UR10 joint (±2π).
+#: Joint position limit of every joint of every UR arm (±2π).
 JOINT_LIMIT_RAD = 2 * math.pi
-#: The UR10's rated payload.
-MAX_PAYLOAD_KG = 12.5
+#: The workspace box's floor below the base (m) and its ceiling above the reach.
+WORKSPACE_BELOW_M = 0.2
+WORKSPACE_ABOVE_REACH_M = 0.1
 
 #: A pose, twist, joint vector or direction as the caller has it: a list or a numpy array.
 Vector = Sequence[float] | np.ndarray
@@ -48,19 +52,46 @@ def check_positive(value: float, limit: float, what: str, key: str) -> float:
     return float(value)
 
 
-class MotionLimits:
-    """The checks of one arm's configuration."""
+def default_workspace(model: ArmModel) -> tuple[tuple[float, float], ...]:
+    """The box (x, y, z ranges) an axis the cell file leaves out takes: ±reach in x and y,
+    [−0.2, reach + 0.1] in z."""
+    r = model.reach_m
+    return ((-r, r), (-r, r), (-WORKSPACE_BELOW_M, r + WORKSPACE_ABOVE_REACH_M))
 
-    def __init__(self, config: URConfig) -> None:
+
+class MotionLimits:
+    """The checks of one arm's configuration (and, once known, its model)."""
+
+    def __init__(self, config: URConfig, model: ArmModel | None = None) -> None:
         self.config = config
+        self.model: ArmModel | None = None
+        self.box: tuple[tuple[float, float], ...] = ()
+        if model is None and config.model is not None:
+            model = arm_model(config.model)
+        if model is not None:
+            self.use_model(model)
+
+    def use_model(self, model: ArmModel) -> None:
+        """Check against ``model`` from now on (the arm the controller reports)."""
+        self.model = model
+        ws = self.config.limits.workspace
+        own = default_workspace(model)
+        self.box = tuple(
+            own[i] if given is None else given for i, given in enumerate((ws.x, ws.y, ws.z))
+        )
+
+    def _arm(self) -> ArmModel:
+        if self.model is None:
+            raise IllegalRequest("the arm's model is not known yet: connect to the controller")
+        return self.model
 
     def check_workspace(self, position: Iterable[float], what: str = "target") -> None:
-        ws = self.config.limits.workspace
-        for axis, value, (lo, hi) in zip("xyz", position, (ws.x, ws.y, ws.z), strict=True):
+        self._arm()
+        for axis, value, (lo, hi) in zip("xyz", position, self.box, strict=True):
             if not lo <= value <= hi:
                 raise IllegalRequest(
                     f"{what} {axis} = {value:.4f} m is outside limits.workspace.{axis} "
-                    f"= [{lo}, {hi}]"
+                    f"= [{lo}, {hi}] ({self._arm().name})"
                 )
 
     def tcp(self, speed_m_s: float | None, accel_m_s2: float | None) -> tuple[float, float]:
@@ -94,7 +125,8 @@ class MotionLimits:
         a = lim.max_joint_accel_rad_s2 if accel_rad_s2 is None else accel_rad_s2
         v = check_positive(v, lim.max_joint_speed_rad_s, "joint speed", "max_joint_speed_rad_s")
         a = check_positive(a, lim.max_joint_accel_rad_s2, "joint accel", "max_joint_accel_rad_s2")
-        self.check_workspace(fk_tcp_pose(target, self.config.tcp)[:3], "joint target's TCP")
+        tcp = fk_tcp_pose(target, self.config.tcp, self._arm())
+        self.check_workspace(tcp[:3], "joint target's TCP")
         return target, v, a
 
     def speedl(
@@ -153,7 +185,10 @@ class MotionLimits:
                 )
 
     def payload(self, mass_kg: float, cog_m: Vector) -> np.ndarray:
-        """A payload within the UR10's rating; its centre of gravity as an array."""
-        if not (math.isfinite(mass_kg) and 0 <= mass_kg <= MAX_PAYLOAD_KG):
-            raise IllegalRequest(f"payload {mass_kg} kg outside [0, {MAX_PAYLOAD_KG}] (UR10)")
+        """A payload within the arm's rating; its centre of gravity as an array."""
+        arm = self._arm()
+        if not (math.isfinite(mass_kg) and 0 <= mass_kg <= arm.payload_kg):
+            raise IllegalRequest(
+                f"payload {mass_kg} kg outside [0, {arm.payload_kg}] (the {arm.name}'s rating)"
+            )
         return finite(cog_m, 3, "centre of gravity")

@@ -2,7 +2,11 @@
 
 Read-only: it runs the RTDE handshake (outputs only, no inputs, so it never takes registers
 from a running driver), reads the VERSION message on the secondary interface and asks the
-dashboard for robot mode and safety status. Nothing is uploaded and nothing moves.
+dashboard for the arm (``get robot model``, its series from the software version, and the
+model the driver would take), its serial number, the software version, Remote Control mode
+(e-Series 5.6+; a CB3 has none: ``null``), robot mode, safety status and program state. A
+command the controller's software predates gives ``null``. Nothing is uploaded and nothing
+moves.
 """
 
 from __future__ import annotations
@@ -12,13 +16,17 @@ import asyncio
 from typing import Any
 
 from sdi_hw.drivers.ur.dashboard import DashboardClient
-from sdi_hw.drivers.ur.errors import URError
+from sdi_hw.drivers.ur.errors import ControllerRefused, UnsupportedModel, URError
+from sdi_hw.drivers.ur.kinematics import reported_model
 from sdi_hw.drivers.ur.modes import RobotMode, RuntimeState, SafetyMode, name_of
 from sdi_hw.drivers.ur.primary import PrimaryClient
 from sdi_hw.drivers.ur.rtde.client import RTDEClient
 from sdi_hw.output import emit_json, progress
 
-HELP = "connect to a UR controller and print version, modes, TCP pose and joints"
+HELP = (
+    "connect to a UR controller and print its arm, serial number, software version, "
+    "Remote Control mode, modes, TCP pose and joints"
+)
 #: The first state must arrive within this (the stream runs at ≥ 125 Hz once started).
 FIRST_STATE_TIMEOUT_S = 2.0
 PROBE_OUTPUTS = (
@@ -57,6 +65,7 @@ async def probe(args: argparse.Namespace) -> dict[str, Any]:
     async with rtde:
         state = await rtde.wait_for(lambda s: True, FIRST_STATE_TIMEOUT_S)
         v = rtde.controller_version
+        assert v is not None  # the handshake asked for it
         out["controller_version"] = str(v)
         out["rtde_protocol"] = rtde.protocol
         out["rtde_frequency_hz"] = rtde.frequency_hz
@@ -79,10 +88,37 @@ async def probe(args: argparse.Namespace) -> dict[str, Any]:
         progress(f"dashboard {args.host}:{args.dashboard_port} …")
         try:
             async with DashboardClient(args.host, args.dashboard_port, args.timeout) as dash:
+                out.update(await _arm_report(dash, v.major))
                 out["dashboard_robot_mode"] = await dash.robot_mode()
                 out["dashboard_safety_status"] = await dash.safety_status()
                 out["program_state"] = " ".join(await dash.program_state()).strip()
         except URError as exc:
+            progress(f"dashboard: {exc}")
+    return out
+
+
+async def _arm_report(dash: DashboardClient, major: int) -> dict[str, Any]:
+    """Model, serial number, software version and Remote Control mode (``None``: the
+    controller's software has no such command, or a CB3 has no Remote Control mode)."""
+    out: dict[str, Any] = {"robot_model": None, "model": None, "serial_number": None}
+    version = await dash.polyscope_version()
+    out["software_version"] = version.split(" ")[1] if " " in version else version
+    try:
+        out["robot_model"] = await dash.robot_model()
+        out["model"] = reported_model(out["robot_model"], major).name
+    except ControllerRefused as exc:
+        progress(f"dashboard: {exc}")
+    except UnsupportedModel as exc:
+        progress(str(exc))
+    try:
+        out["serial_number"] = await dash.serial_number()
+    except ControllerRefused as exc:
+        progress(f"dashboard: {exc}")
+    out["remote_control"] = None
+    if major >= 5:
+        try:
+            out["remote_control"] = await dash.is_in_remote_control()
+        except ControllerRefused as exc:
             progress(f"dashboard: {exc}")
     return out
 

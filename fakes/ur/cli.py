@@ -8,9 +8,10 @@ import contextlib
 import gc
 import signal
 
+from sdi_hw.fakes.ur.models import DEFAULT_MODEL, MODELS
 from sdi_hw.output import emit_json, progress
 
-HELP = "fake UR10 controller: RTDE, primary/secondary/real-time, dashboard, URScript"
+HELP = "fake UR controller: RTDE, primary/secondary/real-time, dashboard, URScript"
 
 STANDARD = {
     "rtde": 30004,
@@ -24,7 +25,18 @@ STANDARD = {
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback)")
     parser.add_argument("--json", action="store_true", help="print the endpoints as one JSON line")
-    parser.add_argument("--version", default="5.x", help="controller version: 5.x, 3.x or a.b.c.d")
+    parser.add_argument(
+        "--model",
+        default=None,
+        choices=list(MODELS),
+        help=f"the arm (default {DEFAULT_MODEL}, or the CB3 UR10 with --version 3.x)",
+    )
+    parser.add_argument(
+        "--version",
+        default=None,
+        help="software version: 5.x, 3.x or a.b.c.d (default: the model's, 3.x for the CB3 "
+        "UR10, 5.x for the e-Series arms)",
+    )
     parser.add_argument("--ephemeral", action="store_true", help="let the OS choose every port")
     for name, port in STANDARD.items():
         parser.add_argument(f"--{name}-port", type=int, default=port, help=f"default {port}")
@@ -44,15 +56,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 async def _serve(args: argparse.Namespace) -> int:
     from sdi_hw.fakes.ur.controller import FakeURController
+    from sdi_hw.fakes.ur.errors import ModelError
 
     ports = {n: 0 if args.ephemeral else getattr(args, f"{n}_port") for n in STANDARD}
-    ctrl = FakeURController(
-        host=args.host,
-        ports=ports,
-        version=args.version,
-        unlock_delay_s=args.unlock_delay_s,
-        force_limit_n=args.force_limit_n,
-    )
+    try:
+        ctrl = FakeURController(
+            host=args.host,
+            ports=ports,
+            model=args.model,
+            version=args.version,
+            unlock_delay_s=args.unlock_delay_s,
+            force_limit_n=args.force_limit_n,
+        )
+    except ModelError as exc:
+        progress(f"sdi fake ur: {exc}")
+        return 2
     bound = await ctrl.start()
     # Everything loaded so far (numpy, scipy, the parser tables) lives for the whole run: keep
     # it out of the garbage collector's full passes, whose pauses would show as missed cycles.
@@ -61,7 +79,7 @@ async def _serve(args: argparse.Namespace) -> int:
         emit_json(bound)
     else:
         progress(
-            "fake UR controller "
+            f"fake {ctrl.model.name} controller "
             + ctrl.version_text
             + " on "
             + args.host

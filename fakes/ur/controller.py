@@ -22,10 +22,11 @@ from sdi_hw.fakes.ur import kinematics
 from sdi_hw.fakes.ur import primary_codec as pc
 from sdi_hw.fakes.ur.clock import CycleClock
 from sdi_hw.fakes.ur.dashboard import DashboardServer
-from sdi_hw.fakes.ur.errors import IKError
+from sdi_hw.fakes.ur.errors import IKError, ModelError
 from sdi_hw.fakes.ur.eventlog import EventLog
 from sdi_hw.fakes.ur.faults import Faults
 from sdi_hw.fakes.ur.messages import StateMessages, ts_us
+from sdi_hw.fakes.ur.models import CB3_MODEL, DEFAULT_MODEL, get_model
 from sdi_hw.fakes.ur.modes import MOTION_ALLOWED, RobotMode
 from sdi_hw.fakes.ur.motion import Idle, Motion, SpeedJ, SpeedL, Stop
 from sdi_hw.fakes.ur.ports import Server
@@ -37,7 +38,13 @@ from sdi_hw.fakes.ur.rtde_server import RTDEServer
 from sdi_hw.fakes.ur.safety import SafetyState, tcp_force_base
 from sdi_hw.fakes.ur.urscript.builtins import make_builtins
 from sdi_hw.fakes.ur.urscript.parser import warm_up_parser
-from sdi_hw.fakes.ur.versions import Version, build_date, control_rate_hz, parse_version
+from sdi_hw.fakes.ur.versions import (
+    Version,
+    build_date,
+    check_series,
+    control_rate_hz,
+    parse_version,
+)
 from sdi_hw.fakes.world.base import CellWorld
 from sdi_hw.fakes.world.kinematic import KinematicWorld
 from sdi_hw.geometry import pose_to_matrix
@@ -58,7 +65,9 @@ _RUNNING = RobotMode.RUNNING
 
 
 class FakeURController:
-    """A UR10 controller on loopback. ``await start()`` → ports; ``await stop()``."""
+    """A UR controller on loopback. ``model``: UR3e, UR5e, UR10e, UR16e or the CB3 UR10
+    (default UR10e, or UR10 for a 3.x ``version``); ``version`` defaults to the model's
+    software (5.x e-Series, 3.x CB3). ``await start()`` → ports; ``await stop()``."""
 
     def __init__(
         self,
@@ -66,7 +75,8 @@ class FakeURController:
         *,
         host: str = "127.0.0.1",
         ports: dict[str, int] | None = None,
-        version: str | Version = "5.x",
+        model: str | None = None,
+        version: str | Version | None = None,
         force_limit_n: float = 150.0,
         unlock_delay_s: float = 5.0,
         powered: bool = True,
@@ -76,7 +86,16 @@ class FakeURController:
         self.world: CellWorld = world if world is not None else KinematicWorld()
         self.host = host
         self.requested_ports = {**DEFAULT_PORTS, **(ports or {})}
-        self.version = parse_version(version)
+        given = None if version is None else parse_version(version)
+        if model is None:  # the default arm, or the CB3 one for CB3 software
+            model = CB3_MODEL if given is not None and given[0] < 5 else DEFAULT_MODEL
+        try:
+            self.model = get_model(model)
+        except KeyError as exc:
+            raise ModelError(exc.args[0]) from None
+        self.kinematics = kinematics.for_model(self.model.name)
+        self.version = parse_version(self.model.software) if given is None else given
+        check_series(self.model, self.version)
         self.version_text = ".".join(str(x) for x in self.version)
         self.build_date = build_date(self.version)
         self.rate_hz = control_rate_hz(self.version)
@@ -93,7 +112,7 @@ class FakeURController:
         self.q = self._initial_q()
         self.qd = np.zeros(6)
         self.qdd = np.zeros(6)
-        self.flange_matrix = kinematics.forward(self.q)
+        self.flange_matrix = self.kinematics.forward(self.q)
         self.tcp_pose = kinematics.matrix_to_pose(self.flange_matrix @ self.tcp_matrix)
         self.tcp_twist = np.zeros(6)
         self.tcp_force = np.zeros(6)
@@ -122,7 +141,9 @@ class FakeURController:
         self.programs = ProgramRunner(self, make_builtins(self), self.registers.input_updated)
         self._outputs = OutputTable(self, self.safety, self.programs, self.registers)
         # servers
-        msgs = StateMessages(self, self.safety, self.programs, self.version, self.build_date)
+        msgs = StateMessages(
+            self, self.safety, self.programs, self.version, self.build_date, self.model
+        )
         self.rtde = RTDEServer(self, self.registers)
         self.primary = ScriptPort("primary", msgs, self.programs, streams_state=True)
         self.secondary = ScriptPort("secondary", msgs, self.programs, streams_state=True)
@@ -170,7 +191,7 @@ class FakeURController:
     def _initial_q(self) -> np.ndarray:
         try:
             t = np.asarray(self.world.flange_pose(), float)
-            return kinematics.inverse(t, HOME_Q)
+            return self.kinematics.inverse(t, HOME_Q)
         except (IKError, AttributeError, ValueError):
             return HOME_Q.copy()
 
@@ -232,9 +253,10 @@ class FakeURController:
         except IKError:
             self.safety.protective_stop("inverse kinematics failed during motion")
             return
-        over = (q_new < kinematics.Q_MIN) | (q_new > kinematics.Q_MAX)
+        kin = self.kinematics
+        over = (q_new < kin.Q_MIN) | (q_new > kin.Q_MAX)
         if over.any():  # a joint at its limit stops there
-            q_new = np.clip(q_new, kinematics.Q_MIN, kinematics.Q_MAX)
+            q_new = np.clip(q_new, kin.Q_MIN, kin.Q_MAX)
         qd_new = (q_new - self.q) / self._dt_step
         qd_new[over] = 0.0
         self.qdd = (qd_new - self.qd) / self._dt_step
@@ -258,7 +280,7 @@ class FakeURController:
     def _publish_world(self) -> None:
         # forward kinematics, the twist and the world's (validating) pose push only when q moved
         if self._published_q is None or not np.array_equal(self._published_q, self.q):
-            flange = kinematics.forward(self.q)
+            flange = self.kinematics.forward(self.q)
             tcp = flange @ self.tcp_matrix
             prev = self.flange_matrix @ self.tcp_matrix
             inv_dt = 1.0 / self._dt_step

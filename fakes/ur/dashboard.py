@@ -1,4 +1,10 @@
-"""Dashboard server (TCP 29999): one ASCII line in, one reply line out (spec §4)."""
+"""Dashboard server (TCP 29999): one ASCII line in, one reply line out (spec §4).
+
+The replies are UR's documented wording (the CB3 and e-Series dashboard pages; URCL's
+``dashboard_client_implementation_g5.cpp`` matches the same strings), and a command the
+controller's software does not have yet is not understood, as on a real one: the version each
+command came in is URCL's table (``SINCE``). Remote Control mode exists on e-Series only.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +14,7 @@ import time
 from sdi_hw.fakes.ur.listener import TcpListener
 from sdi_hw.fakes.ur.modes import RobotMode, RuntimeState, SafetyMode, mode_name
 from sdi_hw.fakes.ur.ports import DashboardTarget
+from sdi_hw.fakes.ur.versions import Version, has_feature
 
 GREETING = "Connected: Universal Robots Dashboard Server"
 NOT_REMOTE = (
@@ -33,6 +40,20 @@ REMOTE_ONLY = frozenset(
     }
 )
 
+#: Commands that came later: (first CB3 version, first e-Series version); ``None`` = never on
+#: that series (URCL's ``dashboard_client_implementation_g5.cpp`` table).
+SINCE: dict[str, tuple[Version | None, Version | None]] = {
+    "restart safety": ((3, 7, 0, 0), (5, 1, 0, 0)),
+    "safetystatus": (None, (5, 4, 0, 0)),
+    "is in remote control": (None, (5, 6, 0, 0)),
+    "get serial number": ((3, 12, 0, 0), (5, 6, 0, 0)),
+    "get robot model": ((3, 12, 0, 0), (5, 6, 0, 0)),
+    "version": (None, (5, 0, 0, 0)),
+    "setuserrole": ((3, 1, 0, 0), None),
+}
+#: The user roles ``setUserRole`` takes (CB3).
+USER_ROLES = ("programmer", "operator", "none", "locked", "restricted")
+
 #: ``programState`` names: a program is PLAYING, PAUSED, or else STOPPED (spec §4).
 _PROGRAM_STATES: dict[int, str] = {RuntimeState.PLAYING: "PLAYING", RuntimeState.PAUSED: "PAUSED"}
 
@@ -42,8 +63,12 @@ def reply(ctrl: DashboardTarget, line: str) -> str:
     safety, programs = ctrl.safety, ctrl.programs
     cmd = line.strip()
     low = cmd.lower()
-    base = "load" if low.startswith("load ") else low
-    if base in REMOTE_ONLY and not ctrl.remote_control:
+    base = low.split(" ", 1)[0] if low.startswith(("load ", "setuserrole ")) else low
+    since = SINCE.get(base)
+    if since is not None and not has_feature(ctrl.version, *since):
+        return f"could not understand: '{cmd}'"
+    e_series = ctrl.version[0] >= 5
+    if base in REMOTE_ONLY and e_series and not ctrl.remote_control:
         return NOT_REMOTE
     if low == "power on":
         safety.power_on()
@@ -102,9 +127,12 @@ def reply(ctrl: DashboardTarget, line: str) -> str:
     if low == "version":
         return ctrl.version_text
     if low == "get serial number":
-        return "20185500001"
+        return ctrl.model.serial_number
     if low == "get robot model":
-        return "UR10"
+        return ctrl.model.type_name  # UR10 for a UR10e: the series is the software's
+    role = low.partition(" ")[2].strip()
+    if base == "setuserrole" and role in USER_ROLES:
+        return f"Setting user role: {role}"
     if low.startswith("addtolog "):
         return "Added log message"
     if low == "shutdown":

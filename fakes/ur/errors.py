@@ -1,6 +1,6 @@
-"""The fake UR controller's errors: kinematics, motion planning and RTDE decoding.
+"""The fake UR controller's errors: its model, kinematics, motion planning and RTDE decoding.
 
-All three are bad input of some kind, so they stay ``ValueError``s. The URScript errors
+All four are bad input of some kind, so they stay ``ValueError``s. The URScript errors
 (compile and runtime) live in :mod:`sdi_hw.fakes.ur.urscript.errors`.
 """
 
@@ -17,3 +17,8 @@ class MotionError(ValueError):
 
 class RTDECodecError(ValueError):
     """A package that cannot be decoded: bad size, unknown type, wrong payload length."""
+
+
+class ModelError(ValueError):
+    """An arm the fake does not know, or a software version its series never ran (a CB3 UR10
+    on 5.x, an e-Series arm on 3.x)."""

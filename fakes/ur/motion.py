@@ -12,8 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from sdi_hw.fakes.ur import kinematics
-from sdi_hw.fakes.ur.kinematics import QD_MAX, Array
+from sdi_hw.fakes.ur.kinematics import Array, Kinematics
 from sdi_hw.geometry import axis_angle_rows
 
 
@@ -95,7 +94,18 @@ class JointMove(Motion):
 class LinearMove(Motion):
     kind = "movel"
 
-    def __init__(self, t0: Array, t1: Array, q0: Array, a: float, v: float, t: float = 0.0):
+    def __init__(
+        self,
+        t0: Array,
+        t1: Array,
+        q0: Array,
+        a: float,
+        v: float,
+        t: float = 0.0,
+        *,
+        kin: Kinematics,
+    ):
+        self.kin = kin
         self.p0, self.p1 = t0[:3, 3].copy(), t1[:3, 3].copy()
         self.t1 = t1
         rots = Rotation.from_matrix(np.stack([t0[:3, :3], t1[:3, :3]]))
@@ -112,16 +122,16 @@ class LinearMove(Motion):
         self.dist = dist
         self.prof = _profile(dist, v, a, t)
         self.t = 0.0
-        self.q1 = kinematics.inverse(t1, q0)  # raises IKError when unreachable
+        self.q1 = kin.inverse(t1, q0)  # raises IKError when unreachable
 
     def step(self, q: Array, qd: Array, dt: float) -> Array:
         self.t += dt
         if self.dist < 1e-9 or self.t >= self.prof.duration:
             self.done = True
-            return kinematics.inverse(self.t1, q)
+            return self.kin.inverse(self.t1, q)
         s, _ = self.prof.at(self.t)
         u = s / self.dist
-        return kinematics.inverse(self.pose_at(u), q)
+        return self.kin.inverse(self.pose_at(u), q)
 
     def pose_at(self, u: float) -> Array:
         """The pose a fraction ``u`` of the way: position straight, rotation slerped."""
@@ -176,7 +186,17 @@ class SpeedJ(Motion):
 class SpeedL(Motion):
     kind = "speedl"
 
-    def __init__(self, flange: Array, tcp: Array, twist_now: Array, twist: Array, a: float):
+    def __init__(
+        self,
+        flange: Array,
+        tcp: Array,
+        twist_now: Array,
+        twist: Array,
+        a: float,
+        *,
+        kin: Kinematics,
+    ):
+        self.kin = kin
         self.tcp = tcp  # 4×4 TCP in flange
         self.tcp_inv = np.linalg.inv(tcp)  # once per motion, not every cycle
         self.pose = flange @ tcp  # TCP in base, integrated
@@ -197,7 +217,7 @@ class SpeedL(Motion):
         if angle > 0:
             turn = axis_angle_rows([wx / angle, wy / angle, wz / angle], angle)
             nxt[:3, :3] = _mat_mul3(turn, nxt[:3, :3].tolist())
-        qn = kinematics.inverse(nxt @ self.tcp_inv, q)
+        qn = self.kin.inverse(nxt @ self.tcp_inv, q)
         self.pose = nxt
         return qn
 
@@ -205,7 +225,8 @@ class SpeedL(Motion):
 class Servo(Motion):
     kind = "servoj"
 
-    def __init__(self, target: Array, t: float) -> None:
+    def __init__(self, target: Array, t: float, *, qd_max: Array) -> None:
+        self.qd_max = qd_max  # the joint speed limits (rad/s)
         self.set_target(target, t)
 
     def set_target(self, target: Array, t: float) -> None:
@@ -215,7 +236,8 @@ class Servo(Motion):
     def step(self, q: Array, qd: Array, dt: float) -> Array:
         frac = min(1.0, dt / self.remaining)
         self.remaining = max(self.remaining - dt, dt)
-        delta = np.clip((self.target - q) * frac, -QD_MAX * dt, QD_MAX * dt)
+        step = self.qd_max * dt
+        delta = np.clip((self.target - q) * frac, -step, step)
         return q + delta
 
 

@@ -16,6 +16,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from sdi_hw.fakes.ur.eventlog import EventLog
+from sdi_hw.fakes.ur.kinematics import Kinematics
+from sdi_hw.fakes.ur.models import RobotModel
 from sdi_hw.fakes.ur.motion import Motion
 
 
@@ -141,6 +143,8 @@ class ScriptHost(ArmState, Protocol):
     @property
     def dt(self) -> float: ...
     @property
+    def kinematics(self) -> Kinematics: ...  # the arm model's
+    @property
     def tcp_matrix(self) -> np.ndarray: ...
     @property
     def flange_matrix(self) -> np.ndarray: ...
@@ -244,6 +248,11 @@ class DashboardTarget(Protocol):
     remote_control: bool
     version_text: str
     build_date: str
+
+    @property
+    def version(self) -> tuple[int, int, int, int]: ...
+    @property
+    def model(self) -> RobotModel: ...
 
     @property
     def safety(self) -> SafetyPanel: ...

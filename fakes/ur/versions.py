@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from sdi_hw.fakes.ur.errors import ModelError
+from sdi_hw.fakes.ur.models import RobotModel
+
 Version = tuple[int, int, int, int]
 
 VERSIONS: dict[str, Version] = {
@@ -17,9 +20,12 @@ def parse_version(v: str | Version) -> Version:
         return v
     if v in VERSIONS:
         return VERSIONS[v]
-    parts = [int(p) for p in v.split(".")]
+    try:
+        parts = [int(p) for p in v.split(".")]
+    except ValueError:
+        raise ModelError(f"controller version {v!r}: use 5.x, 3.x or a.b.c.d") from None
     if len(parts) != 4:
-        raise ValueError(f"controller version {v!r}: use 5.x, 3.x or a.b.c.d")
+        raise ModelError(f"controller version {v!r}: use 5.x, 3.x or a.b.c.d")
     return (parts[0], parts[1], parts[2], parts[3])
 
 
@@ -31,3 +37,20 @@ def build_date(version: Version) -> str:
 def control_rate_hz(version: Version) -> float:
     """The controller cycle: 500 Hz on e-Series (5.x), 125 Hz on CB3 (3.x)."""
     return 500.0 if version[0] >= 5 else 125.0
+
+
+def check_series(model: RobotModel, version: Version) -> None:
+    """``ModelError`` unless ``version`` is software ``model`` runs (3.x CB3, 5.x e-Series)."""
+    cb3 = version[0] < 5
+    if cb3 != (model.series == "CB3"):
+        v = ".".join(map(str, version))
+        raise ModelError(
+            f"a {model.name} ({model.series}) runs PolyScope {model.software}, not {v}"
+        )
+
+
+def has_feature(version: Version, cb3_since: Version | None, e_since: Version | None) -> bool:
+    """Whether a controller of ``version`` has something added in ``cb3_since`` (on CB3) or
+    ``e_since`` (on e-Series); ``None``: never on that series."""
+    since = cb3_since if version[0] < 5 else e_since
+    return since is not None and version >= since

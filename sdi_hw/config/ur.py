@@ -2,19 +2,26 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 import msgspec
 
 Port = Annotated[int, msgspec.Meta(ge=1, le=65535)]
+#: The arms the driver has kinematics for (UR10: the CB3 one; the others e-Series).
+ArmModelName = Literal["UR3e", "UR5e", "UR10e", "UR16e", "UR10"]
+Range = tuple[float, float]
 
 
 class Workspace(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
-    """An axis-aligned box in the robot base frame (metres) that every TCP target must lie in."""
+    """An axis-aligned box in the robot base frame (metres) that every TCP target must lie in.
 
-    x: tuple[float, float] = (-1.3, 1.3)
-    y: tuple[float, float] = (-1.3, 1.3)
-    z: tuple[float, float] = (-0.2, 1.4)
+    An axis left out is the arm's own: ±reach in x and y, [−0.2, reach + 0.1] in z (for a
+    UR10e or UR10, reach 1.3 m: [−1.3, 1.3], [−1.3, 1.3], [−0.2, 1.4]).
+    """
+
+    x: Range | None = None
+    y: Range | None = None
+    z: Range | None = None
 
 
 class URLimits(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
@@ -34,6 +41,9 @@ class URConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=
     """Where the controller is, which interfaces to use and how fast to stream."""
 
     host: str = "127.0.0.1"
+    #: The arm; the driver refuses a controller that reports another. Left out: the driver
+    #: takes the one the controller reports (its kinematics and workspace follow it).
+    model: ArmModelName | None = None
     rtde_port: Port = 30004
     primary_port: Port = 30001
     secondary_port: Port = 30002
@@ -46,7 +56,7 @@ class URConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=
     limits: URLimits = URLimits()
     #: TCP offset from the flange [x, y, z, rx, ry, rz] (m, rad): the fingertip centre.
     tcp: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.212, 0.0, 0.0, 0.0)
-    payload_kg: Annotated[float, msgspec.Meta(ge=0, le=12.5)] = 1.2
+    payload_kg: Annotated[float, msgspec.Meta(ge=0, le=16.0)] = 1.2
     #: Payload centre of gravity in the flange frame (m).
     payload_cog_m: tuple[float, float, float] = (0.0, 0.0, 0.08)
     #: Deceleration of ``stop()`` and of a tripped guarded move (stopl), m/s².

@@ -14,7 +14,6 @@ from typing import Any
 
 import numpy as np
 
-from sdi_hw.fakes.ur import kinematics
 from sdi_hw.fakes.ur.errors import IKError
 from sdi_hw.fakes.ur.motion import JointMove, LinearMove, Motion, Servo, SpeedJ, SpeedL
 from sdi_hw.fakes.ur.ports import ScriptHost
@@ -49,6 +48,7 @@ def _index(addr: Any, n: int, what: str) -> int:
 def make_builtins(c: ScriptHost) -> dict[str, Builtin]:
     """The built-in table for programs running on controller ``c``."""
     regs = c.registers
+    kinematics = c.kinematics  # the controller's arm model
 
     def ik(pose: Any, qnear: Any = None) -> np.ndarray:
         t = pose_to_matrix(_vec6(pose, "pose")) @ np.linalg.inv(c.tcp_matrix)
@@ -88,7 +88,7 @@ def make_builtins(c: ScriptHost) -> dict[str, Builtin]:
 
         def make() -> Motion:
             try:
-                return LinearMove(c.flange_matrix, goal, c.q, a, v, t)
+                return LinearMove(c.flange_matrix, goal, c.q, a, v, t, kin=kinematics)
             except IKError as exc:
                 raise ScriptRuntimeError(f"movel: inverse kinematics failed: {exc}") from None
 
@@ -115,7 +115,9 @@ def make_builtins(c: ScriptHost) -> dict[str, Builtin]:
             cur.target, cur.a = twist, max(float(a), 1e-9)
             m: Motion = cur
         else:
-            m = SpeedL(c.flange_matrix, c.tcp_matrix, c.tcp_twist, twist, float(a))
+            m = SpeedL(
+                c.flange_matrix, c.tcp_matrix, c.tcp_twist, twist, float(a), kin=kinematics
+            )
         return (yield from speed_common(m, t))
 
     def speedj(qd: Any, a: float = 1.4, t: float | None = None) -> Gen:
@@ -142,7 +144,7 @@ def make_builtins(c: ScriptHost) -> dict[str, Builtin]:
         if isinstance(cur, Servo):
             cur.set_target(goal, t)
         else:
-            c.start_motion(Servo(goal, t))
+            c.start_motion(Servo(goal, t, qd_max=kinematics.QD_MAX))
         for _ in range(max(1, round(t / c.dt))):
             yield
         return None
