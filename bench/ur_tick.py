@@ -62,7 +62,9 @@ def _motion(kind: str, ctrl: FakeURController, n: int):
         t1[:3, 3] += [0.12, -0.1, -0.12]
         t1[:3, :3] = _rot([0.3, 1.0, 0.2], 0.5) @ t0[:3, :3]
         # long enough to cover the n cycles: duration = n·dt·1.2
-        return LinearMove(t0, t1, ctrl.q, a=1.2, v=0.25, t=n * ctrl.dt * 1.2, kin=ctrl.kinematics), None
+        return LinearMove(
+            t0, t1, ctrl.q, a=1.2, v=0.25, t=n * ctrl.dt * 1.2, kin=ctrl.kinematics
+        ), None
     if kind == "movej":
         return JointMove(
             ctrl.q,

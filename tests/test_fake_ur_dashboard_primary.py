@@ -103,7 +103,7 @@ async def test_primary_sends_version_first_then_robot_state():
                 pose = struct.unpack(">6d", body[off + 5 : off + 53])
                 assert pose == pytest.approx(list(ctrl.tcp_pose), abs=1e-6)
             off += size
-        assert seen == {0, 1, 4}
+        assert seen == {0, 1, 4, 5, 6}  # mode, joints, Cartesian, kinematics, configuration
         w.close()
 
 

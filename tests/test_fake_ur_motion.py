@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from test_fake_ur_helpers import WAIT, RawRTDE, running, send_script
 
-from sdi_hw.fakes.ur.kinematics import for_model
 from sdi_hw.fakes.ur.errors import IKError
+from sdi_hw.fakes.ur.kinematics import for_model
 from sdi_hw.fakes.ur.motion import Trapezoid
 from sdi_hw.fakes.world.kinematic import KinematicWorld
 

@@ -26,7 +26,6 @@ CHILD_TIMEOUT_S = 30.0
 CHILD = r"""
 import json, sys
 from dashboard_client import DashboardClient
-import dashboard_client as dc
 
 d = DashboardClient("127.0.0.1", int(sys.argv[1]), False)
 out, called = {}, set()
@@ -61,7 +60,15 @@ try:
 except Exception as exc:
     out["play_again"] = str(exc)
 call("loadURP", "/programs/none.urp")
-call("setUserRole", dc.UserRole.OPERATOR)
+# setUserRole takes a ur_rtde::UserRole, which the Python module does not bind: send what it
+# sends (1.6 sends "restricted" whatever the role) through its own send/receive
+called.update({"setUserRole", "send", "receive"})
+try:
+    d.setUserRole(0)
+except TypeError:
+    out["setUserRole_bound"] = False
+d.send("setUserRole restricted\n")
+out["setUserRole"] = d.receive()
 call("powerOff")
 out["after_power_off"] = d.robotmode()
 call("restartSafety")
@@ -126,3 +133,5 @@ async def test_ur_rtde_dashboard_client_against_the_fake() -> None:
     assert got["after_power_off"] == "Robotmode: POWER_OFF"
     assert got["after_power_on"] == "Robotmode: IDLE"
     assert got["after_brake_release"] == "Robotmode: RUNNING"
+    assert got["setUserRole_bound"] is False
+    assert got["setUserRole"] == "could not understand: 'setUserRole restricted'"  # CB3 only

@@ -42,7 +42,7 @@ async def test_a_ur5e_gets_its_kinematics_box_and_payload() -> None:
             assert arm.model is not None and arm.model.name == "UR5e"
             assert arm.limits.box == ((-0.85, 0.85), (-0.85, 0.85), (-0.2, 0.95))
             # the driver's forward kinematics of the arm's joints give the controller's pose
-            tcp = tcp_pose(arm.joints(), arm.config.tcp, arm.model)
+            tcp = tcp_pose(arm.joints(), ctrl.tcp_offset.tolist(), arm.model)
             assert np.allclose(tcp[:3], arm.tcp_pose()[:3], atol=1e-6)
             far = arm.tcp_pose()
             far[0] = 1.0  # inside a UR10e's box, outside a UR5e's
@@ -62,7 +62,9 @@ async def test_a_ur5e_gets_its_kinematics_box_and_payload() -> None:
 async def test_a_cell_file_naming_another_arm_is_refused() -> None:
     async with fake(model="UR16e") as ctrl:
         arm = Arm(config_for(ctrl.ports, model="UR10e"))
-        with pytest.raises(ModelMismatch, match=r"reports a UR16e .*get robot model': UR16.* UR10e"):
+        with pytest.raises(
+            ModelMismatch, match=r"reports a UR16e .*get robot model': UR16.* UR10e"
+        ):
             await arm.connect()
         assert not arm.rtde.is_streaming and not arm.dashboard.connected
         assert not ctrl.log.find("program_started")  # refused before anything was uploaded

@@ -121,7 +121,20 @@ class Kinematics:
     def _dh12(self, i: int, theta: float) -> T12:
         ct, st = math.cos(theta), math.sin(theta)
         ca, sa, a = _CA[i], _SA[i], self.A[i]
-        return (ct, -st * ca, st * sa, a * ct, st, ct * ca, -ct * sa, a * st, 0.0, sa, ca, self.D[i])
+        return (
+            ct,
+            -st * ca,
+            st * sa,
+            a * ct,
+            st,
+            ct * ca,
+            -ct * sa,
+            a * st,
+            0.0,
+            sa,
+            ca,
+            self.D[i],
+        )
 
     def _forward12(self, q: Sequence[float]) -> T12:
         """Flange pose for ``q`` as a 12-tuple: the DH chain accumulated column by column.
@@ -150,7 +163,6 @@ class Kinematics:
                     ca * zx - sa * yx, ca * zy - sa * yy, ca * zz - sa * yz,
                 )  # fmt: skip
         return (xx, yx, zx, px, xy, yy, zy, py, xz, yz, zz, pz)
-
 
     def _forward12_memo(self, q: list[float]) -> T12:
         """:meth:`_forward12` remembering the last answer: a cycle asks twice for the same q (the
@@ -234,7 +246,6 @@ class Kinematics:
                     q4 = math.atan2(-s23 * t14[0] + c23 * t14[4], c23 * t14[0] + s23 * t14[4])
                     sols.append([(x + pi) % two_pi - pi for x in (q1, q2, q3, q4, q5, q6)])
         return sols
-
 
     def inverse_all(
         self,

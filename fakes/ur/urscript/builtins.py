@@ -115,9 +115,7 @@ def make_builtins(c: ScriptHost) -> dict[str, Builtin]:
             cur.target, cur.a = twist, max(float(a), 1e-9)
             m: Motion = cur
         else:
-            m = SpeedL(
-                c.flange_matrix, c.tcp_matrix, c.tcp_twist, twist, float(a), kin=kinematics
-            )
+            m = SpeedL(c.flange_matrix, c.tcp_matrix, c.tcp_twist, twist, float(a), kin=kinematics)
         return (yield from speed_common(m, t))
 
     def speedj(qd: Any, a: float = 1.4, t: float | None = None) -> Gen:
