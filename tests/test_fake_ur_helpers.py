@@ -1,4 +1,5 @@
-"""Helpers for the fake-UR tests: a tiny raw RTDE client and a primary-interface reader.
+"""Helpers for the fake-UR tests: a tiny raw RTDE client, a primary-interface reader, and a
+third-party client's script run in a child process.
 
 Written from the wire spec, independent of both the fake's codec and the driver, so the tests
 check the fake's bytes rather than the fake against itself.
@@ -7,14 +8,41 @@ check the fake's bytes rather than the fake against itself.
 from __future__ import annotations
 
 import asyncio
+import json
 import struct
+import sys
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from typing import Any
 
 from sdi_hw.fakes.ur.controller import FakeURController
 
 #: Generous wait for anything the fake does within a few cycles (the other core may be busy).
 WAIT = 5.0
+#: ur_rtde's calls block holding the GIL (an in-process fake would freeze), and its constructors
+#: block forever when the controller never answers: it runs in a child with this timeout.
+CHILD_TIMEOUT_S = 30.0
+
+
+async def run_child(script: str, *args: str) -> Any:
+    """Run ``script`` in a child Python; it must exit 0 and print one JSON value."""
+    proc = await asyncio.create_subprocess_exec(
+        sys.executable,
+        "-c",
+        script,
+        *args,
+        stdout=asyncio.subprocess.PIPE,
+        stderr=asyncio.subprocess.PIPE,
+    )
+    try:
+        async with asyncio.timeout(CHILD_TIMEOUT_S):
+            out, err = await proc.communicate()
+    except TimeoutError:
+        proc.kill()
+        await proc.wait()
+        raise
+    assert proc.returncode == 0, err.decode()
+    return json.loads(out)
 
 
 @asynccontextmanager

@@ -11,11 +11,10 @@ import sys
 from pathlib import Path
 
 import pytest
-from test_fake_ur_helpers import RawRTDE, running
+from test_fake_ur_helpers import RawRTDE, run_child, running
 
-#: ur_rtde's constructor blocks forever if the controller never answers (spec §9.1) and holds
-#: the GIL while it waits, so it runs in a child process with this timeout.
-CHILD_TIMEOUT_S = 30.0
+# ur_rtde's constructor blocks forever if the controller never answers (spec §9.1) and holds
+# the GIL while it waits, so it runs in a child process (``run_child``).
 #: The fake as a process imports numpy, scipy and lark before it prints its ports.
 CLI_START_TIMEOUT_S = 30.0
 
@@ -46,22 +45,7 @@ async def test_ur_rtde_receive_interface_reads_tcp_pose():
     if not _port_free(30004):
         pytest.skip("127.0.0.1:30004 is taken; ur_rtde cannot be pointed at another port")
     async with running(ports={"rtde": 30004}) as ctrl:
-        proc = await asyncio.create_subprocess_exec(
-            sys.executable,
-            "-c",
-            CHILD,
-            stdout=asyncio.subprocess.PIPE,
-            stderr=asyncio.subprocess.PIPE,
-        )
-        try:
-            async with asyncio.timeout(CHILD_TIMEOUT_S):
-                out, err = await proc.communicate()
-        except TimeoutError:
-            proc.kill()
-            await proc.wait()
-            raise
-        assert proc.returncode == 0, err.decode()
-        got = json.loads(out)
+        got = await run_child(CHILD)
         assert got["connected"] is True
         assert got["pose"] == pytest.approx(list(ctrl.tcp_pose), abs=1e-9)
         assert got["q"] == pytest.approx(list(ctrl.q), abs=1e-9)

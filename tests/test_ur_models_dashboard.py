@@ -11,17 +11,12 @@ port, so the fake's ports are the OS's.
 
 from __future__ import annotations
 
-import asyncio
-import json
-import sys
 import time
 
 import pytest
-from test_fake_ur_helpers import WAIT, running, send_script
+from test_fake_ur_helpers import WAIT, run_child, running, send_script
 
 pytest.importorskip("dashboard_client")
-
-CHILD_TIMEOUT_S = 30.0
 
 CHILD = r"""
 import json, sys
@@ -92,23 +87,7 @@ async def test_ur_rtde_dashboard_client_against_the_fake() -> None:
             ctrl.ports["primary"], "def idle():\n  while True:\n    sync()\n  end\nend\n"
         )
         await ctrl.log.wait_for("program_started", t0, WAIT)
-        proc = await asyncio.create_subprocess_exec(
-            sys.executable,
-            "-c",
-            CHILD,
-            str(ctrl.ports["dashboard"]),
-            stdout=asyncio.subprocess.PIPE,
-            stderr=asyncio.subprocess.PIPE,
-        )
-        try:
-            async with asyncio.timeout(CHILD_TIMEOUT_S):
-                out, err = await proc.communicate()
-        except TimeoutError:
-            proc.kill()
-            await proc.wait()
-            raise
-        assert proc.returncode == 0, err.decode()
-        got = json.loads(out)
+        got = await run_child(CHILD, str(ctrl.ports["dashboard"]))
         assert ctrl.robot_mode == 7  # RUNNING again after restart safety, power on, release
     assert got.pop("uncalled") == []
     assert got["isConnected"] is True
