@@ -37,6 +37,7 @@ from sdi_hw.fakes.perturb import CellTruth, draw_truth, nominal_of
 from sdi_hw.fakes.robotiq.ft300_fake import DEFAULT_BIAS, NOISE, FakeFT300
 from sdi_hw.fakes.robotiq.gripper_fake import FakeGripper
 from sdi_hw.fakes.ur.controller import FakeURController
+from sdi_hw.fakes.ur.models import DEFAULT_MODEL
 from sdi_hw.fakes.webcam.fake import WebcamFake
 from sdi_hw.fakes.webcam.render import RenderSettings
 from sdi_hw.fakes.webcam.scene import camera_facing, flange_for_camera
@@ -175,6 +176,7 @@ class SimCell:
         webcam_fps: float = WEBCAM_FPS,
         variation: Variation | None = None,
         perturb: int | None = None,
+        model: str = DEFAULT_MODEL,
     ) -> None:
         self.scenario = load_scenario(scenario)
         self.variation = v = variation or Variation()
@@ -192,7 +194,7 @@ class SimCell:
             world_layout = self.truth.layout(nominal_layout)
         t = self.truth
         self.world = MujocoWorld(world_sc, layout=world_layout, params=params)
-        self.ur = FakeURController(self.world)
+        self.ur = FakeURController(self.world, model=model)
         self.gripper = FakeGripper(
             self.world,
             model=self.scenario.gripper.model,
@@ -391,6 +393,7 @@ class SimCell:
             "",
             "[ur]",
             'host = "127.0.0.1"',
+            f'model = "{self.ur.model.name}"',
             f"rtde_port = {ur['rtde']}",
             f"primary_port = {ur['primary']}",
             f"secondary_port = {ur['secondary']}",

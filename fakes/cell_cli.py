@@ -13,6 +13,7 @@ import numpy as np
 from sdi_hw.config import scenario_names
 from sdi_hw.errors import ConfigError
 from sdi_hw.fakes.cell import SimCell, Variation, load_faults
+from sdi_hw.fakes.ur.models import DEFAULT_MODEL, MODELS
 from sdi_hw.geometry import matrix_to_pose
 from sdi_hw.output import emit_json, progress
 from sdi_hw.threads import share_gil_for_realtime
@@ -23,6 +24,12 @@ HELP = "start the simulated cell: every device fake around one MuJoCo world"
 def add_arguments(parser: argparse.ArgumentParser, name: str = "sim") -> None:
     parser.add_argument("--scenario", default="card", choices=scenario_names())
     parser.add_argument("--faults", help="TOML file scheduling fault hooks (see docs/world.md)")
+    parser.add_argument(
+        "--model",
+        default=DEFAULT_MODEL,
+        choices=list(MODELS),
+        help=f"the arm (default {DEFAULT_MODEL}; UR10 is the CB3 one, on software 3.x)",
+    )
     parser.add_argument(
         "--config-out", help="write the drivers' cell configuration for these endpoints here"
     )
@@ -99,6 +106,8 @@ def run(args: argparse.Namespace) -> int:
         friction_scale=tuple(args.friction_scale),
         seed=args.seed,
     )
-    cell = SimCell(args.scenario, faults=faults, variation=variation, perturb=args.perturb)
+    cell = SimCell(
+        args.scenario, faults=faults, variation=variation, perturb=args.perturb, model=args.model
+    )
     share_gil_for_realtime()  # the stepper thread must not hold the controller's cycle back
     return asyncio.run(serve(cell, args.json, args.config_out, args.truth_out))
