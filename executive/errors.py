@@ -49,6 +49,14 @@ class MotionTimeout(StepTimeout):
     """A motion (a servo stream or a linear move) was not done within its time budget."""
 
 
+class ReportFailed(ExecutiveError):
+    """The run's PNG report could not be drawn (the record stands)."""
+
+
+class ReportTimeout(ReportFailed, TimeoutError):
+    """The report drawer did not finish within its time."""
+
+
 class SoftForceLimit(ExecutiveError):
     """The wrist force passed a phase's soft limit (below ``max_force_n``): the phase eases off
     (the compliant tuck catches it; it is no fault)."""

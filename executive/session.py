@@ -26,9 +26,10 @@ from sdi_hw.executive.console import operate, straight_through
 from sdi_hw.executive.machine import Executive, RunSummary
 from sdi_hw.executive.options import CellOptions
 from sdi_hw.executive.ports import Devices, PlanLike
+from sdi_hw.executive.report_job import scenario_grasp_map
 from sdi_hw.executive.telemetry import RecordSink, TeeSink
 from sdi_hw.record import RunRecorder
-from sdi_hw.report import gamma_levels, render_report
+from sdi_hw.report import render_report
 
 #: A coroutine run beside the executive (``on_executive``): e.g. a test aborting in a chosen
 #: state and retrying; the run is over when both the first ``run()`` and the hook are.
@@ -49,16 +50,6 @@ class RecordedRun:
         out["record"] = str(self.record)
         out["report"] = None if self.report is None else str(self.report)
         return out
-
-
-def scenario_grasp_map(sc: Scenario) -> Any:
-    """The scenario's (γ, θ, ψ) force-closure grid from ``sdi_hw.mechanics``, as report levels."""
-    from sdi_hw.mechanics.contacts import ContactModel
-    from sdi_hw.mechanics.grasp_map import grasp_map
-
-    f = sc.friction
-    model = ContactModel(f.mu_a, f.mu_b, f.mu_g, sc.part.thickness_mm / sc.part.length_mm)
-    return gamma_levels(grasp_map(model=model))
 
 
 def run_paths(out_dir: Path, sc: Scenario) -> tuple[Path, Path]:

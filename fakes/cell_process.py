@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import ctypes
 import json
 import signal
 import sys
@@ -23,6 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from sdi_hw.children import die_with_parent
 from sdi_hw.errors import SdiError
 from sdi_hw.fakes.errors import SimCellError
 
@@ -34,14 +34,6 @@ SIM_START_TIMEOUT_S = 60.0
 SIM_STOP_TIMEOUT_S = 10.0
 #: What the child runs: this module (its ``main``).
 CHILD_MODULE = "sdi_hw.fakes.cell_process"
-#: Linux prctl option: deliver a signal to the child when its parent dies.
-_PR_SET_PDEATHSIG = 1
-
-
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child before exec
-    """SIGTERM the child cell if this process dies without stopping it (no orphans)."""
-    with contextlib.suppress(OSError, AttributeError):
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 class SimChild:
@@ -90,7 +82,7 @@ class SimChild:
                 stdout=asyncio.subprocess.PIPE,
                 stderr=log,
                 start_new_session=True,
-                preexec_fn=_die_with_parent,
+                preexec_fn=die_with_parent,
             )
         finally:
             log.close()

@@ -27,7 +27,8 @@ from sdi_hw.drivers.ur.program_client import ACK_TIMEOUT_S
 from sdi_hw.errors import SdiError
 from sdi_hw.executive.health import SHARED_HOST
 from sdi_hw.executive.options import CellOptions, run_options
-from sdi_hw.executive.session import draw_report, prepare, run_checked, run_paths
+from sdi_hw.executive.report_job import draw_report_apart
+from sdi_hw.executive.session import prepare, run_checked, run_paths
 from sdi_hw.logs import event
 from sdi_hw.record.calibrations import calibration_metadata
 from sdi_hw.service.errors import Refused, ServiceError
@@ -277,7 +278,9 @@ class CellServiceRunner:
         self._publish()
         if run.summary is not None and not self._closing:
             try:
-                run.report = await draw_report(run.checked.scenario, run.record, run.report_path)
+                run.report = await draw_report_apart(
+                    run.checked.scenario, run.record, run.report_path
+                )
             except Exception as exc:  # the record stands; the picture is a convenience
                 event(log, "report failed", level=logging.WARNING, run=run.id, why=exc)
         self.last_runs = [self._run_info(run), *self.last_runs][:LAST_RUNS]
