@@ -14,6 +14,7 @@ from sdi_hw.config import scenario_names
 from sdi_hw.errors import ConfigError
 from sdi_hw.fakes.cell import SimCell, Variation, load_faults
 from sdi_hw.fakes.ur.models import DEFAULT_MODEL, MODELS
+from sdi_hw.gc_pauses import freeze_setup_heap
 from sdi_hw.geometry import matrix_to_pose
 from sdi_hw.output import emit_json, progress
 from sdi_hw.threads import share_gil_for_realtime
@@ -53,10 +54,20 @@ def add_arguments(parser: argparse.ArgumentParser, name: str = "sim") -> None:
         "2F's stroke line); --config-out still writes the nominal values",
     )
     p.add_argument("--truth-out", metavar="PATH", help="write the drawn truth here as JSON")
+    p.add_argument(
+        "--final-out",
+        metavar="PATH",
+        help="on stopping, write the ground truth at the end (world, controller events) here "
+        "as JSON (it outlives a parent that died: stdout would have no reader)",
+    )
 
 
 async def serve(
-    cell: SimCell, as_json: bool, config_out: str | None, truth_out: str | None = None
+    cell: SimCell,
+    as_json: bool,
+    config_out: str | None,
+    truth_out: str | None = None,
+    final_out: str | None = None,
 ) -> int:
     loop = asyncio.get_running_loop()
     stop = asyncio.Event()
@@ -80,9 +91,12 @@ async def serve(
             await stop.wait()
         finally:
             await cell.stop()
+        final = cell.final_report()
+        if final_out:  # first: the parent reading stdout may be gone
+            await asyncio.to_thread(Path(final_out).write_text, json.dumps(final) + "\n")
         if as_json:
             # A second line at the end: the world's outcome and the controller's events.
-            emit_json(cell.final_report())
+            emit_json(final)
     finally:
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
@@ -110,4 +124,5 @@ def run(args: argparse.Namespace) -> int:
         args.scenario, faults=faults, variation=variation, perturb=args.perturb, model=args.model
     )
     share_gil_for_realtime()  # the stepper thread must not hold the controller's cycle back
-    return asyncio.run(serve(cell, args.json, args.config_out, args.truth_out))
+    freeze_setup_heap()  # before the world's thread and the 500 Hz cycle start
+    return asyncio.run(serve(cell, args.json, args.config_out, args.truth_out, args.final_out))

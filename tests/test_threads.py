@@ -1,16 +1,24 @@
-"""The processes with a real-time loop shorten the GIL's switch interval (sdi_hw.threads)."""
+"""The processes with a real-time loop shorten the GIL's switch interval (sdi_hw.threads) and
+freeze their set-up heap before their loop starts (sdi_hw.gc_pauses)."""
 
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
+import weakref
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 from sdi_hw.cli import main as sdi_main
 from sdi_hw.fakes import cell_cli
+from sdi_hw.gc_pauses import freeze_setup_heap
+from sdi_hw.service import daemon
+from sdi_hw.service.cell_runner import cell_runner_factory
+from sdi_hw.service.runner import ServiceOptions
 from sdi_hw.threads import REALTIME_SWITCH_INTERVAL_S
 
 DEFAULT_S = 0.005
@@ -45,3 +53,65 @@ def test_the_simulated_cell_sets_it_before_its_loop_starts(
     cell_cli.add_arguments(parser)
     assert cell_cli.run(parser.parse_args(["--scenario", "card"])) == 0
     assert seen == [pytest.approx(REALTIME_SWITCH_INTERVAL_S)]
+
+
+# --- the collector's pauses (sdi_hw.gc_pauses) ------------------------------------------------
+
+
+@pytest.fixture
+def unfrozen() -> Iterator[None]:
+    gc.unfreeze()
+    yield
+    gc.unfreeze()  # this test process keeps collecting all it holds
+
+
+def test_freezing_leaves_later_objects_to_the_collector(unfrozen: None) -> None:
+    kept = [object() for _ in range(10)]
+    frozen = freeze_setup_heap()
+    assert frozen == gc.get_freeze_count() > len(kept)
+
+    class Cycle:
+        pass
+
+    a, b = Cycle(), Cycle()
+    a.other, b.other = b, a  # type: ignore[attr-defined]
+    gone = weakref.ref(a)
+    del a, b
+    gc.collect()
+    assert gone() is None  # made after the freeze: collected as before
+    assert gc.get_freeze_count() == frozen
+
+
+def test_the_simulated_cell_freezes_its_heap_before_its_loop_starts(
+    default_interval: None, unfrozen: None, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    seen: list[int] = []
+
+    def fake_run(coro: Any) -> int:
+        coro.close()
+        seen.append(gc.get_freeze_count())
+        return 0
+
+    monkeypatch.setattr(cell_cli, "SimCell", lambda *a, **k: object())
+    monkeypatch.setattr(cell_cli.asyncio, "run", fake_run)
+    parser = argparse.ArgumentParser()
+    cell_cli.add_arguments(parser)
+    assert cell_cli.run(parser.parse_args(["--scenario", "card"])) == 0
+    assert seen and seen[0] > 0
+
+
+def test_the_service_freezes_its_heap_before_its_loop_starts(
+    unfrozen: None, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    seen: list[int] = []
+
+    def fake_run(coro: Any) -> int:
+        coro.close()
+        seen.append(gc.get_freeze_count())
+        return 0
+
+    monkeypatch.delenv("NOTIFY_SOCKET", raising=False)
+    monkeypatch.setattr(daemon.asyncio, "run", fake_run)
+    options = ServiceOptions(config=None, sim=True, scenario=None, records_dir=tmp_path)
+    assert daemon.run_service(options, cell_runner_factory, tmp_path / "control.sock") == 0
+    assert seen and seen[0] > 0

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from sdi_hw.errors import SdiError
+from sdi_hw.gc_pauses import freeze_setup_heap
 from sdi_hw.logs import event
 from sdi_hw.service.lock import hold_cell
 from sdi_hw.service.notify import Notifier
@@ -220,4 +221,8 @@ def run_service(
             lock = stack.enter_context(hold_cell(options.config))
             event(log, "holding the cell", state="held", lock=lock.path)
         daemon = Daemon(options, factory, socket_path, group=group, limits=limits)
+        # The collector's full passes would walk the whole imported heap mid-run; frozen now,
+        # before any device is connected or thread started, its one long pass stalls nothing.
+        frozen = freeze_setup_heap()
+        event(log, "heap frozen", level=logging.DEBUG, objects=frozen)
         return asyncio.run(daemon.run())
