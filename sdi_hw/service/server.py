@@ -3,16 +3,18 @@
 Several clients at once, each on its own task. Commands are logged with the caller's uid
 (``SO_PEERCRED``). ``start``, ``retry`` and ``recover`` take turns (one at a time, so two
 starts cannot both pass the runner's "a run is going" check); ``abort`` and ``status`` never
-wait behind them. Watchers get every update of the runner's feed written straight into their
-transport, never awaited: a watcher whose unsent data passes ``Limits.watcher_buffer_bytes``
-skips updates, and one that stays behind for ``Limits.watcher_stall_s`` is dropped, so a slow
-reader can never hold back the loop that runs the cell.
+wait behind them, and an abort's stop goes out before its log line. Watchers get every update
+of the runner's feed written straight into their transport, never awaited: a watcher whose
+unsent data passes ``Limits.watcher_buffer_bytes`` skips updates, and one that stays behind
+for ``Limits.watcher_stall_s`` is dropped, so a slow reader can never hold back the loop that
+runs the cell.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import logging
 import os
 import socket
@@ -36,6 +38,8 @@ log = logging.getLogger(__name__)
 
 #: Operations that change the cell and take turns (abort is not among them: it never waits).
 _TURN_TAKING = frozenset({"start", "retry", "recover"})
+#: The operation that stops the arm: nothing before its stop, not even its log line.
+_STOPS = "abort"
 #: Queries, logged at debug level (``sdi status --watch`` in a loop would flood the journal).
 _QUERIES = frozenset({"status"})
 
@@ -286,7 +290,15 @@ class ControlServer:
     async def _carry_out(self, req: p.AnyRequest, client: _Client) -> p.Reply:
         op = str(type(req).__struct_config__.tag)
         level = logging.DEBUG if op in _QUERIES else logging.INFO
-        event(log, "command", level=level, op=op, **client.who)
+        if op == _STOPS:
+            # The stop first: the runner writes it before its first await, and this line is
+            # written at the loop's next turn, right after (a log write may block on a busy
+            # journal; the stop must not wait behind it).
+            asyncio.get_running_loop().call_soon(
+                functools.partial(event, log, "command", level=level, op=op, **client.who)
+            )
+        else:
+            event(log, "command", level=level, op=op, **client.who)
         try:
             if op in _TURN_TAKING and self.state == "stopping":
                 raise Refused(f"{op} refused: the service is stopping")
