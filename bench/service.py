@@ -20,11 +20,14 @@ The expedited card (the shortest run); a run that faults on its own (a loaded ho
 and the next one started. Run: ``.venv/bin/python bench/service.py`` (~10 min); writes
 ``bench/results/service.json`` and prints the README's table. ``--quick``: one short run per
 section, nothing written (to try the bench itself); ``--summarize``: the abort figures again
-from the rows of the saved result.
+from the rows of the saved result. ``-n RUNS --only abort --out PATH``: only the abort
+section (with the status round trips it makes), ``RUNS`` runs, to compare two commits back to
+back.
 """
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import json
 import os
@@ -300,22 +303,26 @@ def decels(folder: Path) -> list[float]:
     return sorted(out)
 
 
-async def main(quick: bool = False) -> dict[str, Any]:
-    runs = 1 if quick else 3
+async def main(
+    quick: bool = False, runs: int | None = None, only: str | None = None
+) -> dict[str, Any]:
+    runs = runs or (1 if quick else 3)
     with tempfile.TemporaryDirectory(prefix="bench-service-") as tmp:
         b = Bench(Path(tmp), SCHEDULE[:2] if quick else SCHEDULE)
         t_start, load_start = time.monotonic(), os.getloadavg()
         procs: list[asyncio.subprocess.Process] = []
         try:
             await b.start()
-            idle = await b.idle_cpu(3.0 if quick else IDLE_S)
+            idle = await b.idle_cpu(3.0 if quick or only else IDLE_S)
             for _ in range(runs):
                 await b.one_run("abort")
-            await b.one_run("cli", cli=True)
-            procs = await watchers(b.sock, WATCHERS)
-            attached = await b.watchers_attached(WATCHERS)
-            for _ in range(max(1, runs - 1)):
-                await b.one_run("watchers")
+            attached = 0
+            if only != "abort":
+                await b.one_run("cli", cli=True)
+                procs = await watchers(b.sock, WATCHERS)
+                attached = await b.watchers_attached(WATCHERS)
+                for _ in range(max(1, runs - 1)):
+                    await b.one_run("watchers")
         finally:  # whatever failed: no watcher, service or simulated cell left behind
             for proc in procs:
                 if proc.returncode is None:
@@ -409,25 +416,42 @@ def table(r: dict[str, Any]) -> str:
             f"max {c['max']} ms | — |",
             f"| `sdi status` round trip while a run streams (n={s['n']}) | p99 {s['p99']} ms, "
             f"median {s['median']} ms | ≤ 5 ms |",
-            f"| 10 watchers attached: abort latency change | median "
-            f"{w['delta_ms']['median']:+} ms, p99 {w['delta_ms']['p99']:+} ms | < 1 ms |",
+            "| 10 watchers attached: abort latency change | "
+            + (
+                "not run"
+                if w["delta_ms"]["median"] is None
+                else f"median {w['delta_ms']['median']:+} ms, p99 {w['delta_ms']['p99']:+} ms"
+            )
+            + " | < 1 ms |",
             f"| service idle, every device connected, no run | "
             f"{i['cpu_pct_of_a_core']} % of a core | ≤ 3 % |",
         ]
     )
 
 
+def parse_args() -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="one short run per section, no file")
+    ap.add_argument("--summarize", action="store_true", help="the saved result's figures again")
+    ap.add_argument("-n", "--runs", type=int, default=None, help="runs of the abort section (3)")
+    ap.add_argument(
+        "--only", choices=["abort"], default=None, help="only the abort section (and status)"
+    )
+    ap.add_argument("--out", type=Path, default=RESULTS, help="where the JSON goes")
+    return ap.parse_args()
+
+
 if __name__ == "__main__":
-    quick = "--quick" in sys.argv[1:]
-    if "--summarize" in sys.argv[1:]:  # the figures again from the saved rows
-        results = json.loads(RESULTS.read_text())
+    args = parse_args()
+    if args.summarize:  # the figures again from the saved rows
+        results = json.loads(args.out.read_text())
         results.update(abort_sections(results["aborts"], results["watchers"]["attached"]))
     else:
-        results = asyncio.run(main(quick))
+        results = asyncio.run(main(args.quick, args.runs, args.only))
     results["table_md"] = table(results)
-    if not quick:
-        RESULTS.parent.mkdir(parents=True, exist_ok=True)
-        RESULTS.write_text(json.dumps(results, indent=2) + "\n")
+    if not args.quick:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(results, indent=2) + "\n")
     print(results["table_md"])
     print(
         json.dumps({k: v for k, v in results.items() if k not in ("aborts", "table_md")}, indent=2)

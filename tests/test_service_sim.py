@@ -3,7 +3,9 @@ executive) under a test playing systemd, driven by ``sdi`` commands in processes
 READY, WATCHDOG pings, ``sdi start``, ``sdi status --json``, ``sdi abort`` in tilt (the run
 aborted there, the arm stopped), ``sdi retry --wait`` (the run completes), a ``start`` for
 another scenario (a new simulated cell), STOPPING and exit 0 on SIGTERM; SIGTERM during the
-regrasp aborts the run, closes its record with its summary and leaves no child process. And
+regrasp aborts the run, closes its record with its summary and leaves no child process; a
+second SIGTERM right after the first exits at once (143), after the arm's stop went out (the
+fake controller's ``decel_start``, a ``stopl``), with no child left. And
 with a cell file whose devices are all missing, READY comes all the same, each device down
 with the reason, and a ``start`` is refused naming them.
 
@@ -20,6 +22,7 @@ import os
 import signal
 import socket
 import sys
+import time
 from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import Any
@@ -208,6 +211,49 @@ async def test_sigterm_in_the_regrasp_aborts_closes_the_record_and_leaves_no_chi
     assert all(gone(pid) for pid in pids)
     truth = list((tmp_path / "runs" / "sim").glob("*.json"))
     assert truth and json.loads(truth[0].read_text())["stopped"]  # the child's last word
+
+
+async def until_gone(pids: list[int], what: str) -> None:
+    """Until every one of ``pids`` has exited (polled: another process's end has no event)."""
+    try:
+        async with asyncio.timeout(STEP_S):
+            while not all(gone(pid) for pid in pids):  # noqa: ASYNC110 - other processes
+                await asyncio.sleep(0.1)
+    except TimeoutError:
+        raise AssertionError(f"{what} still running: {[p for p in pids if not gone(p)]}") from None
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(420)
+async def test_a_second_sigterm_exits_at_once_after_the_stop_was_sent(
+    tmp_path: Path, services: list[Service]
+) -> None:
+    svc = await start_service(services, tmp_path)
+    rc, _, err = await sdi(svc, "start")
+    assert rc == 0, err
+    await watch_until(svc, lambda r: r.state == "tilt" and r.arm == "moving", "tilt, moving")
+    pids = children(svc.proc.pid)
+    assert pids  # the simulated cell
+    t_first = time.monotonic()  # the system's clock: the fake controller stamps with it too
+    svc.proc.send_signal(signal.SIGTERM)
+    # The second once the first was taken (two pending SIGTERMs would be one signal).
+    await svc.systemd.wait_for(lambda: bool(svc.systemd.times("STOPPING=1")), "STOPPING=1")
+    svc.proc.send_signal(signal.SIGTERM)
+    assert await svc.exit_code() == 128 + signal.SIGTERM  # the exit at once, not the clean 0
+    err = await svc.stderr()
+    assert "second signal: exiting at once" in err
+    assert "run over" not in err  # it did not wait for the run to finish
+    assert not svc.socket.exists()
+    # No child left: the simulated cell dies with its parent (PR_SET_PDEATHSIG), and on its
+    # way out writes the fake controller's events itself.
+    await until_gone(pids, "the simulated cell")
+    (truth,) = (tmp_path / "runs" / "sim").glob("*.json")
+    final = json.loads(truth.read_text())
+    decels = [e for e in final["ur_events"] if e["kind"] == "decel_start" and e["t"] >= t_first]
+    assert decels, final["ur_events"][-5:]
+    # The service's stopl, not the control program's heartbeat watchdog (a stopj) nor the
+    # controller's RTDE watchdog, which would have stopped an arm the service had left moving.
+    assert decels[0]["detail"]["cause"] == "stopl", decels
 
 
 @pytest.mark.timeout(120)

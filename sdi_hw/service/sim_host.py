@@ -61,7 +61,13 @@ class SimHost:
         await self.stop()
         self.folder.mkdir(parents=True, exist_ok=True)
         stem = self.folder / f"{time.strftime('%Y%m%d-%H%M%S')}-{scenario}"
-        child = SimChild(scenario, log_path=stem.with_suffix(".log"))
+        child = SimChild(
+            scenario,
+            log_path=stem.with_suffix(".log"),
+            # The ground truth also written by the child itself: it survives this process's
+            # exit at once (a second signal), when no one reads the child's stdout.
+            extra_args=["--final-out", str(stem.with_suffix(".json"))],
+        )
         self.child, self._stem, self.used = child, stem, False
         endpoints = await child.start()
         event(log, "simulated cell started", scenario=scenario, pid=child.pid, log=child.log_path)
