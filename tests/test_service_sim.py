@@ -231,7 +231,8 @@ async def test_a_second_sigterm_exits_at_once_after_the_stop_was_sent(
     svc = await start_service(services, tmp_path)
     rc, _, err = await sdi(svc, "start")
     assert rc == 0, err
-    await watch_until(svc, lambda r: r.state == "tilt" and r.arm == "moving", "tilt, moving")
+    # The first motion (the view of the part): the less of the run a loaded host can fault.
+    await watch_until(svc, lambda r: not r.ended and r.arm == "moving", "the arm moving")
     pids = children(svc.proc.pid)
     assert pids  # the simulated cell
     t_first = time.monotonic()  # the system's clock: the fake controller stamps with it too
