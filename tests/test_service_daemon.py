@@ -76,9 +76,10 @@ async def test_ready_watchdog_status_then_sigterm_aborts_the_run_and_exits_0(
     assert await svc.exit_code() == 0
     assert systemd.times("STOPPING=1")
     err = await svc.stderr()
-    # One line per event, with the device and its state; the stop went out on the signal.
+    # One line per event, with the device and its state; the stop went out on the signal,
+    # before the signal's own log line (and STOPPING=1): nothing goes before the stop.
     assert "link device=ft300 state=down detail='not found'" in err
-    assert err.index("signal: stopping") < err.index("stop sent run=r1 state=tilt")
+    assert err.index("stop sent run=r1 state=tilt") < err.index("signal: stopping")
     summary = json.loads((tmp_path / "runs" / "r1-hold.json").read_text())["summary"]
     assert summary == {"state": "aborted", "stopped_in": "tilt", "attempts": 1}
     assert not svc.socket.exists()

@@ -177,17 +177,22 @@ class Daemon:
         self.signals += 1
         name = signal.Signals(sig).name
         if self.signals == 1:
-            event(log, "signal: stopping", level=logging.WARNING, signal=name)
-            self.notifier.stopping("stopping")
             if self.runner is not None:
                 self._abort_task = asyncio.create_task(self._abort_now(self.runner, name))
                 self._stop.set()
             elif self._main is not None:
                 self._main.cancel()  # still starting: stop trying the devices
+            # After the abort's first step, which sends the stop (scheduled first, just above):
+            # a log write or a datagram to systemd must not go before it.
+            asyncio.get_running_loop().call_soon(self._note_stopping, name)
             return
         # The abort task (if any) was created before this callback's exit is scheduled, so
         # its first step, which sends the stop, runs first.
         asyncio.get_running_loop().call_soon(self._exit_now, sig)
+
+    def _note_stopping(self, signal_name: str) -> None:
+        event(log, "signal: stopping", level=logging.WARNING, signal=signal_name)
+        self.notifier.stopping("stopping")
 
     def _exit_now(self, sig: int) -> None:
         event(log, "second signal: exiting at once", level=logging.WARNING)
