@@ -7,9 +7,9 @@ import argparse
 import gc
 import sys
 import weakref
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import pytest
 
@@ -22,6 +22,7 @@ from sdi_hw.service.runner import ServiceOptions
 from sdi_hw.threads import REALTIME_SWITCH_INTERVAL_S
 
 DEFAULT_S = 0.005
+T = TypeVar("T")
 
 
 @pytest.fixture
@@ -37,21 +38,32 @@ def test_the_sdi_command_sets_it_before_a_subcommand_runs(default_interval: None
     assert sys.getswitchinterval() == pytest.approx(REALTIME_SWITCH_INTERVAL_S)
 
 
-def test_the_simulated_cell_sets_it_before_its_loop_starts(
-    default_interval: None, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    seen: list[float] = []
+def at_loop_start(monkeypatch: pytest.MonkeyPatch, module: Any, probe: Callable[[], T]) -> list[T]:
+    """Make ``module.asyncio.run`` only note ``probe()`` (what holds as the loop would start)."""
+    seen: list[T] = []
 
     def fake_run(coro: Any) -> int:
         coro.close()
-        seen.append(sys.getswitchinterval())
+        seen.append(probe())
         return 0
 
+    monkeypatch.setattr(module.asyncio, "run", fake_run)
+    return seen
+
+
+def run_sim_cli(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``sdi sim`` up to its loop (no cell built)."""
     monkeypatch.setattr(cell_cli, "SimCell", lambda *a, **k: object())
-    monkeypatch.setattr(cell_cli.asyncio, "run", fake_run)
     parser = argparse.ArgumentParser()
     cell_cli.add_arguments(parser)
     assert cell_cli.run(parser.parse_args(["--scenario", "card"])) == 0
+
+
+def test_the_simulated_cell_sets_it_before_its_loop_starts(
+    default_interval: None, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    seen = at_loop_start(monkeypatch, cell_cli, sys.getswitchinterval)
+    run_sim_cli(monkeypatch)
     assert seen == [pytest.approx(REALTIME_SWITCH_INTERVAL_S)]
 
 
@@ -85,33 +97,16 @@ def test_freezing_leaves_later_objects_to_the_collector(unfrozen: None) -> None:
 def test_the_simulated_cell_freezes_its_heap_before_its_loop_starts(
     default_interval: None, unfrozen: None, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    seen: list[int] = []
-
-    def fake_run(coro: Any) -> int:
-        coro.close()
-        seen.append(gc.get_freeze_count())
-        return 0
-
-    monkeypatch.setattr(cell_cli, "SimCell", lambda *a, **k: object())
-    monkeypatch.setattr(cell_cli.asyncio, "run", fake_run)
-    parser = argparse.ArgumentParser()
-    cell_cli.add_arguments(parser)
-    assert cell_cli.run(parser.parse_args(["--scenario", "card"])) == 0
+    seen = at_loop_start(monkeypatch, cell_cli, gc.get_freeze_count)
+    run_sim_cli(monkeypatch)
     assert seen and seen[0] > 0
 
 
 def test_the_service_freezes_its_heap_before_its_loop_starts(
     unfrozen: None, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ) -> None:
-    seen: list[int] = []
-
-    def fake_run(coro: Any) -> int:
-        coro.close()
-        seen.append(gc.get_freeze_count())
-        return 0
-
     monkeypatch.delenv("NOTIFY_SOCKET", raising=False)
-    monkeypatch.setattr(daemon.asyncio, "run", fake_run)
+    seen = at_loop_start(monkeypatch, daemon, gc.get_freeze_count)
     options = ServiceOptions(config=None, sim=True, scenario=None, records_dir=tmp_path)
     assert daemon.run_service(options, cell_runner_factory, tmp_path / "control.sock") == 0
     assert seen and seen[0] > 0
