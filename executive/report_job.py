@@ -1,12 +1,13 @@
 """A run's PNG report drawn in a child process, so the drawing never holds this one's GIL.
 
 The report reads the whole MCAP record, computes the scenario's force-closure grid and draws
-with matplotlib: seconds of Python, and Agg's C++ rasteriser holds the GIL for milliseconds
-at a time. Drawn in a thread of ``sdi service`` it overlapped the next run's first phases and
-made the tail of the abort and ``status`` latency (``bench/service.py``: the worst aborts in
-the looks of every run but the first). Here the drawing runs as
-``python -m sdi_hw.executive.report_job`` (the job as one JSON object on stdin), at a lower
-CPU priority, killed if the parent dies or the caller is cancelled.
+with matplotlib: seconds of Python, and Agg's C++ rasteriser holds the GIL for milliseconds at
+a time. In a thread of ``sdi service`` (py-spy: 18 % of the service's GIL samples over a
+bench's runs) it took the interpreter from the loop that serves the control socket and the
+devices' links while it drew. Here the drawing runs as ``python -m
+sdi_hw.executive.report_job`` (the job as one JSON object on stdin), at a lower CPU priority,
+killed if the parent dies or the caller is cancelled. A ``start`` still waits for the previous
+run's report, as before.
 """
 
 from __future__ import annotations
