@@ -33,6 +33,7 @@ from sdi_hw.executive.adapters import devices_from_drivers
 from sdi_hw.executive.hand_camera import ViewingVision
 from sdi_hw.executive.health import HealthLimits
 from sdi_hw.executive.ports import Devices
+from sdi_hw.executive.state_relay import StateRelay, open_state_relay
 from sdi_hw.geometry import invert, pose_to_matrix
 
 
@@ -46,6 +47,8 @@ class Cell:
     ft: FT300
     camera: Camera
     locator: TagLocator
+    #: The run's states relayed to the simulated cell (``sim_control``); None on a real cell.
+    relay: StateRelay | None = None
 
 
 async def connect_arm(cfg: URConfig, stack: contextlib.AsyncExitStack) -> Arm:
@@ -143,4 +146,7 @@ async def connect_cell(
     camera = await start_camera(cfg.camera, stack)
     locator, vision = hand_vision(arm, camera, views, stack)
     devices = devices_from_drivers(arm, gripper, ft, vision, camera=camera, limits=limits)
-    return Cell(devices, arm, gripper, ft, camera, locator)
+    relay = await open_state_relay(cfg.sim_control)
+    if relay is not None:
+        stack.push_async_callback(relay.close)
+    return Cell(devices, arm, gripper, ft, camera, locator, relay)

@@ -31,19 +31,7 @@ from sdi_hw.executive.ports import Devices, PlanLike, WaypointLike
 from sdi_hw.executive.telemetry import RecordSink
 from sdi_hw.executive.trajectory import shift_in_plane, to_matrix
 from sdi_hw.geometry import TaskFrame, invert, se3
-
-PHASES: tuple[str, ...] = (
-    "locate_part",
-    "grasp",
-    "locate_hole",
-    "approach",
-    "contact_g",
-    "tilt",
-    "regrasp",
-    "tilt2",
-    "tuck",
-    "release",
-)
+from sdi_hw.run_states import PHASES as PHASES  # the phases are this procedure's steps
 
 
 @dataclass

@@ -12,7 +12,7 @@ from typing import Any
 
 from sdi_hw.config.task import Scenario
 from sdi_hw.executive.options import CellOptions
-from sdi_hw.executive.procedure import PHASES
+from sdi_hw.run_states import OTHER_STATES, PHASES
 
 #: Where a run ends (until a retry).
 TERMINAL = ("done", "aborted", "fault")
@@ -44,10 +44,7 @@ def machine_definition(
     deadlines: dict[str, float],
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """The states and transitions (shared by the executive and the diagram)."""
-    states: list[dict[str, Any]] = [
-        {"name": n, "on_enter": "_state_changed"}
-        for n in ("idle", "done", "aborted", "fault", "retry")
-    ]
+    states: list[dict[str, Any]] = [{"name": n, "on_enter": "_state_changed"} for n in OTHER_STATES]
     for name in PHASES:
         states.append(
             {

@@ -5,26 +5,18 @@ the 2F gripper and FT 300 fakes (pseudo-terminals) and the webcam fake (HTTP MJP
 holding the same :class:`MujocoWorld`. Drivers meet them only on the wire: ``endpoints()``
 and ``cell_config_toml()`` say where.
 
-Faults are scheduled from a TOML file (``--faults``), each entry at a time after start or on a
-world event, calling one of a fake's public fault hooks::
-
-    [[fault]]
-    at_s = 12.0                 # seconds after the cell started ...
-    device = "ur"               # ur | gripper | ft300 | webcam | world
-    hook = "protective_stop"
-    [[fault]]
-    on = "part_grasped"         # ... or on an event: part_grasped | part_released |
-    device = "gripper"          #     part_dropped | part_inserted
-    hook = "slip_part"
-    delay_s = 2.0               # optional, after the event
-    args = {}                   # keyword arguments of the hook
+Faults are scheduled from a TOML file (``--faults``; ``sdi_hw.fakes.faults``): each entry at a
+time after start, on a world event or on the entry of one of the executive's states, calling one
+of a fake's public fault hooks. The cell's control channel (``sdi_hw.fakes.cell_control``, its
+endpoint ``control``) takes the run's state changes and drives the hooks live.
 """
 
 from __future__ import annotations
 
 import asyncio
-import tomllib
-from dataclasses import dataclass, field, replace
+import shutil
+import tempfile
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +25,9 @@ import numpy as np
 from sdi_hw.config import load_scenario
 from sdi_hw.config.camera import CameraConfig, Intrinsics, TagLayout
 from sdi_hw.errors import ConfigError
+from sdi_hw.fakes.cell_control import HOST as CONTROL_HOST
+from sdi_hw.fakes.cell_control import ControlServer
+from sdi_hw.fakes.faults import DEVICES, Fault, FaultScheduler, Fired
 from sdi_hw.fakes.perturb import CellTruth, draw_truth, nominal_of
 from sdi_hw.fakes.robotiq.ft300_fake import DEFAULT_BIAS, NOISE, FakeFT300
 from sdi_hw.fakes.robotiq.gripper_fake import FakeGripper
@@ -46,10 +41,6 @@ from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 from sdi_hw.fakes.world.scene import CellLayout
 from sdi_hw.geometry import invert, matrix_to_pose, se3
 
-DEVICES = ("ur", "gripper", "ft300", "webcam", "world")
-EVENTS = ("part_grasped", "part_released", "part_dropped", "part_inserted")
-#: How often the fault scheduler looks at the world for events (s): the 2F polls at 100 Hz.
-EVENT_POLL_S = 0.01
 WEBCAM_FPS = 15.0
 #: Where the hand's camera looks from for each tag (distance m, tilt and azimuth deg about the
 #: tag's normal; ``fakes.webcam.scene.camera_facing``): the part's tag at 0.35 m from above its
@@ -68,56 +59,6 @@ SIM_WATCHDOG_S = 1.0
 REPORTED_UR_EVENTS = frozenset(
     {"motion_start", "motion_end", "decel_start", "at_rest", "protective_stop", "estop", "watchdog"}
 )
-
-
-@dataclass(frozen=True)
-class Fault:
-    """One scheduled call of a fake's fault hook."""
-
-    device: str
-    hook: str
-    at_s: float | None = None
-    on: str | None = None
-    delay_s: float = 0.0
-    args: dict[str, Any] = field(default_factory=dict)
-
-
-def load_faults(path: str | Path) -> list[Fault]:
-    """Read and check a faults file (``ConfigError`` naming the entry and what is wrong)."""
-    p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text())
-    except OSError as exc:
-        raise ConfigError(f"cannot read faults file {p}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
-    unknown = set(data) - {"fault"}
-    if unknown:
-        raise ConfigError(f"{p}: unknown key '{sorted(unknown)[0]}' (only [[fault]] entries)")
-    out = []
-    for i, entry in enumerate(data.get("fault", [])):
-        where = f"{p}: fault[{i}]"
-        extra = set(entry) - {"device", "hook", "at_s", "on", "delay_s", "args"}
-        if extra:
-            raise ConfigError(f"{where}: unknown key '{sorted(extra)[0]}'")
-        device, hook = entry.get("device"), entry.get("hook")
-        if device not in DEVICES:
-            raise ConfigError(f"{where}: key 'device' = {device!r}: one of {', '.join(DEVICES)}")
-        if not isinstance(hook, str) or not hook or hook.startswith("_"):
-            raise ConfigError(f"{where}: key 'hook' = {hook!r}: a public hook name")
-        at_s, on = entry.get("at_s"), entry.get("on")
-        if (at_s is None) == (on is None):
-            raise ConfigError(f"{where}: give exactly one of 'at_s' or 'on'")
-        if at_s is not None and (not isinstance(at_s, int | float) or at_s < 0):
-            raise ConfigError(f"{where}: key 'at_s' = {at_s!r}: a time >= 0 s")
-        if on is not None and on not in EVENTS:
-            raise ConfigError(f"{where}: key 'on' = {on!r}: one of {', '.join(EVENTS)}")
-        args = entry.get("args", {})
-        if not isinstance(args, dict):
-            raise ConfigError(f"{where}: key 'args' = {args!r}: a table of keyword arguments")
-        delay = float(entry.get("delay_s", 0.0))
-        out.append(Fault(device, hook, None if at_s is None else float(at_s), on, delay, args))
-    return out
 
 
 @dataclass(frozen=True)
@@ -195,13 +136,18 @@ class SimCell:
         t = self.truth
         self.world = MujocoWorld(world_sc, layout=world_layout, params=params)
         self.ur = FakeURController(self.world, model=model)
+        # Stable paths for the serial devices (as udev's symlinks on a real cell): a replugged
+        # fake's new pty keeps the path the drivers were given.
+        self._link_dir = Path(tempfile.mkdtemp(prefix="sdi-sim-"))
         self.gripper = FakeGripper(
             self.world,
+            link=self._link_dir / "gripper",
             model=self.scenario.gripper.model,
             stroke_line=None if t is None else (t.open_mm, t.mm_per_count),
         )
         self.ft300 = FakeFT300(
             self.world,
+            link=self._link_dir / "ft300",
             bias=DEFAULT_BIAS if t is None else t.ft_bias,
             noise=tuple(x * v.ft_noise_scale for x in NOISE),
             seed=v.seed,
@@ -226,23 +172,39 @@ class SimCell:
                     + ", ".join(self.hooks(f.device))
                 )
         self._endpoints: dict[str, Any] = {}
+        self.scheduler = FaultScheduler(self.faults, self._call_hook, self._events)
+        self.control = ControlServer(self.scheduler, self, DEVICES)
         self._scheduler: asyncio.Task[None] | None = None
-        #: (seconds after start, fault) of every fault fired so far.
-        self.fired: list[tuple[float, Fault]] = []
-        self._fired_event: asyncio.Event | None = None
+
+    @property
+    def fired(self) -> list[Fired]:
+        """Every fault hook called so far (scheduled or through the control channel)."""
+        return self.scheduler.fired
 
     def hooks(self, device: str) -> list[str]:
         """The public fault hooks a faults file may name for ``device``."""
         t = self._targets[device]
         return sorted(n for n in dir(t) if not n.startswith("_") and callable(getattr(t, n)))
 
+    def world_flags(self) -> dict[str, Any]:
+        """The world's outcome flags now and the fingers' opening (the control channel's)."""
+        s = self.world.snapshot()
+        return {
+            "part_grasped": bool(s.part_grasped),
+            "part_dropped": bool(s.part_dropped),
+            "part_inserted": bool(s.part_inserted),
+            "opening_mm": float(self.world.finger_opening()) * 1000,
+        }
+
     async def start(self) -> dict[str, Any]:
+        self._link_dir.mkdir(exist_ok=True)
         self.world.start()
         try:
             ur_ports = await self.ur.start()
             gripper_port = await self.gripper.start()
             ft_port = await self.ft300.start()
             self.webcam.start()
+            control_port = await self.control.start()
         except BaseException:
             await self.stop()
             raise
@@ -251,10 +213,10 @@ class SimCell:
             "gripper": {"port": gripper_port},
             "ft300": {"port": ft_port},
             "webcam": {"url": self.webcam.url},
+            "control": {"host": CONTROL_HOST, "port": control_port},
         }
-        self._fired_event = asyncio.Event()
-        if self.faults:
-            self._scheduler = asyncio.create_task(self._schedule(), name="sim-faults")
+        if any(f.on_state is None for f in self.faults):
+            self._scheduler = asyncio.create_task(self.scheduler.run(), name="sim-faults")
         return self._endpoints
 
     async def stop(self) -> None:
@@ -263,11 +225,14 @@ class SimCell:
             self._scheduler.cancel()
             await asyncio.gather(self._scheduler, return_exceptions=True)
             self._scheduler = None
+        self.scheduler.cancel()
+        await self.control.stop()
         self.webcam.stop()
         await self.ft300.stop()
         await self.gripper.stop()
         await self.ur.stop()
         self.world.stop()
+        shutil.rmtree(self._link_dir, ignore_errors=True)
 
     async def __aenter__(self) -> SimCell:
         await self.start()
@@ -278,10 +243,10 @@ class SimCell:
 
     async def wait_fired(self, n: int) -> None:
         """Until ``n`` faults have fired (wrap in ``asyncio.timeout``)."""
-        assert self._fired_event is not None, "start() the cell first"
+        event = self.scheduler.fired_event
         while len(self.fired) < n:
-            self._fired_event.clear()
-            await self._fired_event.wait()
+            event.clear()
+            await event.wait()
 
     def endpoints(self) -> dict[str, Any]:
         return dict(self._endpoints)
@@ -350,6 +315,8 @@ class SimCell:
                 "part_in_tcp": [float(v) for v in matrix_to_pose(invert(tcp) @ part)],
             },
             "ur_events": events,
+            # Every fault hook called (``t`` monotonic, ``state`` the executive's then).
+            "faults_fired": self.scheduler.fired_json(),
             # How well the simulated cell kept real time on this host (a real cell's devices
             # run on their own CPUs): the FT 300's longest gap between frames, the controller's
             # longest stall (cycles it could not run in time), the world's re-anchorings.
@@ -390,6 +357,9 @@ class SimCell:
             "# Written by `sdi sim`: the drivers' cell configuration for the simulated cell.",
             "# On hardware only these endpoints (and calibration) change.",
             f'scenario = "{self.scenario.name}"',
+            "# The simulated cell's control channel: the run relays its states there (faults",
+            "# keyed to a state, docs/world.md). A real cell has none: leave it out.",
+            f'sim_control = "{e["control"]["host"]}:{e["control"]["port"]}"',
             "",
             "[ur]",
             'host = "127.0.0.1"',
@@ -426,27 +396,6 @@ class SimCell:
         return "\n".join(lines) + "\n"
 
     # --- faults --------------------------------------------------------------------------
-    async def _schedule(self) -> None:
-        loop = asyncio.get_running_loop()
-        t0 = loop.time()
-        timed = sorted((f for f in self.faults if f.at_s is not None), key=lambda f: f.at_s or 0)
-        waiting = [f for f in self.faults if f.on is not None]
-        prev = self._events()
-        due: list[tuple[float, Fault]] = [(t0 + (f.at_s or 0.0), f) for f in timed]
-        while due or waiting:
-            now = loop.time()
-            events = self._events()
-            for f in list(waiting):
-                if f.on is not None and events[f.on] and not prev[f.on]:
-                    waiting.remove(f)
-                    due.append((now + f.delay_s, f))
-            prev = events
-            for item in sorted(due, key=lambda x: x[0]):
-                if item[0] <= now:
-                    due.remove(item)
-                    self._fire(item[1], now - t0)
-            await asyncio.sleep(EVENT_POLL_S)
-
     def _events(self) -> dict[str, bool]:
         s = self.world.snapshot()
         return {
@@ -456,11 +405,8 @@ class SimCell:
             "part_inserted": s.part_inserted,
         }
 
-    def _fire(self, fault: Fault, at: float) -> None:
+    def _call_hook(self, fault: Fault) -> None:
         getattr(self._targets[fault.device], fault.hook)(**fault.args)
-        self.fired.append((at, fault))
-        if self._fired_event is not None:
-            self._fired_event.set()
 
 
 def _pose6(t: Any) -> tuple[float, float, float, float, float, float]:

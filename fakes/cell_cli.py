@@ -12,7 +12,8 @@ import numpy as np
 
 from sdi_hw.config import scenario_names
 from sdi_hw.errors import ConfigError
-from sdi_hw.fakes.cell import SimCell, Variation, load_faults
+from sdi_hw.fakes.cell import SimCell, Variation
+from sdi_hw.fakes.faults import load_faults
 from sdi_hw.fakes.ur.models import DEFAULT_MODEL, MODELS
 from sdi_hw.geometry import matrix_to_pose
 from sdi_hw.output import emit_json, progress

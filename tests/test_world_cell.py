@@ -17,7 +17,8 @@ import pytest
 from sdi_hw.config import load_cell_config
 from sdi_hw.drivers.robotiq.ft300 import FT300
 from sdi_hw.errors import ConfigError
-from sdi_hw.fakes.cell import Fault, SimCell, load_faults
+from sdi_hw.fakes.cell import SimCell
+from sdi_hw.fakes.faults import Fault, load_faults
 
 #: Generous bound on waits: the other core may be busy.
 WAIT_S = 15.0
@@ -53,7 +54,7 @@ async def test_faults_fire_at_a_time_and_on_a_world_event() -> None:
     async with asyncio.timeout(WAIT_S), SimCell("card", faults=faults) as cell:
         world = cell.world
         await cell.wait_fired(1)
-        assert [f.hook for _, f in cell.fired] == ["black"] and cell.webcam.faults.is_black
+        assert [f.fault.hook for f in cell.fired] == ["black"] and cell.webcam.faults.is_black
         # Lower the open hand around the card in its holder (as the UR fake would, at 500 Hz,
         # 0.25 m/s) and close it: the grasp is the event.
         start = world.flange_pose()
@@ -67,7 +68,7 @@ async def test_faults_fire_at_a_time_and_on_a_world_event() -> None:
         world.set_finger_target(0.0)
         await cell.wait_fired(2)
         assert world.snapshot().part_grasped
-        assert cell.fired[1][1].hook == "set_pad_friction"
+        assert cell.fired[1].fault.hook == "set_pad_friction"
         assert world.model.geom_friction[world._g_pad1, 0] == pytest.approx(0.1)
 
 
@@ -77,7 +78,7 @@ def test_fault_files_are_checked(tmp_path: Path) -> None:
     assert load_faults(f) == [Fault("ur", "protective_stop", at_s=1.0)]
     for text, msg in [
         ('[[fault]]\nat_s = 1\ndevice = "arm"\nhook = "x"\n', "key 'device' = 'arm'"),
-        ('[[fault]]\ndevice = "ur"\nhook = "estop"\n', "exactly one of 'at_s' or 'on'"),
+        ('[[fault]]\ndevice = "ur"\nhook = "estop"\n', "exactly one of 'at_s', 'on' or 'on_state'"),
         ('[[fault]]\non = "lunch"\ndevice = "ur"\nhook = "estop"\n', "key 'on' = 'lunch'"),
         ('[[fault]]\nat_s = -1\ndevice = "ur"\nhook = "estop"\n', "key 'at_s' = -1"),
         ('[[fault]]\nat_s = 1\ndevice = "ur"\nhook = "_x"\n', "a public hook name"),

@@ -108,6 +108,7 @@ async def insert_once(
             on_executive=on_executive,
             report=report,
             inp=inp,
+            also=cell.relay,
             stop=None if signals is None else signals.stop,
             metadata=calibration_metadata(cfg.calibration),
         )

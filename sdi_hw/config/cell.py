@@ -7,7 +7,7 @@ The same file shape serves the simulated cell (``sdi sim`` prints one) and real 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 import msgspec
 
@@ -33,6 +33,9 @@ class CellConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_onl
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL"] | None = None
     executive: ExecutiveTable = ExecutiveTable()
     calibration: CalibrationIds = CalibrationIds()
+    #: The simulated cell's control channel, ``"HOST:PORT"`` (``sdi sim`` writes it): the run
+    #: relays its state changes there (``sdi_hw.executive.state_relay``). A real cell has none.
+    sim_control: Annotated[str, msgspec.Meta(pattern=r"^[^:\s]+:[0-9]{1,5}$")] | None = None
     #: Poses taught with ``sdi teach NAME`` (``view_part``, ``view_hole``, ``home``, ...).
     poses: dict[str, TaughtPose] = {}
 
