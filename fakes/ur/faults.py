@@ -42,6 +42,29 @@ class Faults:
             self.ctrl.server_for(name).corrupt = True
         self.ctrl.log.add("fault", self.ctrl.timestamp, hook="corrupt", interface=interface)
 
+    def half_open(self) -> None:
+        """The RTDE peer vanishes without a FIN (a pulled cable): the connections open now go
+        silent and unread, and are never closed; new connections work."""
+        vanish = getattr(self.ctrl.server_for("rtde"), "vanish", None)
+        if vanish is None:
+            raise ValueError("this controller's RTDE server cannot go half-open")
+        vanish()
+        self.ctrl.log.add("fault", self.ctrl.timestamp, hook="half_open", interface="rtde")
+
+    def speed_slider(self, fraction: float = 0.5) -> None:
+        """The pendant's speed slider moved to ``fraction`` (0..1): every motion but stops and
+        speed commands slows by it, and RTDE's ``speed_scaling`` says so."""
+        if not 0.0 <= fraction <= 1.0:
+            raise ValueError(f"speed slider fraction {fraction!r}: 0..1")
+        self.ctrl.speed_fraction = float(fraction)
+        self.ctrl.log.add("fault", self.ctrl.timestamp, hook="speed_slider", fraction=fraction)
+
+    def remote_control(self, on: bool = False) -> None:
+        """The pendant switched to Local (``on`` False) or back to Remote control: in Local the
+        controller refuses scripts and the dashboard's remote-only commands."""
+        self.ctrl.remote_control = bool(on)
+        self.ctrl.log.add("fault", self.ctrl.timestamp, hook="remote_control", on=on)
+
     def protective_stop(self) -> None:
         self.ctrl.safety.protective_stop("injected")
 

@@ -289,7 +289,11 @@ class Server(Protocol):
 
 
 class FaultTarget(Clocked, Protocol):
-    """What the fault hooks reach: the servers by name and the safety events."""
+    """What the fault hooks reach: the servers by name, the safety events, the pendant's
+    speed slider and its Remote / Local control switch."""
+
+    speed_fraction: float
+    remote_control: bool
 
     @property
     def safety(self) -> SafetyStops: ...

@@ -64,6 +64,10 @@ class RTDEConnection(asyncio.Protocol):
         self.state = _Conn()
         self.transport: asyncio.Transport | None = None
         self.owned: set[str] = set()
+        #: Gone without a FIN (``Faults.half_open``): nothing arrives or is read; what is sent
+        #: is lost, until as much as a send buffer holds is (then dropped, as a slow client).
+        self.vanished = False
+        self.lost_bytes = 0
 
     # --- asyncio.Protocol ---------------------------------------------------------------
 
@@ -112,6 +116,12 @@ class RTDEConnection(asyncio.Protocol):
     def send(self, data: bytes) -> None:
         t = self.transport
         if t is None or t.is_closing():
+            return
+        if self.vanished:
+            self.lost_bytes += len(data)
+            if self.lost_bytes > MAX_SEND_BUFFER:
+                self.ctrl.log.add("rtde_client_dropped", self.ctrl.timestamp, reason="gone")
+                t.abort()
             return
         if t.get_write_buffer_size() > MAX_SEND_BUFFER:
             self.ctrl.log.add("rtde_client_dropped", self.ctrl.timestamp, reason="not reading")
@@ -246,6 +256,14 @@ class RTDEServer:
         for c in list(self.conns):
             if c.transport is not None:
                 c.transport.abort()
+
+    def vanish(self) -> None:
+        """Every connection open now goes half-open: never read again, and what is sent to it
+        is lost (until a send buffer's worth: then it is dropped as a client not reading)."""
+        for c in list(self.conns):
+            c.vanished = True
+            if c.transport is not None:
+                c.transport.pause_reading()
 
     def publish(self, cycle: int) -> None:
         if not self.conns:

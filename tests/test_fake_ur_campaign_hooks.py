@@ -1,0 +1,67 @@
+"""The fake controller's fault hooks the campaign added (``bench/faults_table.toml``): the RTDE
+peer gone half-open, the pendant's speed slider, the Remote / Local switch."""
+
+from __future__ import annotations
+
+import asyncio
+import struct
+
+import pytest
+from test_fake_ur_helpers import WAIT, RawRTDE, running
+
+from sdi_hw.fakes.ur import rtde_server
+
+
+async def test_half_open_silences_the_open_connection_and_new_ones_work(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(rtde_server, "MAX_SEND_BUFFER", 20_000)
+    async with running() as ctrl:
+        old = await RawRTDE.connect(ctrl.ports["rtde"])
+        await old.handshake(["timestamp"])
+        assert await old.request("S") == b"\x01"
+        await old.next_data()
+        ctrl.faults.half_open()
+        conn = next(iter(ctrl.rtde.conns))
+        assert conn.vanished
+        # Nothing more arrives on the vanished connection, and it is not closed ...
+        with pytest.raises(TimeoutError):
+            async with asyncio.timeout(0.2):
+                while True:
+                    await old.next_data()
+        # ... while a new client handshakes and streams.
+        new = await RawRTDE.connect(ctrl.ports["rtde"])
+        await new.handshake(["timestamp"])
+        assert await new.request("S") == b"\x01"
+        await new.next_data()
+        # Once a send buffer's worth is lost the controller drops it, as a client not reading.
+        async with asyncio.timeout(WAIT):
+            while conn in ctrl.rtde.conns:
+                await asyncio.sleep(0.01)
+        assert conn.lost_bytes > 20_000
+        await new.close()
+        await old.close()
+
+
+async def test_the_speed_slider_shows_in_rtde_speed_scaling() -> None:
+    async with running() as ctrl:
+        c = await RawRTDE.connect(ctrl.ports["rtde"])
+        await c.handshake(["speed_scaling", "target_speed_fraction"])
+        assert await c.request("S") == b"\x01"
+        assert struct.unpack(">dd", (await c.next_data())[1:]) == (1.0, 1.0)
+        ctrl.faults.speed_slider(0.3)
+        async with asyncio.timeout(WAIT):
+            while struct.unpack(">dd", (await c.next_data())[1:]) != (0.3, 0.3):
+                pass
+        with pytest.raises(ValueError, match="speed slider fraction 1.5: 0..1"):
+            ctrl.faults.speed_slider(1.5)
+        await c.close()
+
+
+async def test_leaving_remote_control_refuses_scripts_until_back() -> None:
+    async with running() as ctrl:
+        assert not ctrl.refuses_scripts()
+        ctrl.faults.remote_control(on=False)
+        assert ctrl.refuses_scripts() and not ctrl.remote_control
+        ctrl.faults.remote_control(on=True)
+        assert not ctrl.refuses_scripts()
