@@ -203,6 +203,15 @@ async def _until_state(ex: Executive, states: tuple[str, ...], timeout_s: float 
     return str(ex.state)
 
 
+async def until_ended(ex: Executive, timeout_s: float = WAIT_S) -> str:
+    """Until the run has ended (done, aborted, or fault with its fault filled in: the state is
+    entered before its callback names the fault)."""
+    async with asyncio.timeout(timeout_s):
+        while ex.state not in ENDS or (ex.state == "fault" and ex.fault is None):  # noqa: ASYNC110
+            await asyncio.sleep(0.005)
+    return str(ex.state)
+
+
 async def until_healthy(ex: Executive, timeout_s: float = WAIT_S) -> None:
     """Until every device monitor of the run's health watcher reads well (a link back, a port
     replugged): what an operator waits for before a retry."""
@@ -276,7 +285,7 @@ async def run_case(
         elif row.device == "operator":
             note("abort_requested")
             await ex.request_abort("operator")
-        end = await _until_state(ex, ENDS, WAIT_S * 3)
+        end = await until_ended(ex, WAIT_S * 3)
         note("ended", state=end)
         case["first"] = asdict(ex.summary())
         ctl = await Control.open(sims[0].endpoints["control"])

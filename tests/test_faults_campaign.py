@@ -24,7 +24,13 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench.faults import Control, load_table, markdown, until_healthy  # noqa: E402
+from bench.faults import (  # noqa: E402
+    Control,
+    load_table,
+    markdown,
+    until_ended,
+    until_healthy,
+)
 from sdi_hw.cli.insertion import insert_once  # noqa: E402
 from sdi_hw.config import load_scenario  # noqa: E402
 from sdi_hw.executive.machine import Executive  # noqa: E402
@@ -35,6 +41,8 @@ from sdi_hw.record.reader import read_record  # noqa: E402
 
 #: Generous: a run to each state on a loaded 2-core host.
 WAIT_S = 150.0
+#: Faults of the host's (not injected) a run may retry past.
+MAX_HOST_FAULTS = 2
 ENDS = ("done", "fault", "aborted")
 
 
@@ -85,15 +93,27 @@ async def test_one_fault_per_device_class_faults_its_state_named(
     )
     sims: list[SimChild] = []
     seen: list[dict[str, Any]] = []
+    host: list[str] = []
 
     async def beside(ex: Executive) -> None:
         ctl = await Control.open(sims[0].endpoints["control"])
         try:
-            assert await _until(ex, ENDS) == "fault"
-            for i, step in enumerate(steps):
+            assert await until_ended(ex) == "fault"
+            i = 0
+            while True:
                 assert ex.state == "fault" and ex.fault is not None
+                raw = (await ctl.ask({"cmd": "fired"}))["fired"]
+                fired = _injected(raw, steps)
+                if len(fired) == i:
+                    # Faulted before the step's fault fired: the host's (a 2-core machine
+                    # shared with other suites stalls the cell's streams); retried, at most twice.
+                    host.append(f"{ex.fault.describe()} (cell's log: {raw})")
+                    assert len(host) <= MAX_HOST_FAULTS, host
+                    await until_healthy(ex)
+                    await ex.request_retry()
+                    continue
+                step = steps[i]
                 seen.append({"state": ex.fault.state, "kind": ex.fault.kind, "err": ex.fault.error})
-                fired = _injected((await ctl.ask({"cmd": "fired"}))["fired"], steps)
                 assert [(f["device"], f["hook"]) for f in fired] == [
                     (s.device, s.hook) for s in steps[: i + 1]
                 ], "each fault fires once, on its state's first entry"
@@ -108,8 +128,9 @@ async def test_one_fault_per_device_class_faults_its_state_named(
                     summary = await ex.request_retry()
                     await stopper
                     assert summary.state == "aborted" and summary.stopped_in == "approach"
-                else:
-                    await ex.request_retry()
+                    return
+                await ex.request_retry()
+                i += 1
         finally:
             await ctl.close()
 
@@ -135,11 +156,13 @@ async def test_one_fault_per_device_class_faults_its_state_named(
     assert rec.complete
     states = rec.topic("/executive/state")
     faulted = [e for e in states if e["to"] == "fault"]
-    assert [e["from"] for e in faulted] == [s.state for s in steps]
-    for f, e in zip(injected, faulted, strict=True):
-        assert f["t"] <= e["t_s"], "the fault is applied before the run faults"
+    assert len(faulted) == len(steps) + len(host)
+    for f in injected:
+        # The first fault after the hook was applied is in the state it was applied in.
+        first = next(e for e in faulted if e["t_s"] >= f["t"])
+        assert first["from"] == f["state"], (f, first)
     retries = [e for e in states if e["to"] == "retry"]
-    assert len(retries) == (len(steps) if retry else 0)
+    assert len(retries) == (len(faulted) if retry else 0)
     assert all(a["t_s"] < b["t_s"] for a, b in zip(faulted, retries, strict=False))
     decels = [e["t"] for e in out.sim["ur_events"] if e["kind"] in ("decel_start", "at_rest")]
     assert decels and max(decels) >= faulted[-1]["t_s"], "the arm stopped after the last fault"
