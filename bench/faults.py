@@ -76,6 +76,8 @@ DEVICE_OF = {
 ARM_STOP_BOUND_MS = 50.0
 #: Waits of the bench (generous: a loaded 2-core host).
 WAIT_S = 120.0
+#: How long a cleared fault may take to read well again before the retry is given up (s).
+HEAL_S = 30.0
 #: Rough wall time of one case (s): the cell's start, the run to the state, a retry to the end.
 CASE_S = {"fault_only": 45.0, "with_retry": 100.0}
 ENDS = ("done", "fault", "aborted")
@@ -215,14 +217,19 @@ async def until_ended(ex: Executive, timeout_s: float = WAIT_S) -> str:
 async def until_healthy(ex: Executive, timeout_s: float = WAIT_S) -> None:
     """Until every device monitor of the run's health watcher reads well (a link back, a port
     replugged): what an operator waits for before a retry."""
-    health = ex.health
-    if health is None:
-        return
-    view = RunView(state="retry")
     async with asyncio.timeout(timeout_s):
         # The monitors are synchronous checks, no events: look every 10 ms.
-        while any(m.check(time.monotonic(), view) is not None for m in health.monitors):  # noqa: ASYNC110
+        while unhealthy(ex):  # noqa: ASYNC110
             await asyncio.sleep(0.01)
+
+
+def unhealthy(ex: Executive) -> list[str]:
+    """What the run's device monitors report now (empty: every device well)."""
+    if ex.health is None:
+        return []
+    view, now = RunView(state="retry"), time.monotonic()
+    errs = [m.check(now, view) for m in ex.health.monitors]
+    return [f"{m.device}: {e}" for m, e in zip(ex.health.monitors, errs, strict=True) if e]
 
 
 def _sigstop_self(seconds: float) -> subprocess.Popen[bytes]:
@@ -274,9 +281,20 @@ async def run_case(
         case["events"].append({"t": time.monotonic(), "event": what, **kw})
 
     async def beside(ex: Executive) -> None:
+        ctl = await Control.open(sims[0].endpoints["control"])
+        try:
+            await _inject_and_retry(ex, ctl)
+        finally:
+            await ctl.close()
+
+    async def _inject_and_retry(ex: Executive, ctl: Control) -> None:
         if await _until_state(ex, (state, *ENDS)) != state:
-            case["not_reached"] = asdict(ex.summary())
-            return
+            # Ended before this loop saw the state: entered (and faulted there) or not?
+            await until_ended(ex)
+            entries = (await ctl.ask({"cmd": "state"}))["entries"]
+            if row.device not in SIM_DEVICES or state not in [e[0] for e in entries]:
+                case["not_reached"] = asdict(ex.summary())
+                return
         note("entered", state=state)
         if row.device == "host":
             helper = _sigstop_self(float(row.args["seconds"]))
@@ -288,17 +306,17 @@ async def run_case(
         end = await until_ended(ex, WAIT_S * 3)
         note("ended", state=end)
         case["first"] = asdict(ex.summary())
-        ctl = await Control.open(sims[0].endpoints["control"])
-        try:
-            case["world_at_end"] = (await ctl.ask({"cmd": "world"}))["world"]
-            if end == "done" or not retry or not row.retry:
-                return
-            for c in row.clear:
-                r = await ctl.ask({"cmd": "fire", "device": c["device"], "hook": c["hook"]})
-                note("cleared", hook=f"{c['device']}.{c['hook']}", t_fired=r["fired"]["t"])
-        finally:
-            await ctl.close()
-        await until_healthy(ex)  # a link's reconnect, a replugged port opened again
+        case["world_at_end"] = (await ctl.ask({"cmd": "world"}))["world"]
+        if end == "done" or not retry or not row.retry:
+            return
+        for c in row.clear:
+            r = await ctl.ask({"cmd": "fire", "device": c["device"], "hook": c["hook"]})
+            note("cleared", hook=f"{c['device']}.{c['hook']}", t_fired=r["fired"]["t"])
+        try:  # a link's reconnect, a replugged port opened again
+            await until_healthy(ex, HEAL_S)
+        except TimeoutError:
+            case["retry"] = {"state": ex.state, "success": False, "unhealthy": unhealthy(ex)}
+            return
         note("retry")
         try:
             summary = await ex.request_retry()
@@ -395,8 +413,7 @@ def classify(row: Row, state: str, case: dict[str, Any], outcome: RunOutcome) ->
                 why.append(f"faulted in {case['fault']['state']}, injected in {state}")
         if row.bound_ms is not None and latency is not None and latency > row.bound_ms:
             why.append(f"detected in {latency:.0f} ms > {row.bound_ms:g} ms")
-        moving = decel is not None
-        if moving and decel > ARM_STOP_BOUND_MS:
+        if decel is not None and decel > ARM_STOP_BOUND_MS:
             why.append(f"arm decelerating {decel:.1f} ms after the fault")
         if held_before and row.hook not in ("slip_part",) and not case["gripper_holding"]:
             why.append("gripper no longer holds the part")
@@ -404,7 +421,21 @@ def classify(row: Row, state: str, case: dict[str, Any], outcome: RunOutcome) ->
         why.append("record incomplete or empty")
     if case["processes_left"]:
         why.append(f"{case['processes_left']} processes left")
+    case["host"] = sim.get("host", {})
     case["verdict"] = "pass" if not why else "FAIL: " + "; ".join(why)
+    if why and _hosts_fault(row, case):
+        case["verdict"] = "host: " + "; ".join(why)
+
+
+def _hosts_fault(row: Row, case: dict[str, Any]) -> bool:
+    """A failed case whose fault is another device's while the simulated cell fell behind real
+    time (its controller stalled past the RTDE bound, or the FT 300's stream paused past its
+    own): the host's load, not the injection — inconclusive, to be run again."""
+    named = case["fault"]["device"]
+    if named is None or named == row.device:
+        return False
+    h = case.get("host", {})
+    return h.get("ur_longest_stall_s", 0.0) >= 0.25 or h.get("ft300_longest_gap_s", 0.0) >= 0.25
 
 
 # --- the campaign --------------------------------------------------------------------------
@@ -441,19 +472,26 @@ def draw_matrix(results: list[dict[str, Any]], rows: list[Row], path: Path) -> N
     grid = np.full((len(ids), len(PHASES)), np.nan)
     for c in results:
         if c["row"] in ids:
-            ok = c.get("verdict") == "pass"
+            verdict = str(c.get("verdict", ""))
+            ok = verdict == "pass"
             retry = c.get("retry", {}).get("success")
-            grid[ids.index(c["row"]), PHASES.index(c["state"])] = 2 if ok and retry else int(ok)
+            value = 2 if ok and retry else int(ok)
+            if verdict.startswith(("host", "not reached")):
+                value = 3
+            grid[ids.index(c["row"]), PHASES.index(c["state"])] = value
     fig, ax = plt.subplots(figsize=(10, 0.35 * len(ids) + 1.5))
-    cmap = matplotlib.colors.ListedColormap(["#d62728", "#8fd18f", "#2ca02c"])
-    ax.imshow(np.ma.masked_invalid(grid), cmap=cmap, vmin=0, vmax=2, aspect="auto")
+    cmap = matplotlib.colors.ListedColormap(["#d62728", "#8fd18f", "#2ca02c", "#bbbbbb"])
+    ax.imshow(np.ma.masked_invalid(grid), cmap=cmap, vmin=0, vmax=3, aspect="auto")
     ax.set_xticks(range(len(PHASES)), PHASES, rotation=45, ha="right")
     ax.set_yticks(range(len(ids)), ids)
     for i in range(len(ids)):
         for j in range(len(PHASES)):
             if np.isnan(grid[i, j]):
                 ax.text(j, i, "·", ha="center", va="center", color="#999")
-    ax.set_title("fault campaign: red fail, green pass, dark green pass + retry succeeded")
+    ax.set_title(
+        "fault campaign: red fail, green pass, dark green pass + retry succeeded;"
+        " grey: inconclusive (host load, or the state never reached)"
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -477,6 +515,10 @@ async def campaign(args: argparse.Namespace) -> int:
             res = await run_case(r, s, Path(runs), scenario=args.scenario, retry=not args.no_retry)
             res.pop("events", None) if not args.events else None
             results.append(res)
+            # Written after every case: a campaign of hours stopped halfway keeps its cases.
+            await asyncio.to_thread(
+                write_results, {"machine": None, "cases": results}, rows, Path(args.out)
+            )
             print(
                 f"{r.id:24s} {s:12s} {res.get('verdict')}  detect {res.get('detection_ms')}"
                 f"  retry {res.get('retry')}  ({time.monotonic() - t:.0f} s)",
@@ -487,6 +529,8 @@ async def campaign(args: argparse.Namespace) -> int:
     summary = {
         "cases": len(results),
         "passed": passed,
+        "host_inconclusive": sum(str(c.get("verdict", "")).startswith("host") for c in results),
+        "not_reached": sum(str(c.get("verdict", "")).startswith("not reached") for c in results),
         "retried": len(retried),
         "retry_succeeded": sum(bool(c["retry"].get("success")) for c in retried),
         "processes_left": sum(c.get("processes_left", 0) for c in results),
