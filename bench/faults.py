@@ -320,7 +320,11 @@ async def run_case(
         note("retry")
         try:
             summary = await ex.request_retry()
-            case["retry"] = {"state": summary.state, "success": summary.success}
+            case["retry"] = {
+                "state": summary.state,
+                "success": summary.success,
+                "fault": summary.fault,
+            }
         except Exception as exc:  # a refused retry is an outcome to report
             case["retry"] = {"state": ex.state, "success": False, "refused": str(exc)}
         note("retry_ended", state=ex.state)
@@ -381,10 +385,11 @@ def classify(row: Row, state: str, case: dict[str, Any], outcome: RunOutcome) ->
     decel = None
     if first_end is not None and first_end["to"] != "done":
         t_end = first_end["t_s"]
-        decels = [e["t"] for e in sim.get("ur_events", []) if e["kind"] == "decel_start"]
-        after = [t for t in decels if t >= t_end - 0.05]
-        decel = None if not after else (after[0] - t_end) * 1000
-    case["arm_decel_ms"] = decel
+        if _moving_at(sim.get("ur_events", []), t_end):
+            decels = [e["t"] for e in sim.get("ur_events", []) if e["kind"] == "decel_start"]
+            after = [t for t in decels if t >= t_end - 0.05]
+            decel = float("inf") if not after else (after[0] - t_end) * 1000
+    case["arm_decel_ms"] = decel  # None: the arm was not moving when the run faulted
     world = case.get("world_at_end", {})
     held_before = state in HELD
     case["gripper_holding"] = bool(world.get("part_grasped")) if held_before else None
@@ -425,6 +430,13 @@ def classify(row: Row, state: str, case: dict[str, Any], outcome: RunOutcome) ->
     case["verdict"] = "pass" if not why else "FAIL: " + "; ".join(why)
     if why and _hosts_fault(row, case):
         case["verdict"] = "host: " + "; ".join(why)
+
+
+def _moving_at(events: list[dict[str, Any]], t: float) -> bool:
+    """Whether the fake arm was in a motion at ``t`` (its last motion event before then was a
+    start, not an end, a deceleration or a rest)."""
+    before = [e for e in events if e["t"] <= t and e["kind"] != "protective_stop"]
+    return bool(before) and before[-1]["kind"] == "motion_start"
 
 
 def _hosts_fault(row: Row, case: dict[str, Any]) -> bool:
