@@ -385,7 +385,7 @@ def classify(row: Row, state: str, case: dict[str, Any], outcome: RunOutcome) ->
     decel = None
     if first_end is not None and first_end["to"] != "done":
         t_end = first_end["t_s"]
-        if _moving_at(sim.get("ur_events", []), t_end):
+        if moving_at(sim.get("ur_events", []), t_end):
             decels = [e["t"] for e in sim.get("ur_events", []) if e["kind"] == "decel_start"]
             after = [t for t in decels if t >= t_end - 0.05]
             decel = float("inf") if not after else (after[0] - t_end) * 1000
@@ -432,7 +432,7 @@ def classify(row: Row, state: str, case: dict[str, Any], outcome: RunOutcome) ->
         case["verdict"] = "host: " + "; ".join(why)
 
 
-def _moving_at(events: list[dict[str, Any]], t: float) -> bool:
+def moving_at(events: list[dict[str, Any]], t: float) -> bool:
     """Whether the fake arm was in a motion at ``t`` (its last motion event before then was a
     start, not an end, a deceleration or a rest)."""
     before = [e for e in events if e["t"] <= t and e["kind"] != "protective_stop"]
@@ -488,7 +488,7 @@ def draw_matrix(results: list[dict[str, Any]], rows: list[Row], path: Path) -> N
             ok = verdict == "pass"
             retry = c.get("retry", {}).get("success")
             value = 2 if ok and retry else int(ok)
-            if verdict.startswith(("host", "not reached")):
+            if verdict.startswith(("host", "not reached", "bench error")):
                 value = 3
             grid[ids.index(c["row"]), PHASES.index(c["state"])] = value
     fig, ax = plt.subplots(figsize=(10, 0.35 * len(ids) + 1.5))
@@ -501,8 +501,8 @@ def draw_matrix(results: list[dict[str, Any]], rows: list[Row], path: Path) -> N
             if np.isnan(grid[i, j]):
                 ax.text(j, i, "·", ha="center", va="center", color="#999")
     ax.set_title(
-        "fault campaign: red fail, green pass, dark green pass + retry succeeded;"
-        " grey: inconclusive (host load, or the state never reached)"
+        "fault campaign: red fail, green pass, dark green pass + retry succeeded\n"
+        "grey: inconclusive (the host's load, the state never reached, a bench error)"
     )
     fig.tight_layout()
     fig.savefig(path, dpi=110)

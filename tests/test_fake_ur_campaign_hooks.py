@@ -35,10 +35,10 @@ async def test_half_open_silences_the_open_connection_and_new_ones_work(
         assert await new.request("S") == b"\x01"
         await new.next_data()
         # Once a send buffer's worth is lost the controller drops it, as a client not reading.
-        async with asyncio.timeout(WAIT):
-            while conn in ctrl.rtde.conns:
-                await asyncio.sleep(0.01)
-        assert conn.lost_bytes > 20_000
+        ev = await ctrl.log.wait_for("rtde_client_dropped", 0.0, WAIT)
+        assert ev.detail["reason"] == "gone" and conn.lost_bytes > 20_000
+        await ctrl.log.wait_for("rtde_disconnect", 0.0, WAIT)
+        assert conn not in ctrl.rtde.conns
         await new.close()
         await old.close()
 
@@ -53,7 +53,7 @@ async def test_the_speed_slider_shows_in_rtde_speed_scaling() -> None:
         async with asyncio.timeout(WAIT):
             while struct.unpack(">dd", (await c.next_data())[1:]) != (0.3, 0.3):
                 pass
-        with pytest.raises(ValueError, match="speed slider fraction 1.5: 0..1"):
+        with pytest.raises(ValueError, match=r"speed slider fraction 1\.5: 0\.\.1"):
             ctrl.faults.speed_slider(1.5)
         await c.close()
 

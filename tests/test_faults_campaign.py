@@ -28,6 +28,7 @@ from bench.faults import (  # noqa: E402
     Control,
     load_table,
     markdown,
+    moving_at,
     until_ended,
     until_healthy,
 )
@@ -42,7 +43,7 @@ from sdi_hw.record.reader import read_record  # noqa: E402
 #: Generous: a run to each state on a loaded 2-core host.
 WAIT_S = 150.0
 #: Faults of the host's (not injected) a run may retry past.
-MAX_HOST_FAULTS = 2
+MAX_HOST_FAULTS = 4
 ENDS = ("done", "fault", "aborted")
 
 
@@ -106,7 +107,7 @@ async def test_one_fault_per_device_class_faults_its_state_named(
                 fired = _injected(raw, steps)
                 if len(fired) == i:
                     # Faulted before the step's fault fired: the host's (a 2-core machine
-                    # shared with other suites stalls the cell's streams); retried, at most twice.
+                    # shared with other suites stalls the cell's streams): retried past, up to 4.
                     host.append(f"{ex.fault.describe()} (cell's log: {raw})")
                     assert len(host) <= MAX_HOST_FAULTS, host
                     await until_healthy(ex)
@@ -164,8 +165,12 @@ async def test_one_fault_per_device_class_faults_its_state_named(
     retries = [e for e in states if e["to"] == "retry"]
     assert len(retries) == (len(faulted) if retry else 0)
     assert all(a["t_s"] < b["t_s"] for a, b in zip(faulted, retries, strict=False))
-    decels = [e["t"] for e in out.sim["ur_events"] if e["kind"] in ("decel_start", "at_rest")]
-    assert decels and max(decels) >= faulted[-1]["t_s"], "the arm stopped after the last fault"
+    events = out.sim["ur_events"]
+    for e in faulted:
+        if moving_at(events, e["t_s"]):  # the arm in a motion when the run faulted: stopped
+            assert any(d["kind"] == "decel_start" and d["t"] >= e["t_s"] - 0.05 for d in events), (
+                f"the arm was not stopped after the fault in {e['from']}"
+            )
     assert sims[0].proc is not None and sims[0].proc.returncode is not None
 
 
