@@ -52,6 +52,8 @@ TABLE = ROOT / "bench" / "faults_table.toml"
 RESULTS = ROOT / "bench" / "results"
 #: The injections a faults file schedules (the fakes' hooks); the others are the bench's.
 SIM_DEVICES = ("ur", "gripper", "ft300", "webcam", "world")
+#: The simulated cell's options: a replugged serial fake keeps its path (its retry reconnects).
+SIM_ARGS = ["--stable-serial-paths"]
 #: The error class → the device a fault names.
 DEVICE_OF = {
     "LinkLost": "ur",
@@ -337,6 +339,7 @@ async def run_case(
             faults=None if faults is None else str(faults),
             on_executive=beside,
             on_sim=sims.append,
+            sim_args=SIM_ARGS,
             report=False,
         )
     except Exception as exc:

@@ -118,6 +118,7 @@ class SimCell:
         variation: Variation | None = None,
         perturb: int | None = None,
         model: str = DEFAULT_MODEL,
+        stable_serial_paths: bool = False,
     ) -> None:
         self.scenario = load_scenario(scenario)
         self.variation = v = variation or Variation()
@@ -137,17 +138,17 @@ class SimCell:
         self.world = MujocoWorld(world_sc, layout=world_layout, params=params)
         self.ur = FakeURController(self.world, model=model)
         # Stable paths for the serial devices (as udev's symlinks on a real cell): a replugged
-        # fake's new pty keeps the path the drivers were given.
-        self._link_dir = Path(tempfile.mkdtemp(prefix="sdi-sim-"))
+        # fake's new pty keeps the path the drivers were given (the fault campaign's retries).
+        self._link_dir = Path(tempfile.mkdtemp(prefix="sdi-sim-")) if stable_serial_paths else None
         self.gripper = FakeGripper(
             self.world,
-            link=self._link_dir / "gripper",
+            link=None if self._link_dir is None else self._link_dir / "gripper",
             model=self.scenario.gripper.model,
             stroke_line=None if t is None else (t.open_mm, t.mm_per_count),
         )
         self.ft300 = FakeFT300(
             self.world,
-            link=self._link_dir / "ft300",
+            link=None if self._link_dir is None else self._link_dir / "ft300",
             bias=DEFAULT_BIAS if t is None else t.ft_bias,
             noise=tuple(x * v.ft_noise_scale for x in NOISE),
             seed=v.seed,
@@ -197,7 +198,8 @@ class SimCell:
         }
 
     async def start(self) -> dict[str, Any]:
-        self._link_dir.mkdir(exist_ok=True)
+        if self._link_dir is not None:
+            self._link_dir.mkdir(exist_ok=True)
         self.world.start()
         try:
             ur_ports = await self.ur.start()
@@ -232,7 +234,8 @@ class SimCell:
         await self.gripper.stop()
         await self.ur.stop()
         self.world.stop()
-        shutil.rmtree(self._link_dir, ignore_errors=True)
+        if self._link_dir is not None:
+            shutil.rmtree(self._link_dir, ignore_errors=True)
 
     async def __aenter__(self) -> SimCell:
         await self.start()

@@ -35,6 +35,11 @@ def add_arguments(parser: argparse.ArgumentParser, name: str = "sim") -> None:
         "--config-out", help="write the drivers' cell configuration for these endpoints here"
     )
     parser.add_argument("--json", action="store_true", help="print the endpoints as one JSON line")
+    parser.add_argument(
+        "--stable-serial-paths",
+        action="store_true",
+        help="give the 2F and FT 300 ptys symlinked paths that survive a replug fault",
+    )
     v = parser.add_argument_group("variation (sdi trials; see sdi_hw.fakes.cell.Variation)")
     v.add_argument("--ft-noise-scale", type=float, default=1.0, help="FT 300 noise factor")
     v.add_argument("--camera-noise", type=float, default=1.0, help="webcam noise σ (grey levels)")
@@ -108,7 +113,12 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
     )
     cell = SimCell(
-        args.scenario, faults=faults, variation=variation, perturb=args.perturb, model=args.model
+        args.scenario,
+        faults=faults,
+        variation=variation,
+        perturb=args.perturb,
+        model=args.model,
+        stable_serial_paths=args.stable_serial_paths,
     )
     share_gil_for_realtime()  # the stepper thread must not hold the controller's cycle back
     return asyncio.run(serve(cell, args.json, args.config_out, args.truth_out))

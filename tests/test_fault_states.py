@@ -80,7 +80,8 @@ async def test_a_states_fault_fires_on_its_first_entry_and_every_entry_on_each()
         Fault("ft300", "unplug", on_state="tilt"),
         Fault("webcam", "black", on_state="grasp", every_entry=True),
     ]
-    async with asyncio.timeout(WAIT_S), SimCell("card", faults=faults) as cell:
+    cell = SimCell("card", faults=faults, stable_serial_paths=True)
+    async with asyncio.timeout(WAIT_S), cell:
         ch = await channel(cell)
         assert (await ch.ask({"state": "locate_part"})) == {"ok": True, "scheduled": []}
         assert (await ch.ask({"state": "grasp"}))["scheduled"] == ["webcam.black"]
@@ -90,7 +91,9 @@ async def test_a_states_fault_fires_on_its_first_entry_and_every_entry_on_each()
             await ch.ask({"state": s})
         assert (await ch.ask({"state": "tilt"}))["scheduled"] == ["ft300.unplug"]
         assert not cell.ft300.port_io.is_open
+        path = cell.endpoints()["ft300"]["port"]
         cell.ft300.replug()
+        assert cell.endpoints()["ft300"]["port"] == path == cell.ft300.port_io.path
         # The run faults, is retried from the start: tilt's fault does not fire again, the
         # every_entry one does.
         replies = [await ch.ask({"state": s}) for s in ("fault", "retry", "locate_part", "grasp")]

@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from bench.faults import (  # noqa: E402
+    SIM_ARGS,
     Control,
     load_table,
     markdown,
@@ -141,6 +142,7 @@ async def test_one_fault_per_device_class_faults_its_state_named(
         faults=str(faults),
         on_executive=beside,
         on_sim=sims.append,
+        sim_args=SIM_ARGS,
         report=False,
     )
     for step, got in zip(steps, seen, strict=True):
