@@ -21,6 +21,10 @@ from sdi_hw.executive.options import HAND_CAMERA_VIEW, ViewMotion
 from sdi_hw.executive.ports import LocatedLike
 from sdi_hw.geometry import matrix_to_pose, pose_to_matrix
 
+#: Frames of the last look (``locate_placed``): the locator's ``min_sightings`` (3) and two to
+#: spare; a third of a second at 15 fps, where a sighting averages ten.
+PLACED_FRAMES = 5
+
 
 class ViewingVision:
     """The tag locator behind the executive's ``VisionPort``, for a camera on the hand.
@@ -68,3 +72,21 @@ class ViewingVision:
 
     async def locate_hole(self) -> LocatedLike:
         return await self._look("hole", self.locator.locate_hole)
+
+    async def locate_placed(self) -> tuple[LocatedLike, LocatedLike]:
+        """The last look (after the release): from the hole's view, where the part lying in
+        its pocket shows its tag beside the hole's, over ``PLACED_FRAMES`` frames; the arm
+        stays there (the run is over, nothing needs it back)."""
+        m = self.motion
+        if self.camera is not None:
+            await self.camera.start()
+        try:
+            view = self.views.get("hole")
+            if view is not None:
+                await self.arm.move_l(matrix_to_pose(view), m.speed_m_s, m.accel_m_s2)
+                await asyncio.sleep(m.settle_s)
+            part, hole = await self.locator.locate_placed(PLACED_FRAMES)
+        finally:
+            if self.camera is not None:
+                await self.camera.stop()
+        return part, hole

@@ -56,6 +56,8 @@ RESUME_FROM = {
     "approach": "approach",
     "contact_g": "approach",
     "tilt": "approach",
+    # The part was let go: a retry of the last look looks again.
+    "verify": "verify",
 }
 
 
@@ -77,6 +79,9 @@ class RunSummary:
     regrasp_s: float | None
     phases_s: dict[str, float] = field(default_factory=dict)
     attempts: int = 1
+    #: The last look's verdict (``placed.Verdict.to_dict``: confirmed, reason, measured);
+    #: None when the run did not get that far.
+    verdict: dict[str, Any] | None = None
 
 
 class Executive:
@@ -325,6 +330,10 @@ class Executive:
 
     _retry_refusal = ""
 
+    def _verified(self, event: Any) -> bool:
+        v = self.proc.learned.verdict
+        return v is not None and v.confirmed
+
     async def on_enter_aborted(self, event: Any) -> None:
         try:
             await self._stop_safely(self._failed_in or "?", retreat=True)
@@ -471,8 +480,10 @@ class Executive:
         enter = {st: t for st, t in self._entered}
         released = self.proc.learned.released_at
         cycle = None
-        if self.state == "done" and released is not None and "contact_g" in enter:
+        ran_through = self.state in ("done", "unverified")
+        if ran_through and released is not None and "contact_g" in enter:
             cycle = released - enter["contact_g"]
+        verdict = self.proc.learned.verdict
         return RunSummary(
             success=self.state == "done",
             state=self.state,
@@ -480,7 +491,8 @@ class Executive:
             fault=None if self.fault is None else asdict(self.fault),
             elapsed_s=0.0 if self._t0 is None else now - self._t0,
             cycle_s=cycle,
-            regrasp_s=phases.get("regrasp") if self.state == "done" else None,
+            regrasp_s=phases.get("regrasp") if ran_through else None,
             phases_s=phases,
             attempts=self.attempts,
+            verdict=None if verdict is None else verdict.to_dict(),
         )

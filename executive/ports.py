@@ -234,6 +234,11 @@ class VisionPort(Protocol):
 
     async def locate_hole(self) -> LocatedLike: ...
 
+    async def locate_placed(self) -> tuple[LocatedLike, LocatedLike]:
+        """The last look, after the release: the part and the hole, from the same frames
+        (their relative pose is free of the camera's hand-eye error)."""
+        ...
+
 
 # --- plan -------------------------------------------------------------------------------------
 

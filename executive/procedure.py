@@ -27,10 +27,23 @@ from sdi_hw.executive.errors import (
 from sdi_hw.executive.guards import require_object, require_sighting
 from sdi_hw.executive.motion import Motion
 from sdi_hw.executive.options import CellOptions
+from sdi_hw.executive.placed import (
+    RETREAT_SAMPLES,
+    Verdict,
+    pocket_verdict,
+    retreat_bound_n,
+    retreat_change_n,
+    with_retreat,
+)
 from sdi_hw.executive.ports import Devices, PlanLike, WaypointLike
 from sdi_hw.executive.telemetry import RecordSink
 from sdi_hw.executive.trajectory import shift_in_plane, to_matrix
 from sdi_hw.geometry import TaskFrame, invert, se3
+
+#: Before the retreat's last force samples: the tool's own swing after the stop (s).
+RETREAT_SETTLE_S = 0.1
+#: For the retreat's force samples (s): ten at 100 Hz, with room for a busy host.
+FORCE_SAMPLES_TIMEOUT_S = 2.0
 
 PHASES: tuple[str, ...] = (
     "locate_part",
@@ -43,6 +56,7 @@ PHASES: tuple[str, ...] = (
     "tilt2",
     "tuck",
     "release",
+    "verify",
 )
 
 
@@ -62,6 +76,11 @@ class Learned:
     released_at: float | None = None
     #: How far the compliant tuck opened the fingers beyond the plan (mm).
     tuck_relief_mm: float = 0.0
+    #: The wrist force's change over the retreat after the release and its noise (N; None:
+    #: not measured).
+    retreat_change_n: tuple[float, float] | None = None
+    #: The last look's verdict (``sdi_hw.executive.placed``); None until it was taken.
+    verdict: Verdict | None = None
 
 
 class Procedure(Motion):
@@ -408,14 +427,53 @@ class Procedure(Motion):
         self.learned.tuck_relief_mm = relief
 
     async def release(self) -> None:
-        """Open the fingers, then retreat out of the hole."""
+        """Open the fingers, then retreat out of the hole, the wrist force averaged at both
+        ends of the retreat (a pure translation: only a load on the fingers changes it)."""
         last = self.plan.path[-1].opening_mm if self.plan.path else 0.0
         width = min(last + self.opt.release_margin_mm, self.sc.gripper.max_opening_mm)
+        self.learned.verdict, self.learned.retreat_change_n = None, None
         await self._grip(width, self.prof.release_mm_s, self.opt.grasp_force_n)
         self.learned.holding = False
         self.learned.released_at = time.monotonic()
         up = np.asarray(self._frame().wall_dir) * self.opt.retreat_mm
+        before = await self._forces(RETREAT_SAMPLES)
         await self._move_l(self._shifted_here(up), self.sc.speeds.approach_mm_s)
+        await asyncio.sleep(RETREAT_SETTLE_S)
+        after = await self._forces(RETREAT_SAMPLES)
+        self.learned.retreat_change_n = retreat_change_n(before, after)
+
+    async def _forces(self, n: int) -> list[tuple[float, float, float]]:
+        """The next ``n`` wrist force samples (N, sensor frame)."""
+        out: list[tuple[float, float, float]] = []
+        sub = self.dev.ft.subscribe()
+        try:
+            async with asyncio.timeout(FORCE_SAMPLES_TIMEOUT_S):
+                while len(out) < n:
+                    f = (await anext(sub)).force
+                    out.append((float(f[0]), float(f[1]), float(f[2])))
+        finally:
+            sub.close()
+        return out
+
+    async def verify(self) -> None:
+        """The last look: the part and the hole from the same frames of the hole's view, and
+        the retreat's wrench, say whether the part lies in its pocket (``learned.verdict``;
+        not confirmed, the run ends ``unverified``)."""
+        async with asyncio.timeout(self.opt.vision_timeout_s):
+            part, hole = await self.dev.vision.locate_placed()
+        verdict = pocket_verdict(
+            self.sc,
+            hole.t_base_body if hole.seen else None,
+            part.t_base_body if part.seen else None,
+        )
+        change, noise = self.learned.retreat_change_n or (None, 0.0)
+        bound = retreat_bound_n(self.sc, noise)
+        self.learned.verdict = with_retreat(verdict, change, bound)
+        v = self.learned.verdict
+        self.log(
+            "verified: in the pocket" if v.confirmed else f"unverified: {v.reason}",
+            **v.measured,
+        )
 
     async def retreat_up(self) -> None:
         """After an abort where it is safe: straight up (base +z), nothing else."""

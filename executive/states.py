@@ -3,11 +3,15 @@ executive, ``sdi_hw.executive.machine``, and the diagram in ``docs/executive.md`
 
 Every phase of the procedure (``PHASES``) is a state with a deadline; ``next`` goes on to the
 following phase, ``abort``/``fail``/``timed_out`` end in ``aborted``/``fault``, and ``retry``
-then ``resume`` go back to where the executive decides it is safe.
+then ``resume`` go back to where the executive decides it is safe. The last phase, ``verify``
+(the last look after the release), ends in ``done`` when it confirmed the part in its pocket and
+in ``unverified`` otherwise: a run that went to the end without a confirmed insertion, which is
+a failure but not retried (the operator must look).
 """
 
 from __future__ import annotations
 
+import itertools
 from typing import Any
 
 from sdi_hw.config.task import Scenario
@@ -15,7 +19,7 @@ from sdi_hw.executive.options import CellOptions
 from sdi_hw.executive.procedure import PHASES
 
 #: Where a run ends (until a retry).
-TERMINAL = ("done", "aborted", "fault")
+TERMINAL = ("done", "aborted", "fault", "unverified")
 
 
 def default_deadlines(sc: Scenario, opt: CellOptions) -> dict[str, float]:
@@ -37,6 +41,7 @@ def default_deadlines(sc: Scenario, opt: CellOptions) -> dict[str, float]:
         "tilt2": 10.0 + 2 * (theta0 / sp.tilt_deg_s + v.spring_push_mm / sp.search_mm_s),
         "tuck": 10.0 + 2 * (90.0 / sp.tuck_deg_s + v.push_slide_mm / sp.search_mm_s),
         "release": 20.0,
+        "verify": opt.vision_timeout_s + 5.0,
     }
 
 
@@ -46,7 +51,7 @@ def machine_definition(
     """The states and transitions (shared by the executive and the diagram)."""
     states: list[dict[str, Any]] = [
         {"name": n, "on_enter": "_state_changed"}
-        for n in ("idle", "done", "aborted", "fault", "retry")
+        for n in ("idle", "done", "aborted", "fault", "unverified", "retry")
     ]
     for name in PHASES:
         states.append(
@@ -58,8 +63,13 @@ def machine_definition(
             }
         )
     trans: list[dict[str, Any]] = [{"trigger": "start", "source": "idle", "dest": PHASES[0]}]
-    for a, b in zip(PHASES, [*PHASES[1:], "done"], strict=True):
+    for a, b in itertools.pairwise(PHASES):
         trans.append({"trigger": "next", "source": a, "dest": b})
+    last = PHASES[-1]
+    trans += [
+        {"trigger": "next", "source": last, "dest": "done", "conditions": "_verified"},
+        {"trigger": "next", "source": last, "dest": "unverified", "unless": "_verified"},
+    ]
     stop = "_begin_stop"
     trans += [
         {"trigger": "abort", "source": [*PHASES, "retry"], "dest": "aborted", "prepare": stop},

@@ -192,6 +192,10 @@ class LoggedVision:
             "/commands", {"device": "camera", "command": f"locate_{target}", "args": {}}
         )
         s = await call()
+        self._sighting(target, s)
+        return s
+
+    def _sighting(self, target: str, s: LocatedLike) -> None:
         pose = s.t_base_body
         self._sink.write(
             "/camera/sighting",
@@ -202,13 +206,19 @@ class LoggedVision:
                 "pose": [] if pose is None else [float(v) for v in np.asarray(pose).ravel()],
             },
         )
-        return s
 
     async def locate_part(self) -> LocatedLike:
         return await self._locate("part", self._inner.locate_part)
 
     async def locate_hole(self) -> LocatedLike:
         return await self._locate("hole", self._inner.locate_hole)
+
+    async def locate_placed(self) -> tuple[LocatedLike, LocatedLike]:
+        self._sink.write("/commands", {"device": "camera", "command": "locate_placed", "args": {}})
+        part, hole = await self._inner.locate_placed()
+        self._sighting("placed_part", part)
+        self._sighting("placed_hole", hole)
+        return part, hole
 
 
 def logged(devices: Devices, sink: RecordSink) -> Devices:

@@ -23,6 +23,7 @@ world event, calling one of a fake's public fault hooks::
 from __future__ import annotations
 
 import asyncio
+import time
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -229,6 +230,8 @@ class SimCell:
         self._scheduler: asyncio.Task[None] | None = None
         #: (seconds after start, fault) of every fault fired so far.
         self.fired: list[tuple[float, Fault]] = []
+        #: When each of them fired, on the system's monotonic clock (``final_report``).
+        self.fired_t: list[float] = []
         self._fired_event: asyncio.Event | None = None
 
     def hooks(self, device: str) -> list[str]:
@@ -350,6 +353,11 @@ class SimCell:
                 "part_in_tcp": [float(v) for v in matrix_to_pose(invert(tcp) @ part)],
             },
             "ur_events": events,
+            # The faults fired, ``t`` on the monotonic clock as the events above.
+            "faults_fired": [
+                {"t": t, "device": f.device, "hook": f.hook}
+                for t, (_, f) in zip(self.fired_t, self.fired, strict=True)
+            ],
             # How well the simulated cell kept real time on this host (a real cell's devices
             # run on their own CPUs): the FT 300's longest gap between frames, the controller's
             # longest stall (cycles it could not run in time), the world's re-anchorings.
@@ -459,6 +467,7 @@ class SimCell:
     def _fire(self, fault: Fault, at: float) -> None:
         getattr(self._targets[fault.device], fault.hook)(**fault.args)
         self.fired.append((at, fault))
+        self.fired_t.append(time.monotonic())
         if self._fired_event is not None:
             self._fired_event.set()
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from functools import partial
 from typing import Any
 
+import msgspec
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -177,6 +178,15 @@ class TagLocator:
 
     async def locate_hole(self, frames: int | None = None) -> Located:
         return await self.locate(self.cfg.hole_tag, "hole", frames)
+
+    async def locate_placed(self, frames: int | None = None) -> tuple[Located, Located]:
+        """The part and the hole from the same frames (a verified end's last look). The part's
+        tag is taken as seen, without its layout's ``face_normal_in_base``: that is the face's
+        normal as the part stands in its holder, not as it lies in the pocket."""
+        n = frames or self.cfg.average_frames
+        seen = await self.detect_frames(n)
+        part = msgspec.structs.replace(self.cfg.part_tag, face_normal_in_base=None)
+        return self.fuse(part, "part", seen), self.fuse(self.cfg.hole_tag, "hole", seen)
 
     async def locate(self, layout: TagLayout, name: str = "", frames: int | None = None) -> Located:
         """The body's pose averaged over ``frames`` frames (default ``average_frames``)."""

@@ -308,14 +308,17 @@ class GripperModel(RegisterHandler):
         self.gCU = 10 + round(self.cmd.force * 0.3)
 
     def _advance_holding(self) -> None:
-        """The motor keeps pushing towards rPR: if the part is gone, the fingers close on."""
+        """The motor keeps pushing towards rPR and gPO follows the fingers (a squeeze of the
+        pads moves them a little); only fingers that reach rPR have lost the object (spec
+        §2.4: gOBJ 3, "at requested position ... object lost or dropped"). A real 2F keeps
+        gOBJ 2 while the pads give: a fake that called 0.5 mm of squeeze a loss reported the
+        card lost in the grasp on a busy host (fingers late to close, the squeeze after)."""
         if self.gOBJ != 2:
             return
-        held_mm = self.opening_mm(self.pos)
         got_mm = self.world.finger_opening() * 1000.0
-        if got_mm < held_mm - CONTACT_TOLERANCE_MM:
+        self.pos = self.count_at(got_mm)
+        if got_mm <= self.opening_mm(self._target) + CONTACT_TOLERANCE_MM:
             self._holding = False
-            self.pos = self.count_at(got_mm)
             self.gOBJ = 3  # object lost or dropped (spec §2.4)
             self.gCU = 0
 

@@ -49,6 +49,9 @@ __all__ = [
 
 #: Pad friction while a slip fault is on: low enough that the part's weight pulls it out.
 SLIP_FRICTION = 1e-4
+#: ``knock_part_out``: the part lands this far (m) beyond the pocket's wall, and a fifth of it
+#: above the wall's top.
+KNOCK_MARGIN_M = 0.005
 
 
 class MujocoWorld:
@@ -74,6 +77,8 @@ class MujocoWorld:
         self._g_part = name(m, mujoco.mjtObj.mjOBJ_GEOM, "part")
         self._q_pad1 = int(m.jnt_qposadr[name(m, mujoco.mjtObj.mjOBJ_JOINT, "pad1")])
         self._q_pad2 = int(m.jnt_qposadr[name(m, mujoco.mjtObj.mjOBJ_JOINT, "pad2")])
+        j_part = name(m, mujoco.mjtObj.mjOBJ_JOINT, "part_free")
+        self._q_part, self._v_part = int(m.jnt_qposadr[j_part]), int(m.jnt_dofadr[j_part])
         j_spring = name(m, mujoco.mjtObj.mjOBJ_JOINT, "spring_plate")
         self._q_spring = None if j_spring < 0 else int(m.jnt_qposadr[j_spring])
         self._read = Readout(m, self.scene)
@@ -108,6 +113,7 @@ class MujocoWorld:
         # Published state (written after each step under the lock).
         self._slip_requested = False
         self._slipping: tuple[float, float] | None = None  # pads' friction to restore
+        self._knock: Array | None = None  # a shift of the part (base frame, m) to apply
         self._stepper = Stepper(self._step_once, self._dt, self._stepped)
         self._publish()
 
@@ -200,6 +206,19 @@ class MujocoWorld:
         with self._lock:
             self._slip_requested = True
 
+    def knock_part_out(self, dy_m: float | None = None) -> None:
+        """The part is knocked out of its pocket (a fault hook, for the verified end: fire it
+        ``on = "part_released"``): at the next step it is lifted over the pocket's +y wall
+        and laid on the wall's top, as it lay, at rest. ``dy_m``: how far across (hole frame;
+        default half the pocket's and half the part's width, and 5 mm)."""
+        _, w_h, depth = self.scene.hole_dims_m
+        _, w_p, _ = self.scene.part_dims_m
+        dy = (w_h + w_p) / 2 + KNOCK_MARGIN_M if dy_m is None else float(dy_m)
+        hole = self.scene.t_base_hole[:3, :3]
+        shift = hole @ np.array([0.0, dy, depth + KNOCK_MARGIN_M / 5])
+        with self._lock:
+            self._knock = shift
+
     def part_pose(self) -> Array:
         """Ground truth: the part frame (lower tip centre, z along the length) in base."""
         with self._lock:
@@ -276,6 +295,10 @@ class MujocoWorld:
             elif self._slipping is not None and not self._grasp.grasped:
                 m.geom_friction[self._g_pad1, 0], m.geom_friction[self._g_pad2, 0] = self._slipping
                 self._slipping = None
+            knock, self._knock = self._knock, None
+        if knock is not None:
+            d.qpos[self._q_part : self._q_part + 3] += knock
+            d.qvel[self._v_part : self._v_part + 6] = 0.0
         if cmd is not self._mocap_flange and not np.array_equal(cmd, self._mocap_flange):
             # the set-point follows the command no faster than the arm can (MOCAP_MAX_*)
             self._mocap_flange = toward(

@@ -3,7 +3,7 @@
 Each finds the control socket (``--socket``, ``$SDI_SOCKET``, … as in ``docs/service.md``),
 sends one request and prints the answer: a readable text, or with ``--json`` one JSON object
 on stdout (``status --watch --json``: one per update). Exit status: 0 done, 1 refused or the
-run failed, 2 usage, 3 no service.
+run failed, 2 usage, 3 no service, 4 the run ended ``unverified`` (as ``sdi run``).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from sdi_hw.service.errors import ErrorReply, NoService, ReplyTimeout, ServiceLo
 from sdi_hw.service.status import RunInfo, Status
 from sdi_hw.service.view import one_line, outcome, progress_line, table
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_NO_SERVICE = 0, 1, 2, 3
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_NO_SERVICE, EXIT_UNVERIFIED = 0, 1, 2, 3, 4
 
 #: ``sdi start`` flag (argparse dest) → the protocol's override field.
 _OVERRIDE_FIELDS = {
@@ -117,6 +117,8 @@ async def _finish(client: Client, args: argparse.Namespace, accepted: dict[str, 
         _emit(final)
     else:
         print(outcome(final) + (f"\nrecord: {final.record}" if final.record else ""))
+    if final.state == "unverified":
+        return EXIT_UNVERIFIED
     return EXIT_OK if final.state == "done" else EXIT_FAILED
 
 

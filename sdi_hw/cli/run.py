@@ -7,7 +7,9 @@ code runs on the devices that file names (and with its ``[executive]`` table). E
 an MCAP run record and a PNG report into ``--out`` and prints their paths. The work is
 ``sdi_hw.cli.insertion.insert_once``; this module is the arguments, the summary and the exit
 code. SIGINT and SIGTERM abort the run safely and end it (``sdi_hw.cli.run_signals``): the
-summary is printed and the exit code is 130 / 143; a second signal exits at once. With
+summary is printed and the exit code is 130 / 143; a second signal exits at once. Otherwise 0
+for ``done``, 4 for ``unverified`` (the last look did not confirm the part in its pocket) and
+1 for any other failure (``EXIT_*``). With
 ``--config`` the cell is held for the run: refused while ``sdi service`` holds that cell file.
 """
 
@@ -39,6 +41,13 @@ def summary_text(outcome: RunOutcome) -> str:
     lines = [f"success: {'yes' if s.success else 'no'} ({s.state}, stopped in {s.stopped_in})"]
     if s.fault:
         lines.append(f"fault: {s.fault['kind']}: {s.fault['error']}")
+    if s.verdict is not None:
+        v = s.verdict
+        lines.append(
+            "last look: the part lies in its pocket"
+            if v["confirmed"]
+            else f"last look: not confirmed: {v['reason']}"
+        )
     if outcome.sim is not None:
         w = outcome.sim["world"]
         lines.append(
@@ -81,5 +90,19 @@ def run(args: argparse.Namespace) -> int:
         print(summary_text(outcome), flush=True)
     if signals.exit_code is not None:
         return signals.exit_code  # aborted on SIGINT / SIGTERM: 130 / 143
-    ok = outcome.summary.success and (outcome.sim is None or outcome.to_json()["inserted"])
-    return 0 if ok else 1
+    return exit_code(outcome)
+
+
+#: ``sdi run``'s exit codes besides 2 (usage) and 130 / 143 (a signal): 0 ``done`` (and on the
+#: simulated cell the world says inserted), 4 ``unverified`` (it ran to the end, the last look
+#: did not find the part in its pocket: a failure), 1 any other failure.
+EXIT_DONE, EXIT_FAILED, EXIT_UNVERIFIED = 0, 1, 4
+
+
+def exit_code(outcome: RunOutcome) -> int:
+    """The exit code of a finished run (``EXIT_*``)."""
+    s = outcome.summary
+    if s.state == "unverified":
+        return EXIT_UNVERIFIED
+    ok = s.success and (outcome.sim is None or outcome.to_json()["inserted"])
+    return EXIT_DONE if ok else EXIT_FAILED

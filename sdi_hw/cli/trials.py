@@ -5,7 +5,9 @@ Each trial starts a fresh simulated cell (``sdi sim`` with the drawn variation) 
 same code as ``sdi run``; ``--jobs`` runs several at once, each in its own worker process (a
 run's drivers keep a 500 Hz stream: two should not share one event loop). A trial succeeds
 when the executive reaches ``done`` and the world says the part lies inserted (and was not
-dropped). The bounds are stated in ``docs/run.md``.
+dropped); an ``unverified`` run is a failure, and where the executive's verdict (``done``:
+inserted, ``unverified``: not) and the world's disagree the trial carries a ``defect``, counted
+per scenario and overall. The bounds are stated in ``docs/run.md``.
 """
 
 from __future__ import annotations
@@ -105,17 +107,34 @@ def trial_draw(seed: int, index: int) -> Draw:
     return draw(np.random.default_rng([seed, index]))
 
 
+def verdict_defect(state: str, world_inserted: bool) -> str | None:
+    """The executive's verdict against the world's, or None where they agree (or the executive
+    made none: a fault or an abort claims nothing of the part's end)."""
+    if state == "done" and not world_inserted:
+        return "the executive ended done; the world says the part is not in its pocket"
+    if state == "unverified" and world_inserted:
+        return "the executive ended unverified; the world says the part lies in its pocket"
+    return None
+
+
 def trial_result(index: int, d: Draw, o: Any) -> dict[str, Any]:
     """One trial's row from ``insert_once``'s outcome: success needs the executive's ``done``
-    and the world's word that the part lies inserted and was not dropped."""
+    and the world's word that the part lies inserted and was not dropped (the world's verdict,
+    ``SimCell.final_report`` through ``RunOutcome.to_json``); an ``unverified`` run is a
+    failure, and a verdict of the executive's that the world contradicts is a ``defect``."""
     j = o.to_json()
-    ok = bool(j["success"] and j.get("inserted") and not j.get("dropped"))
+    world = bool(j.get("inserted") and not j.get("dropped"))
+    ok = bool(j["success"] and world)
+    verdict = j.get("verdict") or {}
     return {
         "trial": index + 1,
         "success": ok,
         "state": j["state"],
         "stopped_in": j["stopped_in"],
         "fault": None if not j["fault"] else f"{j['fault']['kind']}: {j['fault']['error']}",
+        "unverified": verdict.get("reason") if j["state"] == "unverified" else None,
+        "world_inserted": world,
+        "defect": verdict_defect(j["state"], world),
         "inserted": j.get("inserted"),
         "regrasp_s": j["regrasp_s"],
         "cycle_s": j["cycle_s"],
@@ -155,12 +174,19 @@ def run_trials(name: str, n: int, seed: int, out_dir: Path, jobs: int = 1) -> di
         for k, fut in enumerate(as_completed(futures), 1):
             t = fut.result()
             trials.append(t)
-            verdict = (
-                "inserted" if t["success"] else (t.get("fault") or t.get("error") or t.get("state"))
-            )
+            verdict = "inserted" if t["success"] else why(t)
+            if t.get("defect"):
+                verdict += f" -- DEFECT: {t['defect']}"
             progress(f"{name}: trial {t['trial']} ({k}/{n} done): {verdict}")
     trials.sort(key=lambda t: t["trial"])
     return summarise(name, n, seed, trials)
+
+
+def why(t: dict[str, Any]) -> str:
+    """A failed trial's cause in a few words."""
+    if t.get("unverified"):
+        return f"unverified: {t['unverified']}"
+    return str(t.get("fault") or t.get("error") or t.get("state"))
 
 
 def summarise(name: str, n: int, seed: int, trials: list[dict[str, Any]]) -> dict[str, Any]:
@@ -174,10 +200,11 @@ def summarise(name: str, n: int, seed: int, trials: list[dict[str, Any]]) -> dic
         "regrasp_s_median": statistics.median(regrasps) if regrasps else None,
         "regrasp_s_mean": statistics.fmean(regrasps) if regrasps else None,
         "cycle_s_mean": statistics.fmean(cycles) if cycles else None,
-        "failures": [
-            {"trial": t["trial"], "why": t.get("fault") or t.get("error") or t.get("state")}
-            for t in trials
-            if not t["success"]
+        "unverified": sum(t.get("state") == "unverified" for t in trials),
+        "failures": [{"trial": t["trial"], "why": why(t)} for t in trials if not t["success"]],
+        # The executive's verdict contradicted by the world's (``verdict_defect``).
+        "defects": [
+            {"trial": t["trial"], "defect": t["defect"]} for t in trials if t.get("defect")
         ],
         "paper": PAPER.get(name, {}),
         "trials": trials,
@@ -193,6 +220,8 @@ def overall(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "successes": ok,
         "n": n,
         "rate": ok / n if n else None,
+        "unverified": sum(r.get("unverified", 0) for r in rows),
+        "defects": sum(len(r.get("defects", [])) for r in rows),
         "goal_rate": GOAL_RATE,
         "paper": {"successes": p_ok, "of": p_n},
     }
@@ -216,9 +245,16 @@ def table(rows: list[dict[str, Any]]) -> str:
         ours = f"{o['successes']}/{o['n']}"
         paper = f"{o['paper']['successes']}/{o['paper']['of']}"
         lines.append(f"{'overall':<10} {ours:>7} {'':>9}   {paper:>7}")
+    o = overall(rows)
+    lines.append(
+        f"verified end: {o['unverified']} unverified, {o['defects']} defect(s) "
+        "(the executive's verdict against the world's)"
+    )
     for r in rows:
         for f in r.get("failures", []):
             lines.append(f"  {r['scenario']} trial {f['trial']}: {f['why']}")
+        for f in r.get("defects", []):
+            lines.append(f"  {r['scenario']} trial {f['trial']}: DEFECT: {f['defect']}")
     return "\n".join(lines)
 
 

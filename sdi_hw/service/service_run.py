@@ -28,7 +28,9 @@ from sdi_hw.service.status import RunInfo
 #: The executive's states in which a run goes (an abort applies).
 GOING = frozenset({*PHASES, "retry"})
 #: The executive's states a run ends in (until a retry).
-ENDINGS = frozenset({"done", "aborted", "fault"})
+ENDINGS = frozenset({"done", "aborted", "fault", "unverified"})
+#: The endings a retry does not follow (``unverified``: the part was let go; the operator looks).
+FINAL = frozenset({"done", "unverified"})
 #: A retry is accepted (the executive in ``retry``) within this, or refused (s).
 ACCEPT_TIMEOUT_S = 10.0
 
@@ -113,8 +115,10 @@ class ServiceRun:
         if ended is not None:
             out.elapsed_s = round(ended["elapsed_s"], 3)
             out.stopped_in = ended["stopped_in"]
-            fault = ended.get("fault")
+            fault, verdict = ended.get("fault"), ended.get("verdict")
             out.reason = self.reason if fault is None else f"{fault['kind']}: {fault['error']}"
+            if state == "unverified" and verdict is not None:
+                out.reason = f"not confirmed in its pocket: {verdict['reason']}"
             out.success = state == "done"
         elif self.error is not None:
             out.elapsed_s = round(time.monotonic() - self._t0, 3)
@@ -152,7 +156,7 @@ class ServiceRun:
         while True:
             await self.attempt_over.wait()
             await self._idle_rate()
-            if ex.state == "done":
+            if ex.state in FINAL:
                 return
             command = await self._commands.get()
             if command == "close":

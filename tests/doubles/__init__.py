@@ -98,6 +98,9 @@ class DoubleCell:
     static_force_n: tuple[float, float, float] = (0.0, 0.0, 0.0)
     part_pose: np.ndarray | None = None
     hole_pose: np.ndarray | None = None
+    #: Where the last look (``locate_placed``) sees the part after the release: in its pocket
+    #: (``default_cell``), None: its tag not seen.
+    placed_pose: np.ndarray | None = None
     calls: list[tuple[str, str, dict[str, Any]]] = field(default_factory=list)
     call_times: list[tuple[str, str, float]] = field(default_factory=list)
     fail: dict[tuple[str, str], BaseException] = field(default_factory=dict)
@@ -336,6 +339,15 @@ class VisionDouble:
     async def locate_hole(self) -> Sighting:
         return await self._locate("hole")
 
+    async def locate_placed(self) -> tuple[Sighting, Sighting]:
+        await self.cell.enter("camera", "locate_placed")
+        now = time.monotonic()
+        part, hole = self.cell.placed_pose, self.cell.hole_pose
+        return (
+            Sighting(part is not None, None if part is None else np.array(part), now),
+            Sighting(hole is not None, None if hole is None else np.array(hole), now),
+        )
+
 
 def default_cell(sc: Scenario) -> DoubleCell:
     """A level hole at (0.6, 0, 0), the part standing at (0.4, 0.2, 0.1)."""
@@ -349,6 +361,9 @@ def default_cell(sc: Scenario) -> DoubleCell:
     from sdi_hw.geometry import hole_pose_matrix
 
     cell.hole_pose = hole_pose_matrix(frame)
+    from sdi_hw.executive.placed import pocket_pose
+
+    cell.placed_pose = pocket_pose(sc, cell.hole_pose, from_g_mm=0.5)
     from sdi_hw.executive.options import CellOptions
 
     opt = CellOptions()
