@@ -31,6 +31,7 @@ PHASE_COLOURS = {
     "tilt2": "#fc9272",
     "tuck": "#c7e9c0",
     "release": "#fee391",
+    "verify": "#ffffcc",
     "aborted": "#fb6a4a",
     "fault": "#cb181d",
 }
@@ -174,6 +175,9 @@ def render_report(
     if summary:
         s = summary[-1]
         outcome = "success" if s.get("success") else f"stopped ({s.get('state')})"
+        verdict = s.get("verdict") or {}
+        if s.get("state") == "unverified":
+            outcome = f"unverified ({verdict.get('reason', '')})"
         extra = ""
         if s.get("cycle_s") is not None:
             extra = f", cycle {s['cycle_s']:.1f} s, regrasp {s.get('regrasp_s') or 0:.1f} s"

@@ -83,13 +83,6 @@ async def test_ft300_unplugged_after_the_grasp_faults_before_contact_g(tmp_path:
     assert_stopped_after_the_fault(out, rec)
 
 
-@pytest.mark.xfail(
-    reason="on the MuJoCo cell the slip was not yet caught reliably: 0 of 4 runs on a loaded "
-    "host (GuardNotTripped at contact G twice, a false 'part lost' in grasp from fingers "
-    "late to close, a false '2F not answering'); the kinematic world's slip is caught "
-    "(test_executive_health.py)",
-    strict=False,
-)
 async def test_part_slipping_after_the_grasp_faults_part_lost_where_it_happens(
     tmp_path: Path,
 ) -> None:
@@ -101,13 +94,12 @@ async def test_part_slipping_after_the_grasp_faults_part_lost_where_it_happens(
     assert out.sim is not None and out.sim["world"]["part_grasped"] is False
     rec = read_record(out.record)
     assert rec.complete
-    t_fault = assert_stopped_after_the_fault(out, rec)
-    # Where it happens: the slip fired 12 s after the world saw the part grasped (the grasp's
-    # object detection, within a poll); the run faulted in the state it was in then, and went
-    # no further (before the watcher: at contact G, seconds later).
-    grips = zip(rec.topic("/gripper/status"), rec.times_s("/gripper/status"), strict=True)
-    t_slip = next(t for m, t in grips if m["object"]) + 12.0
-    tl = timeline(rec)
+    assert_stopped_after_the_fault(out, rec)
+    # Where it happens: the run faulted in the state it was in when the slip fired (the
+    # simulated cell says when, on the monotonic clock the state changes carry), and went no
+    # further (before the watcher: at contact G, seconds later).
+    t_slip = next(f["t"] for f in out.sim["faults_fired"] if f["hook"] == "slip_part")
+    tl = [(float(m["t_s"]), m["to"]) for m in rec.topic("/executive/state")]
     at_slip = [st for t, st in tl if t <= t_slip][-1]
     assert at_slip == s.stopped_in, (at_slip, s.stopped_in, tl)
-    assert [st for t, st in tl if t <= t_fault][-1] == s.stopped_in and tl[-1][1] == "fault"
+    assert tl[-1][1] == "fault" and tl[-2][1] == s.stopped_in, tl

@@ -117,10 +117,11 @@ def test_an_unseen_tag_is_not_confirmed() -> None:
 def test_the_retreat_flags_the_part_coming_up_with_the_fingers() -> None:
     sc = load_scenario("card")
     rng = np.random.default_rng(1)
-    start = rng.normal(0.0, 0.1, (10, 3)) + (1.0, -2.0, 11.0)
-    same = rng.normal(0.0, 0.1, (10, 3)) + (1.0, -2.0, 11.0)
+    held = np.array([1.0, -2.0, 11.0])
+    start = rng.normal(0.0, 0.1, (10, 3)) + held
+    same = rng.normal(0.0, 0.1, (10, 3)) + held
     weight = sc.part.mass_kg * 9.81
-    loaded = same + (0.0, 0.0, 3 * weight)  # a part three times the card's
+    loaded = same + np.array([0.0, 0.0, 3 * weight])  # a part three times the card's
     ok = pocket_verdict(sc, HOLE, pocket_pose(sc, HOLE, from_g_mm=0.5))
     change, noise = retreat_change_n(start, same)
     assert with_retreat(ok, change, retreat_bound_n(sc, noise)).confirmed

@@ -28,6 +28,11 @@ GRASP_LOST_S = 0.05
 PLACED_TILT_RAD = np.radians(10.0)
 #: Opening the hand more than this beyond its last grasping opening is a release, not a slip (m).
 RELEASE_MARGIN_M = 0.003
+#: Both pads on the part grasp it only with the fingers at least this fraction of its thickness
+#: apart: closed fingers pressed on its top edge (the grasp's edge search) touch it with both
+#: pads too, and ``part_grasped`` fired there, seconds before the grasp (a fault scheduled "12 s
+#: after the grasp" came ~4 s early, in another state).
+GRASP_MIN_OPENING_FRACTION = 0.5
 
 
 class PartVerdicts:
@@ -123,7 +128,8 @@ class PartVerdicts:
 
 
 class GraspTracker:
-    """Grasped / slipped, updated after every step (stepping thread only).
+    """Grasped / slipped, updated after every step (stepping thread only): grasped while both
+    pads touch the part with the fingers apart across it (``GRASP_MIN_OPENING_FRACTION``).
 
     A grasp lost while the hand was not opened past its holding opening, before the part lay
     in the pocket, is a slip -- latched until the next grasp, so a part that slipped out and
@@ -133,6 +139,7 @@ class GraspTracker:
         self, verdicts: PartVerdicts, dt: float, g_part: int, g_pad1: int, g_pad2: int
     ) -> None:
         self._verdicts = verdicts
+        self._min_opening = GRASP_MIN_OPENING_FRACTION * verdicts.scene.part_dims_m[0]
         self._dt = dt
         self._g_part, self._g_pad1, self._g_pad2 = g_part, g_pad1, g_pad2
         #: Both pads on the part (within ``GRASP_LOST_S``).
@@ -147,7 +154,7 @@ class GraspTracker:
         the part's pose."""
         on_part = pairs[(pairs == self._g_part).any(axis=1)]
         both = (on_part == self._g_pad1).any() and (on_part == self._g_pad2).any()
-        if both:
+        if both and opening >= self._min_opening:
             self.grasped, self.slipped = True, False
             self._ungrasped_steps = 0
             self._held_opening = opening
