@@ -9,9 +9,10 @@ Sections (merged into ``bench/results/health.json``; ``--only NAME`` runs one):
   (``HealthLimits()``: FT 100 ms, RTDE 50 ms at 500 Hz, 2F 300 ms, camera 1 s). Goal: the limit
   plus one watcher tick (10 ms) and the confirmation (5 ms); part loss ≤ 100 ms.
 - ``sim``: ``sdi run --faults`` on the simulated cell (its ``SHARED_HOST`` limits): the FT 300
-  unplugged 4 s after the grasp and the part slipping 12 s after it; where the run faulted,
-  the detection latency (applied ≈ the grasp's object detection + the delay; the fault
-  scheduler polls the world every 10 ms) and fault → the fake controller's ``decel_start``
+  unplugged 4 s after the grasp and the part slipping 12 s after it; the state the run was in
+  when the fault fired and where it faulted, the detection latency (the fault fired, as the
+  simulated cell reports it in ``faults_fired`` → the fault state entered; for the slip this
+  includes the part's fall out of the pads) and fault → the fake controller's ``decel_start``
   (goal ≤ 50 ms; none when the arm stood still at the fault).
 
 Run: ``.venv/bin/python bench/health.py [-n N] [--only devices|sim]``.
@@ -243,14 +244,16 @@ async def sim_run(device: str, hook: str, delay_s: float) -> dict[str, Any]:
         "error": None if s.fault is None else s.fault["error"],
         "record_complete": rec.complete,
     }
-    states = list(zip(rec.topic("/executive/state"), rec.times_s("/executive/state"), strict=True))
-    fault = [(m, t) for m, t in states if m["to"] == "fault"]
-    grips = zip(rec.topic("/gripper/status"), rec.times_s("/gripper/status"), strict=True)
-    t_grasp = next((t for m, t in grips if m["object"]), None)
-    if fault and t_grasp is not None:
-        m, t_rec = fault[0]
-        res["detect_ms_approx"] = round((t_rec - (t_grasp + delay_s)) * 1e3, 1)
-        t_mono = float(m["t_s"])
+    states = rec.topic("/executive/state")
+    fault = [m for m in states if m["to"] == "fault"]
+    # When the fault fired (the simulated cell's monotonic time, as the state changes carry).
+    fired = [f["t"] for f in (out.sim or {}).get("faults_fired", []) if f["hook"] == hook]
+    if fired:
+        at_fire = [m["to"] for m in states if float(m["t_s"]) <= fired[0]]
+        res["state_at_fault_applied"] = at_fire[-1] if at_fire else None
+    if fault and fired:
+        t_mono = float(fault[0]["t_s"])
+        res["detect_ms"] = round((t_mono - fired[0]) * 1e3, 1)
         decel = [e["t"] for e in (out.sim or {}).get("ur_events", []) if e["kind"] == "decel_start"]
         after = [t for t in decel if t >= t_mono - 0.001]
         res["fault_to_decel_ms"] = round((after[0] - t_mono) * 1e3, 1) if after else None
