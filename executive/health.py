@@ -84,8 +84,12 @@ class HealthLimits:
 #: Table I trials its controller's loop stalled up to 0.48 s and the FT 300's thread 0.23 s
 #: (``sdi run``'s ``host`` figures) — scheduling, not dead links. The cell file the simulated
 #: cell writes says the same of the FT 300's own watchdog (250 ms) and the UR heartbeat (1 s).
+#: The 2F's: 0.6 s was one status read's three tries of 0.2 s (``GripperLinkConfig``), and with
+#: five simulated cells on this VM's 2 cores (load 14-18) six ``sdi run``s in a row faulted
+#: "2F not answering" after 650-2370 ms in their first states, the fake's replies late on a
+#: starved process; 1.5 s is two and a half such reads.
 SHARED_HOST = HealthLimits(
-    ft_silent_s=0.3, rtde_silent_s=0.5, gripper_silent_s=0.6, camera_stalled_s=2.0
+    ft_silent_s=0.3, rtde_silent_s=0.5, gripper_silent_s=1.5, camera_stalled_s=2.0
 )
 
 

@@ -280,3 +280,33 @@ def test_a_trial_without_verdict_fields_still_reads() -> None:
     )
     t = trial_result(0, trial_draw(1, 0), o)
     assert t["defect"] is None and t["unverified"] is None and not t["world_inserted"]
+
+
+# --- the service -------------------------------------------------------------------------------
+
+
+def test_the_service_reports_an_unverified_run_as_an_ending_with_its_reason() -> None:
+    from dataclasses import asdict
+
+    from sdi_hw.service.service_run import ServiceRun
+    from sdi_hw.service.view import outcome as outcome_text
+
+    async def nothing() -> None:
+        return None
+
+    run = ServiceRun(
+        "r1",
+        SimpleNamespace(scenario=SimpleNamespace(name="card")),  # type: ignore[arg-type]
+        Path("r.mcap"),
+        Path("r.png"),
+        on_change=lambda: None,
+        full_rate=nothing,
+        idle_rate=nothing,
+    )
+    s = summary_in("unverified", {"confirmed": False, "reason": "the part is not in its pocket"})
+    run.write("/executive/summary", asdict(s))
+    run.summary = s
+    info = run.info()
+    assert info.state == "unverified" and info.ended and info.success is False
+    assert info.reason == "not confirmed in its pocket: the part is not in its pocket"
+    assert outcome_text(info) == f"r1: unverified: {info.reason}"

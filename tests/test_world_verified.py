@@ -178,3 +178,39 @@ async def test_the_last_look_sees_the_part_in_its_pocket_and_knocked_out(name: s
     assert hole.seen, hole.reason
     v = pocket_verdict(sc, hole.t_base_body, part.t_base_body if part.seen else None)
     assert not v.confirmed, v
+
+
+def mean_wrench(world: MujocoWorld, seconds: float = 0.2) -> np.ndarray:
+    out = []
+    for _ in range(round(seconds / world.timestep_s)):
+        world.step_for(world.timestep_s)
+        out.append(world.wrist_wrench())
+    return np.mean(out, axis=0)
+
+
+def test_a_slip_just_above_the_floor_leaves_the_part_standing_between_the_pads() -> None:
+    """Why the slip near the hole is not caught yet (``test_executive_health_sim``'s xfail):
+    the part drops the approach's few mm onto the floor and stands between the frictionless
+    pads -- the fingers do not move, so the 2F has nothing to report -- and only its weight
+    leaves the wrist."""
+    world = MujocoWorld("card")
+    drive.pick(world, world.scene.scenario.plan.delta0_mm / 1000)
+    hole = world.scene.t_base_hole
+    depth = world.scene.hole_dims_m[2]
+    tcp = world.flange_pose() @ world.scene.t_flange_tcp
+    tip = hole @ np.array([0.02, 0.0, depth + 0.005, 1.0])  # 5 mm above the rim
+    over = tcp.copy()
+    over[:3, 3] += tip[:3] - world.part_pose()[:3, 3]
+    above = over.copy()
+    above[2, 3] += 0.05
+    drive.move_tcp(world, above, speed_m_s=0.1)
+    drive.move_tcp(world, over, speed_m_s=0.05)
+    before, opening = mean_wrench(world), world.finger_opening()
+    world.slip_part()
+    world.step_for(0.3)
+    snap = world.snapshot()
+    assert snap.part_grasped and "hole_floor-part" in snap.contacts
+    assert world.finger_opening() == pytest.approx(opening, abs=2e-4)
+    weight = world.scene.scenario.part.mass_kg * 9.81
+    change = float(np.linalg.norm(mean_wrench(world)[:3] - before[:3]))
+    assert 0.5 * weight < change < 2.0 * weight, (change, weight)  # 0.27 N for the 20 g card
