@@ -310,3 +310,45 @@ def test_the_service_reports_an_unverified_run_as_an_ending_with_its_reason() ->
     assert info.state == "unverified" and info.ended and info.success is False
     assert info.reason == "not confirmed in its pocket: the part is not in its pocket"
     assert outcome_text(info) == f"r1: unverified: {info.reason}"
+
+
+# --- the hand camera's last look ---------------------------------------------------------------
+
+
+class _Arm:
+    def __init__(self) -> None:
+        self.moves: list[list[float]] = []
+
+    def tcp_pose(self) -> list[float]:
+        return [0.3, 0.0, 0.2, 3.14159, 0.0, 0.0]
+
+    async def move_l(self, pose: Any, speed_m_s: float, accel_m_s2: float) -> None:
+        self.moves.append([float(v) for v in pose])
+
+
+class _Locator:
+    def __init__(self) -> None:
+        self.frames: list[int] = []
+
+    async def locate_placed(self, frames: int) -> tuple[str, str]:
+        self.frames.append(frames)
+        return "part", "hole"
+
+
+async def test_the_last_look_goes_to_the_holes_view_and_stays() -> None:
+    from sdi_hw.executive.hand_camera import PLACED_FRAMES, ViewingVision
+    from sdi_hw.executive.options import ViewMotion
+
+    view = [0.5, 0.1, 0.45, 3.14159, 0.0, 0.0]
+    arm, loc = _Arm(), _Locator()
+    vision = ViewingVision(arm, loc, np.eye(4), {"hole": view}, motion=ViewMotion(0.25, 0.8, 0.0))
+    assert await vision.locate_placed() == ("part", "hole")
+    assert len(arm.moves) == 1  # there, not back: the run is over
+    np.testing.assert_allclose(arm.moves[0], view, atol=1e-6)
+    assert loc.frames == [PLACED_FRAMES]
+    # Without a view pose the camera looks from where the arm is.
+    arm2 = _Arm()
+    await ViewingVision(
+        arm2, _Locator(), np.eye(4), {}, motion=ViewMotion(0.25, 0.8, 0.0)
+    ).locate_placed()
+    assert arm2.moves == []
