@@ -316,7 +316,8 @@ class GripperModel(RegisterHandler):
         if self.gOBJ != 2:
             return
         got_mm = self.world.finger_opening() * 1000.0
-        self.pos = self.count_at(got_mm)
+        s = self.spec
+        self.pos = min(max(self.count_at(got_mm), s.open_count), s.closed_count)
         if got_mm <= self.opening_mm(self._target) + CONTACT_TOLERANCE_MM:
             self._holding = False
             self.gOBJ = 3  # object lost or dropped (spec §2.4)
