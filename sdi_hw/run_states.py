@@ -17,8 +17,9 @@ PHASES: tuple[str, ...] = (
     "tilt2",
     "tuck",
     "release",
+    "verify",
 )
-#: The states around the phases: before the start, the three ends, and a retry's way back.
-OTHER_STATES: tuple[str, ...] = ("idle", "done", "aborted", "fault", "retry")
+#: The states around the phases: before the start, the four ends, and a retry's way back.
+OTHER_STATES: tuple[str, ...] = ("idle", "done", "aborted", "fault", "unverified", "retry")
 #: Every state of the machine.
 STATES: tuple[str, ...] = (*PHASES, *OTHER_STATES)
