@@ -58,7 +58,7 @@ def test_on_state_entries_are_read_and_bad_ones_refused(tmp_path: Path) -> None:
         (
             'on_state = "tilted"\n',
             r"key 'on_state' = 'tilted': a state of the executive, one of "
-            r"locate_part, grasp, .*tuck, release, idle, done, aborted, fault, retry",
+            r"locate_part, grasp, .*tuck, release, verify, idle, done, aborted, fault, unverified, retry",
         ),
         ('on_state = "tilt"\nat_s = 1\n', "exactly one of 'at_s', 'on' or 'on_state'"),
         ("at_s = 1\nevery_entry = true\n", "'every_entry' needs 'on_state'"),
