@@ -41,6 +41,7 @@ from sdi_hw.fakes.ur.models import DEFAULT_MODEL
 from sdi_hw.fakes.webcam.fake import WebcamFake
 from sdi_hw.fakes.webcam.render import RenderSettings
 from sdi_hw.fakes.webcam.scene import camera_facing, flange_for_camera
+from sdi_hw.fakes.world.arm_error import ArmErrorSpec
 from sdi_hw.fakes.world.contact import load_contact_params
 from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 from sdi_hw.fakes.world.scene import CellLayout
@@ -128,7 +129,11 @@ class Variation:
     sensor noise (grey levels). Positioning error: the part holder and the hole stand this far
     (mm, base x and y) from their nominal places (the camera finds them; nothing else is told).
     Friction: the world's mu_a, mu_b, mu_g are the scenario's times these factors (the planner
-    keeps the nominal values, as it would with a real part).
+    keeps the nominal values, as it would with a real part). Off the plane: the arm's
+    positioning error (``fakes.world.arm_error``: a constant offset, mm in base x, y, z, plus
+    each move's own error within ± ``arm_move_mm``) and where the part sits in its holder's
+    play (``scene.part_play``: fractions of the jaws' clearance across its thickness and in
+    yaw), so that the fingers close on it off-centre and yawed.
     """
 
     ft_noise_scale: float = 1.0
@@ -137,6 +142,19 @@ class Variation:
     hole_offset_mm: tuple[float, float] = (0.0, 0.0)
     friction_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
     seed: int = 300
+    arm_offset_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    arm_move_mm: float = 0.0
+    part_play: tuple[float, float] = (0.0, 0.0)
+    #: The hole's walls across the plane (None: as the scenario builds them).
+    side_walls: bool | None = None
+
+    def arm_error(self) -> ArmErrorSpec:
+        offset = (
+            self.arm_offset_mm[0] / 1e3,
+            self.arm_offset_mm[1] / 1e3,
+            self.arm_offset_mm[2] / 1e3,
+        )
+        return ArmErrorSpec(offset, self.arm_move_mm / 1e3, self.seed)
 
     def layout(self, base: CellLayout | None = None) -> CellLayout:
         lay = base or CellLayout()
@@ -148,14 +166,18 @@ class Variation:
             part_home=(home[0] + px, home[1] + py, home[2]),
             hole_corner_xy=(lay.hole_corner_xy[0] + hx, lay.hole_corner_xy[1] + hy),
             wall_corner=(lay.wall_corner[0], lay.wall_corner[1] + hy, lay.wall_corner[2]),
+            part_play=self.part_play,
         )
 
     def world_scenario(self, name: str) -> Any:
         f = load_scenario(name).friction
         a, b, g = self.friction_scale
-        return load_scenario(
-            name, {"friction": {"mu_a": f.mu_a * a, "mu_b": f.mu_b * b, "mu_g": f.mu_g * g}}
-        )
+        over: dict[str, Any] = {
+            "friction": {"mu_a": f.mu_a * a, "mu_b": f.mu_b * b, "mu_g": f.mu_g * g}
+        }
+        if self.side_walls is not None:
+            over["hole"] = {"side_walls": self.side_walls}
+        return load_scenario(name, over)
 
 
 class SimCell:
@@ -193,7 +215,8 @@ class SimCell:
             self.truth = draw_truth(perturb, self.nominal)
             world_layout = self.truth.layout(nominal_layout)
         t = self.truth
-        self.world = MujocoWorld(world_sc, layout=world_layout, params=params)
+        arm = v.arm_error() if variation else None
+        self.world = MujocoWorld(world_sc, layout=world_layout, params=params, arm_error=arm)
         self.ur = FakeURController(self.world, model=model)
         self.gripper = FakeGripper(
             self.world,
@@ -345,11 +368,15 @@ class SimCell:
                 "part_inserted": bool(s.part_inserted),
                 "part_dropped": bool(s.part_dropped),
                 "part_grasped": bool(s.part_grasped),
+                # Why it was not inserted, from the contacts over the run (``world.causes``).
+                **self.world.cause_report(bool(s.part_inserted)),
                 # The part's frame (lower tip) in the physical TCP's frame: how it sits in the
                 # hand at the end.
                 "part_in_tcp": [float(v) for v in matrix_to_pose(invert(tcp) @ part)],
             },
             "ur_events": events,
+            # The arm's positioning error as the world applied it (None: none drawn).
+            "arm_error": None if self.world.arm_error is None else self.world.arm_error.report(),
             # How well the simulated cell kept real time on this host (a real cell's devices
             # run on their own CPUs): the FT 300's longest gap between frames, the controller's
             # longest stall (cycles it could not run in time), the world's re-anchorings.

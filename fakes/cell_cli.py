@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sdi_hw.config import scenario_names
+from sdi_hw.config import preset_names
 from sdi_hw.errors import ConfigError
 from sdi_hw.fakes.cell import SimCell, Variation, load_faults
 from sdi_hw.fakes.ur.models import DEFAULT_MODEL, MODELS
@@ -22,7 +22,7 @@ HELP = "start the simulated cell: every device fake around one MuJoCo world"
 
 
 def add_arguments(parser: argparse.ArgumentParser, name: str = "sim") -> None:
-    parser.add_argument("--scenario", default="card", choices=scenario_names())
+    parser.add_argument("--scenario", default="card", choices=preset_names())
     parser.add_argument("--faults", help="TOML file scheduling fault hooks (see docs/world.md)")
     parser.add_argument(
         "--model",
@@ -42,7 +42,19 @@ def add_arguments(parser: argparse.ArgumentParser, name: str = "sim") -> None:
     v.add_argument(
         "--friction-scale", type=float, nargs=3, default=(1.0, 1.0, 1.0), metavar=("A", "B", "G")
     )
-    v.add_argument("--seed", type=int, default=300, help="the FT 300 noise generator's seed")
+    v.add_argument("--seed", type=int, default=300, help="the noise generators' seed")
+    v.add_argument(
+        "--arm-offset-mm", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("X", "Y", "Z")
+    )
+    v.add_argument("--arm-move-mm", type=float, default=0.0, help="each move's error bound")
+    v.add_argument(
+        "--side-walls",
+        choices=("true", "false"),
+        help="build the hole with or without its walls across the plane (default: the scenario's)",
+    )
+    v.add_argument(
+        "--part-play", type=float, nargs=2, default=(0.0, 0.0), metavar=("OFFSET", "YAW")
+    )
     p = parser.add_argument_group("hidden truth (calibration; see sdi_hw.fakes.perturb)")
     p.add_argument(
         "--perturb",
@@ -105,6 +117,10 @@ def run(args: argparse.Namespace) -> int:
         hole_offset_mm=tuple(args.hole_offset_mm),
         friction_scale=tuple(args.friction_scale),
         seed=args.seed,
+        arm_offset_mm=tuple(args.arm_offset_mm),
+        arm_move_mm=args.arm_move_mm,
+        part_play=tuple(args.part_play),
+        side_walls=None if args.side_walls is None else args.side_walls == "true",
     )
     cell = SimCell(
         args.scenario, faults=faults, variation=variation, perturb=args.perturb, model=args.model

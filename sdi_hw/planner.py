@@ -61,6 +61,10 @@ class Plan:
     reason: str
     suggested_delta0_mm: float | None = None
     path: list[Waypoint] = field(default_factory=list)
+    #: What the planner would have refused and was told to run anyway (``beyond_window``):
+    #: θ0 outside its window, a path leaving equilibrium. Only a simulated cell runs such a
+    #: plan (``sdi trials --beyond-window``; ``sdi_hw.cli.insertion`` refuses it on devices).
+    overridden: list[str] = field(default_factory=list)
 
     def to_dict(self) -> dict:
         """JSON-ready dict (the documented ``sdi plan --json`` object)."""
@@ -194,8 +198,12 @@ def build_path(s: Scenario, delta0: float, theta0: float, resolution_deg: float)
     return path
 
 
-def plan(s: Scenario, resolution_deg: float = 1.0) -> Plan:
-    """Plan one insertion for a scenario (see the module docstring)."""
+def plan(s: Scenario, resolution_deg: float = 1.0, *, beyond_window: bool = False) -> Plan:
+    """Plan one insertion for a scenario (see the module docstring). ``beyond_window``: a θ0
+    outside (θ_ℓ, θ_u) and a path leaving equilibrium are kept in ``overridden`` instead of
+    making the plan infeasible (a sweep past the window, on the simulated cell only)."""
+    overridden: list[str] = []
+    beyond = overridden if beyond_window else None
     p, g = s.plan, s.gripper
     l, t = s.part.length_mm, s.part.thickness_mm
     psi_target = 90.0 - p.eps1_deg
@@ -243,7 +251,7 @@ def plan(s: Scenario, resolution_deg: float = 1.0) -> Plan:
         if theta0 >= b.theta_u_deg - p.margin_deg:
             theta0 = 0.5 * (b.theta_l_deg + b.theta_u_deg)
     elif not b.theta_l_deg < theta0 < b.theta_u_deg:
-        reasons.append(
+        (reasons if beyond is None else beyond).append(
             f"θ0 = {theta0:.1f}° is outside (θ_ℓ, θ_u) = ({b.theta_l_deg:.1f}°, "
             f"{b.theta_u_deg:.1f}°) at δ0 = {chosen:.1f} mm"
         )
@@ -264,7 +272,7 @@ def plan(s: Scenario, resolution_deg: float = 1.0) -> Plan:
         bad = [w for w in path if w.primitive != "tuck" and not w.equilibrium]
         if bad:
             w = bad[0]
-            reasons.append(
+            (reasons if beyond is None else beyond).append(
                 f"the path leaves equilibrium at {w.primitive} θ = {w.theta_deg:.1f}°, "
                 f"ψ = {w.psi_deg:.1f}°"
             )
@@ -284,4 +292,5 @@ def plan(s: Scenario, resolution_deg: float = 1.0) -> Plan:
         reason="; ".join(reasons) if reasons else "ok",
         suggested_delta0_mm=suggestion,
         path=path,
+        overridden=overridden,
     )

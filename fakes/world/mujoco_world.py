@@ -29,7 +29,9 @@ import mujoco
 import numpy as np
 
 from sdi_hw.config import Scenario, load_scenario
+from sdi_hw.fakes.world.arm_error import ArmError, ArmErrorSpec
 from sdi_hw.fakes.world.base import Array, TaggedBody, WorldSnapshot
+from sdi_hw.fakes.world.causes import EVERY_STEPS, CauseTracker, Sample
 from sdi_hw.fakes.world.contact import ContactParams, load_contact_params
 from sdi_hw.fakes.world.errors import WorldError, WorldInputError, WorldUnstable
 from sdi_hw.fakes.world.inputs import check_opening, check_pose
@@ -38,6 +40,7 @@ from sdi_hw.fakes.world.readout import Readout
 from sdi_hw.fakes.world.scene import CellLayout, Scene, build_scene
 from sdi_hw.fakes.world.stepping import Stepper, StepStats
 from sdi_hw.fakes.world.verdicts import GraspTracker, PartVerdicts
+from sdi_hw.geometry import invert
 
 __all__ = [
     "MujocoWorld",
@@ -60,6 +63,7 @@ class MujocoWorld:
         *,
         layout: CellLayout | None = None,
         params: ContactParams | None = None,
+        arm_error: ArmErrorSpec | None = None,
     ) -> None:
         sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
         self.scene: Scene = build_scene(sc, params or load_contact_params(), layout)
@@ -82,6 +86,16 @@ class MujocoWorld:
         self._grasp = GraspTracker(
             self.verdicts, self._dt, self._g_part, self._g_pad1, self._g_pad2
         )
+        # The hole's geoms (its body and the spring terminal's, below it): contact G's state.
+        b_hole = name(m, mujoco.mjtObj.mjOBJ_BODY, "hole")
+        self._hole_geoms = [g for g in range(m.ngeom) if m.body_rootid[m.geom_bodyid[g]] == b_hole]
+        self._hole_names = {
+            mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in self._hole_geoms
+        }
+        self._t_hole_base = invert(self.scene.t_base_hole)
+        #: Why a part was not inserted (``causes``), sampled every ``EVERY_STEPS`` steps.
+        self.causes = CauseTracker()
+        self._steps = 0
         fingers = self.scene.params.fingers
         self._max_open = self.scene.scenario.gripper.max_opening_mm / 1000
         self._min_speed, self._max_speed = fingers.min_speed_m_s, fingers.max_speed_m_s
@@ -97,6 +111,8 @@ class MujocoWorld:
         self._cmd_speed = fingers.default_speed_m_s
         self._cmd_force = fingers.max_force_n
         self._setpoint = self._max_open  # the servo's ramped set-point (stepping thread only)
+        #: The arm's positioning error on the physical flange (None: it goes where told).
+        self.arm_error = None if arm_error is None else ArmError(arm_error)
 
         d = self.data
         d.qpos[self._q_pad1] = d.qpos[self._q_pad2] = self._max_open / 2
@@ -116,6 +132,8 @@ class MujocoWorld:
         t = check_pose(t_base_flange)
         with self._lock:
             self._cmd_flange = t
+            if self.arm_error is not None:
+                self.arm_error.commanded(self._pub_time)
 
     def flange_pose(self) -> Array:
         with self._lock:
@@ -227,6 +245,11 @@ class MujocoWorld:
         with self._lock:
             return {k: v.copy() for k, v in self._pub_part_forces.items()}
 
+    def cause_report(self, inserted: bool) -> dict[str, object]:
+        """The failure's physical cause and the events' first times (``causes``)."""
+        with self._lock:
+            return self.causes.report(inserted)
+
     def stats(self) -> StepStats:
         with self._lock:
             return self._stepper.stats()
@@ -276,6 +299,9 @@ class MujocoWorld:
             elif self._slipping is not None and not self._grasp.grasped:
                 m.geom_friction[self._g_pad1, 0], m.geom_friction[self._g_pad2, 0] = self._slipping
                 self._slipping = None
+        if self.arm_error is not None:  # where the physical flange goes (not where told)
+            cmd = cmd.copy()
+            cmd[:3, 3] += self.arm_error.step(self._dt)
         if cmd is not self._mocap_flange and not np.array_equal(cmd, self._mocap_flange):
             # the set-point follows the command no faster than the arm can (MOCAP_MAX_*)
             self._mocap_flange = toward(
@@ -308,6 +334,10 @@ class MujocoWorld:
         opening = float(d.qpos[self._q_pad1] + d.qpos[self._q_pad2])
         pairs = r.touching(d)
         self._grasp.update(pairs, opening, self._setpoint, part)
+        forces = r.part_forces(d)
+        self._steps += 1
+        if self._steps % EVERY_STEPS == 0:
+            self._sample_causes(pairs, part, forces)
         with self._stepped:
             self._pub_wrench = wrench
             self._pub_tool = tool
@@ -318,6 +348,22 @@ class MujocoWorld:
             self._pub_grasped = self._grasp.grasped
             self._pub_slipped = self._grasp.slipped
             self._pub_time = float(d.time)
-            self._pub_part_forces = r.part_forces(d)
+            self._pub_part_forces = forces
             if elapsed is not None:
                 self._stepper.counted(elapsed)
+
+    def _sample_causes(self, pairs: Array, part: Array, forces: dict[str, Array]) -> None:
+        on_part = pairs[(pairs == self._g_part).any(axis=1)]
+        touches = bool(np.isin(on_part, self._hole_geoms).any())
+        push = sum((f for k, f in forces.items() if k in self._hole_names), np.zeros(3))
+        g = self._grasp
+        sample = Sample(
+            float(self.data.time),
+            self._t_hole_base @ part,
+            touches,
+            float(np.linalg.norm(push)),
+            g.grasped,
+            g.slipped,
+        )
+        with self._lock:
+            self.causes.update(sample)

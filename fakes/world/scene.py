@@ -18,7 +18,9 @@ What is in it, in the robot base frame (z up):
 - AprilTags as thin visual-only plates on the part and beside the hole;
 - the dry cell's receptacle: a spring terminal at G (``SpringTerminal``, a plate on a sprung
   slide joint) that the cell must compress to lie in the pocket; the container lid's hole: a
-  low lip at G instead of a corner wall (``hole.lip_mm`` tall).
+  low lip at G instead of a corner wall (``hole.lip_mm`` tall); the lego's open hole
+  (``hole.side_walls = false``, the paper's lego setup): no walls across the plane, the floor
+  running on sideways at floor level.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from sdi_hw.config import Scenario
+from sdi_hw.errors import ConfigError
 from sdi_hw.fakes.world.base import Array
 from sdi_hw.fakes.world.contact import ContactParams
 from sdi_hw.fakes.world.mjcf import axial as _axial
@@ -83,6 +86,22 @@ TAG_THICKNESS_M = 0.0002
 # (measured at the TCP: 44.7 N/mm across, 69.3 N/mm along the tool axis, before and after).
 
 
+def part_play(play: tuple[float, float], thickness_m: float, width_m: float) -> tuple[float, float]:
+    """The part's offset across its thickness (m) and yaw (rad) in its holder for ``play``
+    (fractions in [-1, 1]): half the jaws' clearance each way for the offset, and the yaw whose
+    half-width swing takes the other half (c / w), so both at their bounds still fit between the
+    jaws (offset + w/2 · yaw ≤ c)."""
+    del thickness_m  # the play is the clearance's, whatever the part's thickness
+    if len(play) != 2 or not all(-1.0 <= f <= 1.0 for f in play):
+        raise ConfigError(f"part play {play!r}: two fractions in [-1, 1] (offset, yaw)")
+    return play[0] * HOLDER_CLEARANCE_M / 2, play[1] * HOLDER_CLEARANCE_M / width_m
+
+
+def _yaw(a: float) -> Array:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def _tool_down(x: float, y: float, z: float) -> Array:
     """A flange pose with the tool pointing straight down (flange z along base −z)."""
     return se3(np.diag([1.0, -1.0, -1.0]), (x, y, z))
@@ -118,6 +137,9 @@ class CellLayout:
     #: ``TOOL_COM_Z_M``. The palm's inertial is set so that the whole tool has exactly these.
     payload_kg: float | None = None
     payload_cog_m: tuple[float, float, float] | None = None
+    #: Where the part sits in its holder's play (``part_play``): across its thickness and its
+    #: yaw about the vertical, each a fraction in [-1, 1] of what ``HOLDER_CLEARANCE_M`` allows.
+    part_play: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -241,8 +263,9 @@ def build_scene(
 
     frame = task_frame_of(scenario, lay)
     t_base_hole = hole_pose_matrix(frame)
-    c, s = np.cos(lay.part_heading_rad), np.sin(lay.part_heading_rad)
-    t_base_part = se3([[c, -s, 0], [s, c, 0], [0, 0, 1]], lay.part_home)
+    t_holder = se3(_yaw(lay.part_heading_rad), lay.part_home)
+    dx, yaw = part_play(lay.part_play, t_p, w_p)
+    t_base_part = t_holder @ se3(_yaw(yaw), (dx, 0.0, 0.0))
     # Start above the part, whatever its length (the lid is 385 mm tall in its holder).
     home_z = max(lay.flange_home_z, surface + l_p + tip_z + START_CLEARANCE_M)
     t_flange_home = _tool_down(lay.part_home[0], lay.part_home[1], home_z)
@@ -276,9 +299,12 @@ def build_scene(
         _box(
             "hole_wall_far", (floor, -w_h / 2 - r_, 0), (floor + r_, w_h / 2 + r_, depth), hole_attr
         ),
-        _box("hole_wall_left", (0, w_h / 2, 0), (floor, w_h / 2 + r_, depth), hole_attr),
-        _box("hole_wall_right", (0, -w_h / 2 - r_, 0), (floor, -w_h / 2, depth), hole_attr),
     ]
+    if hole.side_walls:  # the walls across the plane (``hole.side_walls = false``: none)
+        hole_geoms += [
+            _box("hole_wall_left", (0, w_h / 2, 0), (floor, w_h / 2 + r_, depth), hole_attr),
+            _box("hole_wall_right", (0, -w_h / 2 - r_, 0), (floor, -w_h / 2, depth), hole_attr),
+        ]
     # Hole tag on the rim beside the hole, facing out of the hole; part tag on its upper (−x)
     # face -- the face finger #1 holds, which stays up through the whole insertion.
     t_hole_tag = _tag_on_face(
@@ -343,7 +369,7 @@ def build_scene(
   <worldbody>
     <geom name="table" type="plane" pos="0 0 {surface - TABLE_DROP_M}" size="2 2 0.1"
           {fric(fx.table)} rgba="0.8 0.8 0.75 1"/>
-    <body name="holder" pos="{_v(*t_base_part[:3, 3])}" quat="{part_q}">
+    <body name="holder" pos="{_v(*t_holder[:3, 3])}" quat="{_quat(t_holder[:3, :3])}">
       {"".join(holder_geoms)}
     </body>
     <body name="hole" pos="{_v(*t_base_hole[:3, 3])}" quat="{_quat(t_base_hole[:3, :3])}">

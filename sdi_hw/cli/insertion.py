@@ -24,6 +24,7 @@ from sdi_hw.cli.run_signals import RunSignals
 from sdi_hw.config.cell import load_cell_config
 from sdi_hw.config.task import Scenario
 from sdi_hw.executive.cell import connect_cell
+from sdi_hw.executive.errors import ScenarioRefused
 from sdi_hw.executive.health import SHARED_HOST
 from sdi_hw.executive.options import CellOptions, run_options
 from sdi_hw.executive.ports import PlanLike
@@ -72,6 +73,13 @@ async def insert_once(
     ``options`` replaces ``run_options`` (with the cell file's ``[executive]`` table) when
     given. ``signals``: SIGINT / SIGTERM abort the run and end it (``RunSignals``)."""
     cfg = None if config is None else load_cell_config(config)
+    if config is not None and getattr(plan, "overridden", None):
+        # A plan past the planner's window (``planner.plan(beyond_window=True)``) is for the
+        # simulated cell only: no real part is risked on what the planner refuses.
+        raise ScenarioRefused(
+            f"scenario {sc.name}: a plan past the planner's window runs on the simulated cell "
+            f"only: {'; '.join(plan.overridden)}"  # type: ignore[union-attr]
+        )
     if options is None:
         options = run_options(None if cfg is None else cfg.executive)
     async with contextlib.AsyncExitStack() as stack:

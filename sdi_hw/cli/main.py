@@ -23,7 +23,7 @@ COMMANDS: dict[str, str] = {
     "fake": "sdi_hw.cli.device",
     "probe": "sdi_hw.cli.device",
     "sim": "sdi_hw.fakes.cell_cli",
-    "trials": "sdi_hw.cli.trials",
+    "trials": "sdi_hw.cli.trials_command",
     "service": "sdi_hw.cli.service",
     "status": "sdi_hw.cli.control",
     "start": "sdi_hw.cli.control",

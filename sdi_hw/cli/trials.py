@@ -38,6 +38,17 @@ FT_NOISE_SCALE = (0.5, 3.0)
 CAMERA_NOISE = (0.5, 3.0)
 OFFSET_MM = 3.0
 FRICTION_SCALE = (0.8, 1.2)
+#: Off the plane (docs/trials.md, each with its source): the arm's positioning error, a
+#: constant offset per trial and each move's own error, each axis within ± 0.05 mm, together
+#: within the paper's ± 0.1 mm (Section V-D: the UR10's repeatability, the manufacturer's);
+#: where the part stands in its holder's play, two fractions in [-1, 1] of what the jaws'
+#: 0.8 mm clearance allows (``fakes.world.scene.part_play``: ± 0.4 mm across its thickness and
+#: ± 0.8 mm / width of yaw, 1.1° for the card). The hole across the plane is base y of the
+#: hole's offset above (both hole orientations); the two pads' friction differ through their
+#: own factors of ``FRICTION_SCALE``.
+ARM_OFFSET_MM = 0.05
+ARM_MOVE_MM = 0.05
+PART_PLAY = 1.0
 #: The issue's goal for all scenarios together (the paper: 154/160 = 96 %).
 GOAL_RATE = 0.96
 
@@ -53,6 +64,8 @@ PAPER: dict[str, dict[str, Any]] = {
     "vertical": {"successes": 20, "of": 20, "regrasp_s": 19.0},
     "expedited": {"successes": 20, "of": 20, "regrasp_s": 2.5},
 }
+#: The paper's lego hole had no side walls (Section V-C): its row stands beside ``lego_open``.
+PAPER["lego_open"] = PAPER["lego"]
 
 
 @dataclass(frozen=True)
@@ -65,9 +78,13 @@ class Draw:
     hole_offset_mm: tuple[float, float]
     friction_scale: tuple[float, float, float]
     seed: int
+    arm_offset_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    arm_move_mm: float = 0.0
+    part_play: tuple[float, float] = (0.0, 0.0)
 
     def sim_args(self) -> list[str]:
         return [
+            *off_plane_args(self),
             "--ft-noise-scale",
             f"{self.ft_noise_scale:.4f}",
             "--camera-noise",
@@ -96,7 +113,27 @@ def draw(rng: np.random.Generator) -> Draw:
         hole_offset_mm=(u(-OFFSET_MM, OFFSET_MM), u(-OFFSET_MM, OFFSET_MM)),
         friction_scale=(u(*FRICTION_SCALE), u(*FRICTION_SCALE), u(*FRICTION_SCALE)),
         seed=int(rng.integers(1, 2**31 - 1)),
+        # Drawn after the rest, so the draws above are those of the same seed before these.
+        arm_offset_mm=(
+            u(-ARM_OFFSET_MM, ARM_OFFSET_MM),
+            u(-ARM_OFFSET_MM, ARM_OFFSET_MM),
+            u(-ARM_OFFSET_MM, ARM_OFFSET_MM),
+        ),
+        arm_move_mm=ARM_MOVE_MM,
+        part_play=(u(-PART_PLAY, PART_PLAY), u(-PART_PLAY, PART_PLAY)),
     )
+
+
+def off_plane_args(d: Draw) -> list[str]:
+    """The off-plane draws as ``sdi sim`` options."""
+    return [
+        "--arm-offset-mm",
+        *(f"{v:.5f}" for v in d.arm_offset_mm),
+        "--arm-move-mm",
+        f"{d.arm_move_mm:.5f}",
+        "--part-play",
+        *(f"{v:.4f}" for v in d.part_play),
+    ]
 
 
 def trial_draw(seed: int, index: int) -> Draw:
@@ -125,6 +162,10 @@ def trial_result(index: int, d: Draw, o: Any) -> dict[str, Any]:
         # this host, and (a failed trial) its arm's last events (a protective stop's cause).
         "host": (o.sim or {}).get("host"),
         "arm_events": None if ok else (o.sim or {}).get("ur_events", [])[-8:],
+        "arm_error": (o.sim or {}).get("arm_error"),
+        # The world's physical cause of a failure and its events' times (fakes/world/causes.py).
+        "cause": None if ok else ((o.sim or {}).get("world") or {}).get("cause"),
+        "cause_events": ((o.sim or {}).get("world") or {}).get("events"),
     }
 
 
@@ -175,7 +216,11 @@ def summarise(name: str, n: int, seed: int, trials: list[dict[str, Any]]) -> dic
         "regrasp_s_mean": statistics.fmean(regrasps) if regrasps else None,
         "cycle_s_mean": statistics.fmean(cycles) if cycles else None,
         "failures": [
-            {"trial": t["trial"], "why": t.get("fault") or t.get("error") or t.get("state")}
+            {
+                "trial": t["trial"],
+                "why": t.get("fault") or t.get("error") or t.get("state"),
+                "cause": t.get("cause"),
+            }
             for t in trials
             if not t["success"]
         ],
@@ -218,7 +263,8 @@ def table(rows: list[dict[str, Any]]) -> str:
         lines.append(f"{'overall':<10} {ours:>7} {'':>9}   {paper:>7}")
     for r in rows:
         for f in r.get("failures", []):
-            lines.append(f"  {r['scenario']} trial {f['trial']}: {f['why']}")
+            cause = f" [{f['cause']}]" if f.get("cause") else ""
+            lines.append(f"  {r['scenario']} trial {f['trial']}: {f['why']}{cause}")
     return "\n".join(lines)
 
 
@@ -266,4 +312,13 @@ def bounds() -> dict[str, Any]:
         "camera_noise_grey": CAMERA_NOISE,
         "offset_mm": [-OFFSET_MM, OFFSET_MM],
         "friction_scale": FRICTION_SCALE,
+        "arm_offset_mm": [-ARM_OFFSET_MM, ARM_OFFSET_MM],
+        "arm_move_mm": [-ARM_MOVE_MM, ARM_MOVE_MM],
+        "part_play": [-PART_PLAY, PART_PLAY],
+        "sources": {
+            "arm_offset_mm + arm_move_mm": "the paper's ± 0.1 mm (Section V-D; UR10 repeatability)",
+            "part_play": "the holder's 0.8 mm jaw clearance (fakes/world/scene.py)",
+            "hole across the plane": "offset_mm in base y (the camera must find it)",
+            "friction_scale": "per pad and G: the paper's friction values are approximate",
+        },
     }

@@ -17,7 +17,9 @@ from sdi_hw.config.task import (
     Thresholds,
     Variants,
     load_scenario,
+    preset_names,
     scenario_names,
+    variant_names,
 )
 
 __all__ = [
@@ -34,5 +36,7 @@ __all__ = [
     "decode_toml",
     "load_cell_config",
     "load_scenario",
+    "preset_names",
     "scenario_names",
+    "variant_names",
 ]

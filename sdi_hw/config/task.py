@@ -64,6 +64,10 @@ class Hole(_Strict, frozen=True, kw_only=True):
     #: Height of the lip that stands for G when ``corner = "extrusion"`` (mm): the planner
     #: places G against its top edge, the simulated cell builds it this tall.
     lip_mm: Pos = 3.0
+    #: Walls on both sides of the hole, across the insertion plane (its z in the paper's
+    #: Fig. 2), that keep the part on the plane; false: none (the paper's lego block: "no
+    #: barriers to keep the lego block from moving sideways", Section V-C).
+    side_walls: bool = True
 
 
 class Friction(_Strict, frozen=True, kw_only=True):
@@ -111,9 +115,11 @@ class Speeds(_Strict, frozen=True, kw_only=True):
     travel_mm_s: Annotated[float, msgspec.Meta(gt=0, le=500)] = 150.0
     approach_mm_s: Annotated[float, msgspec.Meta(gt=0, le=250)] = 50.0
     search_mm_s: Annotated[float, msgspec.Meta(gt=0, le=50)] = 5.0
-    tilt_deg_s: Annotated[float, msgspec.Meta(gt=0, le=90)] = 10.0
-    regrasp_deg_s: Annotated[float, msgspec.Meta(gt=0, le=90)] = 4.0
-    tuck_deg_s: Annotated[float, msgspec.Meta(gt=0, le=90)] = 10.0
+    #: The primitives' rates: at most the UR10's wrist joints' 180 deg/s (the simulated cell's
+    #: ``MOCAP_MAX_RATE_RAD_S``), so a speed sweep can go past the expedited profile.
+    tilt_deg_s: Annotated[float, msgspec.Meta(gt=0, le=180)] = 10.0
+    regrasp_deg_s: Annotated[float, msgspec.Meta(gt=0, le=180)] = 4.0
+    tuck_deg_s: Annotated[float, msgspec.Meta(gt=0, le=180)] = 10.0
     accel_mm_s2: Annotated[float, msgspec.Meta(gt=0, le=2000)] = 500.0
 
 
@@ -178,9 +184,23 @@ def _presets() -> dict[str, Any]:
     return tomllib.loads(text)
 
 
+#: Tables of ``scenarios.toml`` that are not rows.
+_NOT_ROWS = ("defaults", "variant")
+
+
 def scenario_names() -> list[str]:
     """Names of the built-in scenarios (Table I rows), in the paper's order."""
-    return [k for k in _presets() if k != "defaults"]
+    return [k for k in _presets() if k not in _NOT_ROWS]
+
+
+def variant_names() -> list[str]:
+    """Names of the built-in variants of a row (``[variant.NAME]``: the lego's open hole)."""
+    return list(_presets().get("variant", {}))
+
+
+def preset_names() -> list[str]:
+    """Every name ``load_scenario`` takes: the rows, then the variants."""
+    return scenario_names() + variant_names()
 
 
 def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
@@ -198,9 +218,14 @@ def load_scenario(
 ) -> Scenario:
     """A built-in scenario by name, with optional nested overrides (validated together)."""
     presets = _presets()
-    if name not in presets or name == "defaults":
-        raise ConfigError(f"unknown scenario {name!r}: choose one of {', '.join(scenario_names())}")
-    data = _merge(presets.get("defaults", {}), presets[name])
+    variants = presets.get("variant", {})
+    if name in variants:
+        extra = {k: v for k, v in variants[name].items() if k != "of"}
+        data = _merge(_merge(presets.get("defaults", {}), presets[variants[name]["of"]]), extra)
+    elif name in presets and name not in _NOT_ROWS:
+        data = _merge(presets.get("defaults", {}), presets[name])
+    else:
+        raise ConfigError(f"unknown scenario {name!r}: choose one of {', '.join(preset_names())}")
     data["name"] = name
     if overrides:
         data = _merge(data, overrides)

@@ -1,0 +1,112 @@
+"""Why a part was not inserted: the physical cause, from the world's contact state over the run.
+
+:class:`CauseTracker` follows the part from its first contact with the hole while held (contact
+G) to the release, one :class:`Sample` at a time (the world feeds it every ``EVERY_STEPS``
+steps, from MuJoCo's contacts and the part's pose), and latches the first time of each event:
+
+- ``slid at G``: the part's lower tip moved along the floor more than ``SLID_MM`` from where it
+  first touched (the lego's push-slide is 2 mm, the dry cell's spring push 4 mm towards G,
+  inside the wall: neither is a slide away from it);
+- ``lost contact at G``: held, no contact with the hole for ``LOST_S``;
+- ``part left the plane``: its lower tip's centre moved across the insertion plane (the hole
+  frame's y, the paper's Fig. 2 z) more than ``PLANE_MM`` from where it first touched, or its
+  width axis turned out of the hole's more than ``PLANE_DEG``;
+- ``part dropped``: the grasp ended in a slip (``verdicts.GraspTracker``);
+- ``jammed``: the hole pushed on the part with more than ``JAM_N`` for ``JAM_S``.
+
+A failed run's cause is its earliest event (the ones after it follow from it); none: ``None``
+with the events empty (a fault before contact G, say). The thresholds are this module's
+choices, fixed before any trial ran, each well above what a successful run shows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sdi_hw.fakes.world.base import Array
+
+CAUSES = ("slid at G", "lost contact at G", "part left the plane", "part dropped", "jammed")
+#: The world samples the contact state every this many steps (100 Hz at 2 ms).
+EVERY_STEPS = 5
+SLID_MM = 3.0
+LOST_S = 0.1
+PLANE_MM = 3.0
+PLANE_DEG = 10.0
+JAM_N = 50.0
+JAM_S = 0.2
+
+
+@dataclass(frozen=True)
+class Sample:
+    """The world's state at one time: the part frame in the hole frame (origin at G, x along
+    the floor, y across the plane, z out of the hole), whether the part touches any of the
+    hole's geoms and how hard (N), and the grasp (``GraspTracker``'s flags)."""
+
+    t_s: float
+    part_in_hole: Array
+    touches_hole: bool
+    hole_force_n: float
+    grasped: bool
+    slipped: bool
+
+
+class CauseTracker:
+    """The first time of each event of ``CAUSES`` (world thread, or a test's synthetic trace)."""
+
+    def __init__(self) -> None:
+        self.events: dict[str, float] = {}
+        self._ref: tuple[float, float] | None = None  # tip x and centre y at first contact (m)
+        self._last_touch = 0.0
+        self._jam_since: float | None = None
+        self._done = False
+
+    def update(self, s: Sample) -> None:
+        if self._done:
+            return
+        if s.slipped:
+            self._latch("part dropped", s.t_s)
+        if not s.grasped:
+            if self._ref is not None:
+                self._done = True  # released (or dropped): the insertion's contacts are over
+            return
+        tip_x = float(s.part_in_hole[0, 3])
+        centre_y = float(s.part_in_hole[1, 3])  # the lower tip's centre, across the plane
+        if self._ref is None:
+            if s.touches_hole:
+                self._ref = (tip_x, centre_y)
+                self._last_touch = s.t_s
+            return
+        if s.touches_hole:
+            self._last_touch = s.t_s
+        elif s.t_s - self._last_touch >= LOST_S:
+            self._latch("lost contact at G", self._last_touch)
+        if tip_x - self._ref[0] > SLID_MM / 1e3:
+            self._latch("slid at G", s.t_s)
+        width_axis_out = abs(float(s.part_in_hole[1, 1]))  # part y along hole y: 1 on the plane
+        if abs(centre_y - self._ref[1]) > PLANE_MM / 1e3 or width_axis_out < np.cos(
+            np.radians(PLANE_DEG)
+        ):
+            self._latch("part left the plane", s.t_s)
+        if s.hole_force_n > JAM_N:
+            self._jam_since = s.t_s if self._jam_since is None else self._jam_since
+            if s.t_s - self._jam_since >= JAM_S:
+                self._latch("jammed", self._jam_since)
+        else:
+            self._jam_since = None
+
+    def _latch(self, cause: str, t_s: float) -> None:
+        self.events.setdefault(cause, t_s)
+
+    def cause(self, inserted: bool) -> str | None:
+        """The failure's cause: the earliest event; None for an inserted part or no event."""
+        if inserted or not self.events:
+            return None
+        return min(self.events, key=lambda k: self.events[k])
+
+    def report(self, inserted: bool) -> dict[str, object]:
+        return {
+            "cause": self.cause(inserted),
+            "events": {k: round(v, 3) for k, v in sorted(self.events.items(), key=lambda x: x[1])},
+        }
