@@ -369,7 +369,7 @@ class SimCell:
                 "part_dropped": bool(s.part_dropped),
                 "part_grasped": bool(s.part_grasped),
                 # Why it was not inserted, from the contacts over the run (``world.causes``).
-                **self.world.cause_report(bool(s.part_inserted)),
+                **self.world.cause_report(bool(s.part_inserted), bool(s.part_dropped)),
                 # The part's frame (lower tip) in the physical TCP's frame: how it sits in the
                 # hand at the end.
                 "part_in_tcp": [float(v) for v in matrix_to_pose(invert(tcp) @ part)],

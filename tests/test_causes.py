@@ -80,6 +80,15 @@ def test_a_slip_is_part_dropped_and_nothing_after_the_release_counts() -> None:
     assert set(tr.events) == {"part dropped"}
 
 
+def test_a_slip_before_g_is_no_event_but_a_part_left_dropped_is_dropped() -> None:
+    tr = CauseTracker()
+    held = {"part_in_hole": pose(y_mm=90), "touches_hole": False, "hole_force_n": 0.0}
+    tr.update(Sample(0.0, **held, grasped=False, slipped=True))
+    tr.update(Sample(0.1, **held, grasped=True, slipped=False))  # the fingers have it again
+    assert tr.events == {} and tr.cause(False) is None
+    assert tr.cause(inserted=False, dropped=True) == "part dropped"
+
+
 def test_a_sustained_push_is_jammed_and_a_spike_is_not() -> None:
     spike = trace([{"hole_force_n": JAM_N + 20}] * round(0.5 * JAM_S / DT))
     assert spike.events == {}

@@ -21,6 +21,7 @@ from sdi_hw.planner import plan
 THETA_TRACK_DEG = 1.5
 #: The paper aborts beyond 60 N (Thresholds.max_force_n); the world must stay under it on a
 #: feasible plan, the tuck included (finger #2 backs off as the card's end slides down it).
+THETA0_80_CAUSE = "slid at G"  # the card slides off G when the regrasp loses closure
 MAX_FORCE_N = 60.0
 
 
@@ -74,3 +75,6 @@ def test_theta0_far_too_large_for_the_friction_does_not_end_inserted(
     result = drive.run_insertion(world, poses)
     assert result.inserted == inserted
     assert result.dropped != inserted  # at 80° the card leaves the hand during the regrasp
+    # The world's cause (fakes/world/causes.py): none at 30°; at 80°, what lost the card.
+    cause = world.cause_report(result.inserted, result.dropped)["cause"]
+    assert cause == (None if inserted else THETA0_80_CAUSE), world.cause_report(False)

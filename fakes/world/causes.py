@@ -11,12 +11,18 @@ steps, from MuJoCo's contacts and the part's pose), and latches the first time o
 - ``part left the plane``: its lower tip's centre moved across the insertion plane (the hole
   frame's y, the paper's Fig. 2 z) more than ``PLANE_MM`` from where it first touched, or its
   width axis turned out of the hole's more than ``PLANE_DEG``;
-- ``part dropped``: the grasp ended in a slip (``verdicts.GraspTracker``);
+- ``part dropped``: after contact G, the grasp ended in a slip (``verdicts.GraspTracker``; a
+  slip before G that the fingers recover from is none; one they do not ends ``dropped``);
 - ``jammed``: the hole pushed on the part with more than ``JAM_N`` for ``JAM_S``.
 
-A failed run's cause is its earliest event (the ones after it follow from it); none: ``None``
-with the events empty (a fault before contact G, say). The thresholds are this module's
-choices, fixed before any trial ran, each well above what a successful run shows.
+A failed run's cause is its earliest event (the ones after it follow from it); with none, a
+part the world finds dropped was ``part dropped`` before G, and otherwise ``None`` (a fault
+before contact G, say). The thresholds are this module's choices, fixed before any trial ran.
+Checked on the card driven along its plan (direct drive,
+``tests/test_world_insertion.py``): inserted at θ0 = 30° with no event but ``jammed`` (the
+tuck, which direct drive pushes without the executive's 60 N limit, held > 50 N at 36.0 s);
+at θ0 = 80° ``slid at G`` at 31.9 s, then ``jammed``. So ``jammed`` is not yet known to stay
+clear of a successful run under the executive; it names a failure only when it came first.
 """
 
 from __future__ import annotations
@@ -65,10 +71,10 @@ class CauseTracker:
     def update(self, s: Sample) -> None:
         if self._done:
             return
-        if s.slipped:
-            self._latch("part dropped", s.t_s)
         if not s.grasped:
             if self._ref is not None:
+                if s.slipped:
+                    self._latch("part dropped", s.t_s)
                 self._done = True  # released (or dropped): the insertion's contacts are over
             return
         tip_x = float(s.part_in_hole[0, 3])
@@ -99,14 +105,17 @@ class CauseTracker:
     def _latch(self, cause: str, t_s: float) -> None:
         self.events.setdefault(cause, t_s)
 
-    def cause(self, inserted: bool) -> str | None:
-        """The failure's cause: the earliest event; None for an inserted part or no event."""
-        if inserted or not self.events:
+    def cause(self, inserted: bool, dropped: bool = False) -> str | None:
+        """The failure's cause: the earliest event; a part that never reached G and lies
+        dropped: ``part dropped``; None for an inserted part or no event."""
+        if inserted:
             return None
+        if not self.events:
+            return "part dropped" if dropped else None
         return min(self.events, key=lambda k: self.events[k])
 
-    def report(self, inserted: bool) -> dict[str, object]:
+    def report(self, inserted: bool, dropped: bool = False) -> dict[str, object]:
         return {
-            "cause": self.cause(inserted),
+            "cause": self.cause(inserted, dropped),
             "events": {k: round(v, 3) for k, v in sorted(self.events.items(), key=lambda x: x[1])},
         }

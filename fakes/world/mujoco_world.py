@@ -245,10 +245,10 @@ class MujocoWorld:
         with self._lock:
             return {k: v.copy() for k, v in self._pub_part_forces.items()}
 
-    def cause_report(self, inserted: bool) -> dict[str, object]:
+    def cause_report(self, inserted: bool, dropped: bool = False) -> dict[str, object]:
         """The failure's physical cause and the events' first times (``causes``)."""
         with self._lock:
-            return self.causes.report(inserted)
+            return self.causes.report(inserted, dropped)
 
     def stats(self) -> StepStats:
         with self._lock:
