@@ -131,3 +131,26 @@ def test_an_unknown_scenario_names_the_variants_too() -> None:
         load_scenario("lego_shut")
     with pytest.raises(ConfigError, match="side_walls"):
         load_scenario("card", {"hole": {"side_walls": "no"}})
+
+
+async def test_the_simulated_cell_applies_a_draw_and_reports_it() -> None:
+    """A trial's draw on a running cell (no drivers): the arm's error applied in the world, the
+    open hole built as the option says, and the final report's cause and error."""
+    import asyncio
+
+    from sdi_hw.fakes.cell import SimCell
+
+    d = tr.trial_draw(5, 0)
+    v = Variation(
+        arm_offset_mm=d.arm_offset_mm,
+        arm_move_mm=d.arm_move_mm,
+        part_play=d.part_play,
+        side_walls=False,
+        seed=d.seed,
+    )
+    async with asyncio.timeout(60), SimCell("lego", variation=v) as cell:
+        m = cell.world.model
+        assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "hole_wall_left") == -1
+        report = cell.final_report()
+    assert report["arm_error"]["offset_mm"] == pytest.approx(list(d.arm_offset_mm), abs=1e-3)
+    assert report["world"]["cause"] is None and report["world"]["events"] == {}

@@ -89,6 +89,8 @@ class MujocoWorld:
         # The hole's geoms (its body and the spring terminal's, below it): contact G's state.
         b_hole = name(m, mujoco.mjtObj.mjOBJ_BODY, "hole")
         self._hole_geoms = [g for g in range(m.ngeom) if m.body_rootid[m.geom_bodyid[g]] == b_hole]
+        self._is_hole = np.zeros(m.ngeom, dtype=bool)
+        self._is_hole[self._hole_geoms] = True
         self._hole_names = {
             mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in self._hole_geoms
         }
@@ -353,9 +355,11 @@ class MujocoWorld:
                 self._stepper.counted(elapsed)
 
     def _sample_causes(self, pairs: Array, part: Array, forces: dict[str, Array]) -> None:
-        on_part = pairs[(pairs == self._g_part).any(axis=1)]
-        touches = bool(np.isin(on_part, self._hole_geoms).any())
-        push = sum((f for k, f in forces.items() if k in self._hole_names), np.zeros(3))
+        touches = bool(self._is_hole[pairs[(pairs == self._g_part).any(axis=1)]].any())
+        push = np.zeros(3)
+        for k, f in forces.items():
+            if k in self._hole_names:
+                push += f
         g = self._grasp
         sample = Sample(
             float(self.data.time),
