@@ -12,8 +12,9 @@ import numpy as np
 
 from sdi_hw.config import preset_names
 from sdi_hw.errors import ConfigError
-from sdi_hw.fakes.cell import SimCell, Variation, load_faults
+from sdi_hw.fakes.cell import SimCell, load_faults
 from sdi_hw.fakes.ur.models import DEFAULT_MODEL, MODELS
+from sdi_hw.fakes.variation import Variation
 from sdi_hw.geometry import matrix_to_pose
 from sdi_hw.output import emit_json, progress
 from sdi_hw.threads import share_gil_for_realtime
@@ -34,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser, name: str = "sim") -> None:
         "--config-out", help="write the drivers' cell configuration for these endpoints here"
     )
     parser.add_argument("--json", action="store_true", help="print the endpoints as one JSON line")
-    v = parser.add_argument_group("variation (sdi trials; see sdi_hw.fakes.cell.Variation)")
+    v = parser.add_argument_group("variation (sdi trials; see sdi_hw.fakes.variation.Variation)")
     v.add_argument("--ft-noise-scale", type=float, default=1.0, help="FT 300 noise factor")
     v.add_argument("--camera-noise", type=float, default=1.0, help="webcam noise σ (grey levels)")
     v.add_argument("--part-offset-mm", type=float, nargs=2, default=(0.0, 0.0), metavar=("X", "Y"))

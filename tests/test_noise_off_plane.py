@@ -11,7 +11,7 @@ from sdi_hw.cli import trials as tr
 from sdi_hw.config import load_scenario, scenario_names, variant_names
 from sdi_hw.errors import ConfigError
 from sdi_hw.fakes import cell_cli
-from sdi_hw.fakes.cell import Variation
+from sdi_hw.fakes.variation import Variation
 from sdi_hw.fakes.world.arm_error import MOVE_GAP_S, SLEW_M_S, ArmError, ArmErrorSpec
 from sdi_hw.fakes.world.contact import load_contact_params
 from sdi_hw.fakes.world.mujoco_world import MujocoWorld
