@@ -16,7 +16,7 @@ from __future__ import annotations
 import asyncio
 import shutil
 import tempfile
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +33,7 @@ from sdi_hw.fakes.robotiq.ft300_fake import DEFAULT_BIAS, NOISE, FakeFT300
 from sdi_hw.fakes.robotiq.gripper_fake import FakeGripper
 from sdi_hw.fakes.ur.controller import FakeURController
 from sdi_hw.fakes.ur.models import DEFAULT_MODEL
+from sdi_hw.fakes.variation import Variation
 from sdi_hw.fakes.webcam.fake import WebcamFake
 from sdi_hw.fakes.webcam.render import RenderSettings
 from sdi_hw.fakes.webcam.scene import camera_facing, flange_for_camera
@@ -59,44 +60,6 @@ SIM_WATCHDOG_S = 1.0
 REPORTED_UR_EVENTS = frozenset(
     {"motion_start", "motion_end", "decel_start", "at_rest", "protective_stop", "estop", "watchdog"}
 )
-
-
-@dataclass(frozen=True)
-class Variation:
-    """How one simulated cell differs from the nominal one (``sdi trials`` draws these).
-
-    Sensing noise: the FT 300's Gaussian noise times ``ft_noise_scale`` and the webcam's
-    sensor noise (grey levels). Positioning error: the part holder and the hole stand this far
-    (mm, base x and y) from their nominal places (the camera finds them; nothing else is told).
-    Friction: the world's mu_a, mu_b, mu_g are the scenario's times these factors (the planner
-    keeps the nominal values, as it would with a real part).
-    """
-
-    ft_noise_scale: float = 1.0
-    camera_noise: float = 1.0
-    part_offset_mm: tuple[float, float] = (0.0, 0.0)
-    hole_offset_mm: tuple[float, float] = (0.0, 0.0)
-    friction_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    seed: int = 300
-
-    def layout(self, base: CellLayout | None = None) -> CellLayout:
-        lay = base or CellLayout()
-        px, py = (v / 1000 for v in self.part_offset_mm)
-        hx, hy = (v / 1000 for v in self.hole_offset_mm)
-        home = lay.part_home
-        return replace(
-            lay,
-            part_home=(home[0] + px, home[1] + py, home[2]),
-            hole_corner_xy=(lay.hole_corner_xy[0] + hx, lay.hole_corner_xy[1] + hy),
-            wall_corner=(lay.wall_corner[0], lay.wall_corner[1] + hy, lay.wall_corner[2]),
-        )
-
-    def world_scenario(self, name: str) -> Any:
-        f = load_scenario(name).friction
-        a, b, g = self.friction_scale
-        return load_scenario(
-            name, {"friction": {"mu_a": f.mu_a * a, "mu_b": f.mu_b * b, "mu_g": f.mu_g * g}}
-        )
 
 
 class SimCell:
@@ -135,7 +98,8 @@ class SimCell:
             self.truth = draw_truth(perturb, self.nominal)
             world_layout = self.truth.layout(nominal_layout)
         t = self.truth
-        self.world = MujocoWorld(world_sc, layout=world_layout, params=params)
+        arm = v.arm_error() if variation else None
+        self.world = MujocoWorld(world_sc, layout=world_layout, params=params, arm_error=arm)
         self.ur = FakeURController(self.world, model=model)
         # Stable paths for the serial devices (as udev's symlinks on a real cell): a replugged
         # fake's new pty keeps the path the drivers were given (the fault campaign's retries).
@@ -313,6 +277,8 @@ class SimCell:
                 "part_inserted": bool(s.part_inserted),
                 "part_dropped": bool(s.part_dropped),
                 "part_grasped": bool(s.part_grasped),
+                # Why it was not inserted, from the contacts over the run (``world.causes``).
+                **self.world.cause_report(bool(s.part_inserted), bool(s.part_dropped)),
                 # The part's frame (lower tip) in the physical TCP's frame: how it sits in the
                 # hand at the end.
                 "part_in_tcp": [float(v) for v in matrix_to_pose(invert(tcp) @ part)],
@@ -320,6 +286,8 @@ class SimCell:
             "ur_events": events,
             # Every fault hook called (``t`` monotonic, ``state`` the executive's then).
             "faults_fired": self.scheduler.fired_json(),
+            # The arm's positioning error as the world applied it (None: none drawn).
+            "arm_error": None if self.world.arm_error is None else self.world.arm_error.report(),
             # How well the simulated cell kept real time on this host (a real cell's devices
             # run on their own CPUs): the FT 300's longest gap between frames, the controller's
             # longest stall (cycles it could not run in time), the world's re-anchorings.

@@ -10,11 +10,12 @@ from pathlib import Path
 
 import numpy as np
 
-from sdi_hw.config import scenario_names
+from sdi_hw.config import preset_names
 from sdi_hw.errors import ConfigError
-from sdi_hw.fakes.cell import SimCell, Variation
+from sdi_hw.fakes.cell import SimCell
 from sdi_hw.fakes.faults import load_faults
 from sdi_hw.fakes.ur.models import DEFAULT_MODEL, MODELS
+from sdi_hw.fakes.variation import Variation
 from sdi_hw.gc_pauses import freeze_setup_heap
 from sdi_hw.geometry import matrix_to_pose
 from sdi_hw.output import emit_json, progress
@@ -24,7 +25,7 @@ HELP = "start the simulated cell: every device fake around one MuJoCo world"
 
 
 def add_arguments(parser: argparse.ArgumentParser, name: str = "sim") -> None:
-    parser.add_argument("--scenario", default="card", choices=scenario_names())
+    parser.add_argument("--scenario", default="card", choices=preset_names())
     parser.add_argument("--faults", help="TOML file scheduling fault hooks (see docs/world.md)")
     parser.add_argument(
         "--model",
@@ -41,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser, name: str = "sim") -> None:
         action="store_true",
         help="give the 2F and FT 300 ptys symlinked paths that survive a replug fault",
     )
-    v = parser.add_argument_group("variation (sdi trials; see sdi_hw.fakes.cell.Variation)")
+    v = parser.add_argument_group("variation (sdi trials; see sdi_hw.fakes.variation.Variation)")
     v.add_argument("--ft-noise-scale", type=float, default=1.0, help="FT 300 noise factor")
     v.add_argument("--camera-noise", type=float, default=1.0, help="webcam noise σ (grey levels)")
     v.add_argument("--part-offset-mm", type=float, nargs=2, default=(0.0, 0.0), metavar=("X", "Y"))
@@ -49,7 +50,19 @@ def add_arguments(parser: argparse.ArgumentParser, name: str = "sim") -> None:
     v.add_argument(
         "--friction-scale", type=float, nargs=3, default=(1.0, 1.0, 1.0), metavar=("A", "B", "G")
     )
-    v.add_argument("--seed", type=int, default=300, help="the FT 300 noise generator's seed")
+    v.add_argument("--seed", type=int, default=300, help="the noise generators' seed")
+    v.add_argument(
+        "--arm-offset-mm", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("X", "Y", "Z")
+    )
+    v.add_argument("--arm-move-mm", type=float, default=0.0, help="each move's error bound")
+    v.add_argument(
+        "--side-walls",
+        choices=("true", "false"),
+        help="build the hole with or without its walls across the plane (default: the scenario's)",
+    )
+    v.add_argument(
+        "--part-play", type=float, nargs=2, default=(0.0, 0.0), metavar=("OFFSET", "YAW")
+    )
     p = parser.add_argument_group("hidden truth (calibration; see sdi_hw.fakes.perturb)")
     p.add_argument(
         "--perturb",
@@ -125,6 +138,10 @@ def run(args: argparse.Namespace) -> int:
         hole_offset_mm=tuple(args.hole_offset_mm),
         friction_scale=tuple(args.friction_scale),
         seed=args.seed,
+        arm_offset_mm=tuple(args.arm_offset_mm),
+        arm_move_mm=args.arm_move_mm,
+        part_play=tuple(args.part_play),
+        side_walls=None if args.side_walls is None else args.side_walls == "true",
     )
     cell = SimCell(
         args.scenario,
