@@ -36,6 +36,7 @@ from sdi_hw.errors import ConfigError
 from sdi_hw.fakes.perturb import CellTruth, draw_truth, nominal_of
 from sdi_hw.fakes.robotiq.ft300_fake import DEFAULT_BIAS, NOISE, FakeFT300
 from sdi_hw.fakes.robotiq.gripper_fake import FakeGripper
+from sdi_hw.fakes.ur.cli import STANDARD
 from sdi_hw.fakes.ur.controller import FakeURController
 from sdi_hw.fakes.ur.models import DEFAULT_MODEL
 from sdi_hw.fakes.webcam.fake import WebcamFake
@@ -177,6 +178,7 @@ class SimCell:
         variation: Variation | None = None,
         perturb: int | None = None,
         model: str = DEFAULT_MODEL,
+        host: str | None = None,
     ) -> None:
         self.scenario = load_scenario(scenario)
         self.variation = v = variation or Variation()
@@ -194,7 +196,13 @@ class SimCell:
             world_layout = self.truth.layout(nominal_layout)
         t = self.truth
         self.world = MujocoWorld(world_sc, layout=world_layout, params=params)
-        self.ur = FakeURController(self.world, model=model)
+        # ``host``: the arm on a real controller's ports at that (loopback) address, for
+        # clients that dial fixed ports (ur_rtde); else on OS-chosen ports of 127.0.0.1.
+        self.ur = (
+            FakeURController(self.world, model=model)
+            if host is None
+            else FakeURController(self.world, model=model, host=host, ports=dict(STANDARD))
+        )
         self.gripper = FakeGripper(
             self.world,
             model=self.scenario.gripper.model,
@@ -392,7 +400,7 @@ class SimCell:
             f'scenario = "{self.scenario.name}"',
             "",
             "[ur]",
-            'host = "127.0.0.1"',
+            f'host = "{self.ur.host}"',
             f'model = "{self.ur.model.name}"',
             f"rtde_port = {ur['rtde']}",
             f"primary_port = {ur['primary']}",

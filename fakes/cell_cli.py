@@ -31,6 +31,12 @@ def add_arguments(parser: argparse.ArgumentParser, name: str = "sim") -> None:
         help=f"the arm (default {DEFAULT_MODEL}; UR10 is the CB3 one, on software 3.x)",
     )
     parser.add_argument(
+        "--host",
+        help="serve the arm on a real controller's ports (RTDE 30004, primary 30001-3, "
+        "dashboard 29999) at this loopback address, e.g. 127.0.0.2, for clients that dial "
+        "fixed ports (ur_rtde); default: OS-chosen ports on 127.0.0.1",
+    )
+    parser.add_argument(
         "--config-out", help="write the drivers' cell configuration for these endpoints here"
     )
     parser.add_argument("--json", action="store_true", help="print the endpoints as one JSON line")
@@ -107,7 +113,12 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
     )
     cell = SimCell(
-        args.scenario, faults=faults, variation=variation, perturb=args.perturb, model=args.model
+        args.scenario,
+        faults=faults,
+        variation=variation,
+        perturb=args.perturb,
+        model=args.model,
+        host=args.host,
     )
     share_gil_for_realtime()  # the stepper thread must not hold the controller's cycle back
     return asyncio.run(serve(cell, args.json, args.config_out, args.truth_out))

@@ -24,7 +24,7 @@ WAIT = 5.0
 CHILD_TIMEOUT_S = 30.0
 
 
-async def run_child(script: str, *args: str) -> Any:
+async def run_child(script: str, *args: str, timeout_s: float = CHILD_TIMEOUT_S) -> Any:
     """Run ``script`` in a child Python; it must exit 0 and print one JSON value."""
     proc = await asyncio.create_subprocess_exec(
         sys.executable,
@@ -35,7 +35,7 @@ async def run_child(script: str, *args: str) -> Any:
         stderr=asyncio.subprocess.PIPE,
     )
     try:
-        async with asyncio.timeout(CHILD_TIMEOUT_S):
+        async with asyncio.timeout(timeout_s):
             out, err = await proc.communicate()
     except TimeoutError:
         proc.kill()

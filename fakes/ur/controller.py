@@ -21,6 +21,7 @@ import numpy as np
 from sdi_hw.fakes.ur import kinematics
 from sdi_hw.fakes.ur import primary_codec as pc
 from sdi_hw.fakes.ur.clock import CycleClock
+from sdi_hw.fakes.ur.compliance import Compliance
 from sdi_hw.fakes.ur.dashboard import DashboardServer
 from sdi_hw.fakes.ur.errors import IKError, ModelError
 from sdi_hw.fakes.ur.eventlog import EventLog
@@ -109,6 +110,8 @@ class FakeURController:
         self.tcp_matrix = np.eye(4)
         self.payload_kg = float(getattr(getattr(self.world, "p", None), "tool_mass_kg", 0.0))
         self.payload_cog = [0.0, 0.0, 0.0]
+        self.payload_inertia = [0.0] * 6
+        self.gravity = [0.0, 0.0, 9.82]  # set_gravity: the direction of "up"
         self.q = self._initial_q()
         self.qd = np.zeros(6)
         self.qdd = np.zeros(6)
@@ -117,7 +120,12 @@ class FakeURController:
         self.tcp_twist = np.zeros(6)
         self.tcp_force = np.zeros(6)
         self.raw_wrench = np.zeros(6)
+        #: ``zero_ftsensor``'s offset (base frame); ``ft_rtde_input_enable`` on.
+        self.ft_zero = np.zeros(6)
+        self.external_ft = False
         self.motion: Motion = Idle()
+        #: Force mode, teach mode, freedrive (``compliance.py``); off until a program asks.
+        self.compliance = Compliance()
         self._published_q: np.ndarray | None = None
         self.at_rest = True
         self.speed_fraction = 1.0
@@ -219,6 +227,8 @@ class FakeURController:
     def _step(self) -> None:
         self.programs.step()
         self._step_motion()
+        if self.compliance.mode is not None:
+            self._step_compliance()
         self._publish_world()
         self.log.cycles.append(
             time.monotonic(), self.timestamp, self.q, self.qd, self.tcp_pose, self.tcp_twist
@@ -277,6 +287,26 @@ class FakeURController:
                 self.log.add("motion_end", self.timestamp, kind=m.kind)
             self.motion = Idle()
 
+    def _step_compliance(self) -> None:
+        """Displace the arm along the compliant axes by the wrench it feels (after the
+        motion's own step: a motion keeps the other axes)."""
+        s = self.safety
+        if s.robot_mode != _RUNNING or s.safety_mode not in MOTION_ALLOWED:
+            return
+        tcp = self.kinematics.forward(self.q) @ self.tcp_matrix
+        try:
+            q_new = self.compliance.step(
+                self.q, tcp, self.tcp_matrix, self.tcp_force, self._dt_step, self.kinematics
+            )
+        except IKError:
+            self.compliance.end()
+            self.safety.protective_stop("inverse kinematics failed in force mode")
+            return
+        if q_new is not self.q:
+            self.qd = self.qd + (q_new - self.q) / self._dt_step
+            self.q = q_new
+            self.at_rest = False
+
     def _publish_world(self) -> None:
         # forward kinematics, the twist and the world's (validating) pose push only when q moved
         if self._published_q is None or not np.array_equal(self._published_q, self.q):
@@ -308,7 +338,9 @@ class FakeURController:
             self.tcp_twist = np.zeros(6)
         flange = self.flange_matrix
         self.raw_wrench = np.asarray(self.world.wrist_wrench(), float)
-        self.tcp_force = tcp_force_base(self.raw_wrench, flange[:3, :3], self.payload_kg)
+        # ft_rtde_input_enable: the RTDE input external_force_torque replaces the sensor
+        sensed = self.raw_wrench if not self.external_ft else self.registers.external_wrench()
+        self.tcp_force = tcp_force_base(sensed, flange[:3, :3], self.payload_kg) - self.ft_zero
         fx_, fy_, fz_ = self.tcp_force[:3].tolist()
         if math.sqrt(fx_ * fx_ + fy_ * fy_ + fz_ * fz_) > self.force_limit_n:
             self.safety.protective_stop("force limit")  # a no-op outside NORMAL
@@ -352,7 +384,13 @@ class FakeURController:
         self.tcp_pose = kinematics.matrix_to_pose(self.flange_matrix @ self.tcp_matrix)
 
     def zero_ft(self) -> None:
-        return None
+        """``zero_ftsensor()``: later readings are relative to this one."""
+        self.ft_zero = self.ft_zero + self.tcp_force
+
+    def use_external_ft(self, on: bool) -> None:
+        """``ft_rtde_input_enable``: the wrench from the RTDE input ``external_force_torque``
+        (what an external sensor measures, flange frame), or from the built-in sensor."""
+        self.external_ft = on
 
     def textmsg(self, text: str) -> None:
         self.log.add("textmsg", self.timestamp, text=text)

@@ -15,6 +15,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from sdi_hw.fakes.ur.compliance import Compliance
 from sdi_hw.fakes.ur.eventlog import EventLog
 from sdi_hw.fakes.ur.kinematics import Kinematics
 from sdi_hw.fakes.ur.models import RobotModel
@@ -133,12 +134,14 @@ class Watchdogs(Protocol):
     def set_watchdog(self, name: str, freq: float, action: str) -> None: ...
 
 
-class ScriptHost(ArmState, Protocol):
+class ScriptHost(ArmState, Clocked, Protocol):
     """What the URScript built-ins use: the arm's state, its motion commands, the registers."""
 
     payload_kg: float
     payload_cog: list[float]
     digital_out: int
+    gravity: list[float]
+    payload_inertia: list[float]
 
     @property
     def dt(self) -> float: ...
@@ -163,6 +166,9 @@ class ScriptHost(ArmState, Protocol):
     def begin_stop(self, a: float, tool_space: bool, cause: str) -> None: ...
     def set_tcp(self, pose: np.ndarray) -> None: ...
     def zero_ft(self) -> None: ...
+    def use_external_ft(self, on: bool) -> None: ...
+    @property
+    def compliance(self) -> Compliance: ...
     def textmsg(self, text: str) -> None: ...
 
 

@@ -12,6 +12,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from sdi_hw.fakes.ur.ports import Clocked
 
 #: Register counts of each kind (the same for inputs and outputs).
@@ -39,6 +41,8 @@ class RegisterBank:
         self.release_delay_s = release_delay_s
         self.in_int = [0] * N_INT_REGISTERS
         self.in_double = [0.0] * N_DOUBLE_REGISTERS
+        #: The RTDE input ``external_force_torque`` (flange frame; ``ft_rtde_input_enable``).
+        self.external_ft = [0.0] * 6
         self.in_bool = [False] * N_BIT_REGISTERS
         self.out_int = [0] * N_INT_REGISTERS
         self.out_double = [0.0] * N_DOUBLE_REGISTERS
@@ -67,6 +71,10 @@ class RegisterBank:
         else:
             release()
 
+    def external_wrench(self) -> np.ndarray:
+        """The RTDE input ``external_force_torque`` as sent last (flange frame)."""
+        return np.array(self.external_ft)
+
     def apply_inputs(self, names: list[str], values: list[Any], recipe_id: int) -> None:
         """One input package: write the registers and the speed slider it carries."""
         now = time.monotonic()
@@ -86,6 +94,8 @@ class RegisterBank:
             elif n == "input_bit_registers32_to_63":
                 for i in range(32):
                     self.in_bool[32 + i] = bool(v >> i & 1)
+            elif n == "external_force_torque":
+                self.external_ft = [float(x) for x in v]
             elif n == "speed_slider_mask":
                 slider_mask = v
             elif n == "speed_slider_fraction":

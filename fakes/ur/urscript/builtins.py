@@ -18,34 +18,17 @@ from sdi_hw.fakes.ur.errors import IKError
 from sdi_hw.fakes.ur.motion import JointMove, LinearMove, Motion, Servo, SpeedJ, SpeedL
 from sdi_hw.fakes.ur.ports import ScriptHost
 from sdi_hw.fakes.ur.registers import N_BIT_REGISTERS, N_DOUBLE_REGISTERS, N_INT_REGISTERS
+from sdi_hw.fakes.ur.urscript.args import reg_index as _index
+from sdi_hw.fakes.ur.urscript.args import to_pose as _pose
+from sdi_hw.fakes.ur.urscript.args import vec6 as _vec6
+from sdi_hw.fakes.ur.urscript.builtins_compliance import compliance_builtins
+from sdi_hw.fakes.ur.urscript.builtins_queries import query_builtins
 from sdi_hw.fakes.ur.urscript.errors import ScriptRuntimeError
 from sdi_hw.fakes.ur.urscript.interpreter import Builtin
 from sdi_hw.fakes.ur.urscript.values import INT_MAX, INT_MIN, Pose, fmt
 from sdi_hw.geometry import matrix_to_pose, pose_to_matrix
 
 Gen = Generator[None, None, Any]
-
-
-def _vec6(v: Any, what: str) -> np.ndarray:
-    if not isinstance(v, list) or len(v) != 6:
-        raise ScriptRuntimeError(f"{what} must be a list or pose of 6 numbers")
-    try:
-        out = np.array([float(x) for x in v])
-    except (TypeError, ValueError):
-        raise ScriptRuntimeError(f"{what} must contain numbers") from None
-    if not np.all(np.isfinite(out)):
-        raise ScriptRuntimeError(f"{what} must contain finite numbers")
-    return out
-
-
-def _pose(v: Any) -> Pose:
-    return Pose(float(x) for x in v)
-
-
-def _index(addr: Any, n: int, what: str) -> int:
-    if not isinstance(addr, int) or isinstance(addr, bool) or not 0 <= addr < n:
-        raise ScriptRuntimeError(f"{what}: register address {addr!r} out of range 0..{n - 1}")
-    return addr
 
 
 def make_builtins(c: ScriptHost) -> dict[str, Builtin]:
@@ -97,6 +80,12 @@ def make_builtins(c: ScriptHost) -> dict[str, Builtin]:
 
         return (yield from run_motion(make))
 
+    def servoc(pose: Any, a: float = 1.2, v: float = 0.25, r: float = 0) -> Gen:
+        # circular servo to a pose in tool space: here a linear move there (no blend)
+        if not isinstance(pose, Pose):
+            raise ScriptRuntimeError("servoc: the target must be a pose")
+        return (yield from movel(pose, a, v))
+
     def speed_common(m: Motion, t: float | None) -> Gen:
         c.start_motion(m, expires=None)
         if t is not None and t > 0:
@@ -107,6 +96,7 @@ def make_builtins(c: ScriptHost) -> dict[str, Builtin]:
                     return None
             c.expire_speed(m)
             return None
+        yield  # a motion command takes at least one cycle, even at its speed already
         while c.motion is m and not m.reached:  # type: ignore[attr-defined]
             yield
         return None
@@ -212,6 +202,8 @@ def make_builtins(c: ScriptHost) -> dict[str, Builtin]:
         m: float, cog: Any, inertia: Any = None, transition_time: float = 0
     ) -> None:
         set_payload(m, cog)
+        if inertia is not None:
+            c.payload_inertia = [float(x) for x in _vec6(inertia, "inertia")]
 
     def textmsg(s1: Any, s2: Any = "") -> None:
         c.textmsg(fmt(s1) + fmt(s2))
@@ -403,8 +395,10 @@ def make_builtins(c: ScriptHost) -> dict[str, Builtin]:
         "protective_stop": Builtin(protective_stop),
         "set_standard_digital_out": Builtin(set_standard_digital_out),
         "get_standard_digital_out": Builtin(get_standard_digital_out),
-        "zero_ftsensor": Builtin(lambda: c.zero_ft()),
+        "servoc": Builtin(servoc, True),
     }
+    table.update(compliance_builtins(c))
+    table.update(query_builtins(c))
     return table
 
 

@@ -265,6 +265,8 @@ class Interpreter:
     def _s_kill(self, st: Tree, fr: Frame) -> Gen:
         h = yield from self.ev(st.children[0], fr)
         if not isinstance(h, ThreadHandle):
+            if isinstance(h, int) and not isinstance(h, bool):  # a handle never set: no-op
+                return None
             raise self._err(st, "kill needs a thread handle")
         if h is self.current:
             h.done = True

@@ -7,6 +7,7 @@ controller reports on the primary interface (``syntax_error_on_line:L:TOKEN:`` a
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import cache
 from importlib import resources
@@ -21,10 +22,50 @@ from sdi_hw.fakes.ur.urscript.errors import CompileError
 _TOKEN_WORDS = {"$END": "end_of_file", "_NL": "end_of_line"}
 
 
+#: Tokens that can end a value, and keywords that can only begin a statement: between the two
+#: a statement has ended, even without a line break (``x = 0    global y = 1``).
+_ENDS_VALUE = frozenset({"NAME", "NUMBER", "STRING", "RPAR", "RSQB", "TRUE", "FALSE"})
+_ENDS_VALUE |= {"__ANON_0", "__ANON_1"}  # true, false
+_BEGINS_STATEMENT = frozenset(
+    {"GLOBAL", "LOCAL", "IF", "WHILE", "RETURN", "DEF", "THREAD", "HALT", "BREAK", "PASS"}
+    | {"CONTINUE", "JOIN", "KILL", "ENTER_CRITICAL", "EXIT_CRITICAL"}
+)
+
+
+class _LineBreaks:
+    """Where a line break means nothing, and where a statement ends without one.
+
+    A break right after ``=`` is dropped (the value may start on the next line), and a
+    statement keyword right after a value starts a new statement. ur_rtde's control program
+    needs both: ``global reg_offset_int = # int register offset`` with the ``0`` it injects
+    on the next line, in front of the next ``global``; a controller runs it.
+    """
+
+    #: The contextual lexer must hand these over even where the parser would not take them.
+    always_accept: tuple[str, ...] = ("_NL", *sorted(_BEGINS_STATEMENT))
+
+    def process(self, stream: Iterator[Token]) -> Iterator[Token]:
+        prev = ""
+        for tok in stream:
+            kind = tok.type
+            if kind == "_NL" and prev == "EQUAL":
+                continue
+            if kind in _BEGINS_STATEMENT and prev in _ENDS_VALUE:
+                yield Token.new_borrow_pos("_NL", "", tok)
+            yield tok
+            prev = kind
+
+
 @cache
 def _lark() -> Lark:
     grammar = resources.files("sdi_hw.fakes.ur.urscript").joinpath("grammar.lark").read_text()
-    return Lark(grammar, parser="lalr", propagate_positions=True, maybe_placeholders=True)
+    return Lark(
+        grammar,
+        parser="lalr",
+        propagate_positions=True,
+        maybe_placeholders=True,
+        postlex=_LineBreaks(),
+    )
 
 
 def warm_up_parser() -> None:

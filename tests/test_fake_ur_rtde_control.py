@@ -1,0 +1,125 @@
+"""ur_rtde's RTDEControlInterface against the fake: its own uploaded control program, run by
+our interpreter unmodified (issue 17).
+
+ur_rtde dials fixed ports (30004, 30003, 29999), so each fake serves the standard ports on a
+loopback address of its own (127.0.0.N). The client runs in a child process
+(``ur_rtde_control_child.py``): its calls block holding the GIL.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import socket
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_fake_ur_helpers import run_child
+
+from sdi_hw.drivers.ur.kinematics import arm_model, tcp_pose
+from sdi_hw.fakes.ur.cli import STANDARD
+from sdi_hw.fakes.ur.controller import FakeURController
+
+pytest.importorskip("rtde_control")
+
+ROOT = Path(__file__).resolve().parents[1]
+CHILD = (Path(__file__).parent / "ur_rtde_control_child.py").read_text()
+#: Connect + moves + a 10 s servo stream + force mode, on a loaded 2-core machine.
+FULL_RUN_TIMEOUT_S = 120.0
+SIM_START_TIMEOUT_S = 60.0
+
+
+def free_loopback() -> str:
+    """A 127.0.0.N whose five standard UR ports are all free."""
+    for n in range(171, 250):
+        host = f"127.0.0.{n}"
+        socks = []
+        try:
+            for port in STANDARD.values():
+                s = socket.socket()
+                socks.append(s)
+                s.bind((host, port))
+            return host
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    pytest.skip("no loopback address with the UR ports free")
+
+
+def _pose_error(a: list[float], b: list[float]) -> tuple[float, float]:
+    from scipy.spatial.transform import Rotation
+
+    dp = float(np.linalg.norm(np.subtract(a[:3], b[:3])))
+    ra, rb = Rotation.from_rotvec(a[3:]), Rotation.from_rotvec(b[3:])
+    return dp, float((ra.inv() * rb).magnitude())
+
+
+def check_moves_and_ik(got: dict, model: str) -> None:
+    assert got["connected"] and got["running"]
+    assert got["movel_ok"] and got["movej_ok"]
+    dp, dr = _pose_error(got["movel_reached"], got["movel_target"])
+    assert dp < 1e-4 and dr < 0.01
+    assert np.max(np.abs(np.subtract(got["movej_reached"], got["movej_target"]))) < 0.01
+    # the IK's joints through the driver's own forward kinematics give back the pose
+    back = tcp_pose(got["ik_q"], [0.0] * 6, arm_model(model))
+    dp, dr = _pose_error(list(back), got["ik_pose"])
+    assert dp < 1e-6 and dr < 1e-6
+    assert got["running_before_disconnect"] is True
+    assert got["connected_after"] is False
+
+
+async def test_rtde_control_interface_runs_its_program_on_the_fake() -> None:
+    host = free_loopback()
+    ctrl = FakeURController(host=host, ports=dict(STANDARD), unlock_delay_s=0.2)
+    await ctrl.start()
+    try:
+        got = await run_child(CHILD, host, "all", timeout_s=FULL_RUN_TIMEOUT_S)
+    finally:
+        await ctrl.stop()
+    check_moves_and_ik(got, ctrl.model.name)
+    assert got["speedl_ok"] and got["speedstop_ok"]
+    assert got["speedl_speed"][2] == pytest.approx(0.02, abs=1e-3)
+    assert abs(got["after_speedstop_speed"][2]) < 1e-3
+    servo = got["servo"]
+    assert servo["sent"] == servo["of"]
+    dp, _ = _pose_error(servo["reached"], servo["target"])
+    assert dp < 1e-3
+    assert got["stopl_ok"] and got["steady_after_stopl"]
+    assert got["zero_ok"] and got["forcemode_ok"] and got["forcemodestop_ok"]
+    # pushing down with 10 N and nothing below: the arm gave way downwards
+    assert got["forcemode_moved_z"] < -1e-3
+    kinds = [e.kind for e in ctrl.log.rare]
+    assert "protective_stop" not in kinds and "runtime_exception" not in kinds
+    started = [e.detail["name"] for e in ctrl.log.rare if e.kind == "program_started"]
+    assert started == ["rtde_control"]
+
+
+@pytest.mark.slow
+async def test_rtde_control_interface_on_the_simulated_cell() -> None:
+    host = free_loopback()
+    proc = await asyncio.create_subprocess_exec(
+        sys.executable,
+        "-m",
+        "sdi_hw.cli.main",
+        "sim",
+        "--host",
+        host,
+        "--json",
+        stdout=asyncio.subprocess.PIPE,
+        stderr=asyncio.subprocess.DEVNULL,
+        cwd=ROOT,
+    )
+    try:
+        assert proc.stdout is not None
+        line = await asyncio.wait_for(proc.stdout.readline(), SIM_START_TIMEOUT_S)
+        endpoints = json.loads(line)
+        assert endpoints["ur"]["rtde"] == 30004
+        got = await run_child(CHILD, host, "short", timeout_s=FULL_RUN_TIMEOUT_S)
+    finally:
+        proc.terminate()
+        await asyncio.wait_for(proc.wait(), SIM_START_TIMEOUT_S)
+    check_moves_and_ik(got, "UR10e")
