@@ -33,6 +33,8 @@ from sdi_hw.drivers.ur.errors import (
     UnsupportedModel,
     URError,
 )
+from sdi_hw.drivers.ur.force import DEFAULT_DAMPING, DEFAULT_GAIN_SCALING, force_request
+from sdi_hw.drivers.ur.force import DEFAULT_LIMITS as DEFAULT_FORCE_LIMITS
 from sdi_hw.drivers.ur.kinematics import ArmModel, arm_model, reported_model
 from sdi_hw.drivers.ur.limits import MotionLimits, Vector, finite
 from sdi_hw.drivers.ur.modes import RobotMode, RuntimeState, SafetyMode, name_of
@@ -430,6 +432,41 @@ class Arm:
     async def idle(self) -> None:
         """A no-op round trip through the mailbox (proves the program is responsive)."""
         await self.program.command(mb.idle(), QUICK_TIMEOUT_S)
+
+    # --- force mode -----------------------------------------------------------------------
+
+    async def force_mode(
+        self,
+        wrench: Vector,
+        selection: Sequence[bool | int],
+        *,
+        time_s: float,
+        frame: str = "base",
+        limits: Vector = DEFAULT_FORCE_LIMITS,
+        damping: float = DEFAULT_DAMPING,
+        gain_scaling: float = DEFAULT_GAIN_SCALING,
+    ) -> None:
+        """Comply along the ``selection`` axes of ``frame`` ("base", or "tool": the TCP's at
+        the start) so as to apply ``wrench`` (N, N·m), at most at ``limits`` (m/s, rad/s);
+        the program ends it after ``time_s`` or at ``end_force_mode()`` (``force.py``)."""
+        req = force_request(
+            wrench,
+            selection,
+            frame=frame,
+            limits=limits,
+            damping=damping,
+            gain_scaling=gain_scaling,
+            time_s=time_s,
+        )
+        await self.program.command(req.setup, QUICK_TIMEOUT_S)
+        await self.program.command(req.start, QUICK_TIMEOUT_S)
+
+    async def end_force_mode(self) -> None:
+        await self.program.command(mb.end_force_mode(), QUICK_TIMEOUT_S)
+
+    def force_mode_active(self) -> bool:
+        """The program reports force mode on (newest state)."""
+        return bool(self.rtde.latest is not None and self.rtde.latest.integer(mb.FORCE))
 
     # --- recovery -------------------------------------------------------------------------
 

@@ -28,6 +28,7 @@ OUT_ALIVE = 27
 OUT_TRIPS = 28
 OUT_SESSION = 29
 OUT_ACTIVE = 30
+OUT_FORCE = 31
 
 COMMAND_INPUTS: tuple[str, ...] = (
     int_in(IN_SEQ),
@@ -37,9 +38,18 @@ COMMAND_INPUTS: tuple[str, ...] = (
 HEARTBEAT_INPUTS: tuple[str, ...] = (int_in(IN_HEARTBEAT),)
 MAILBOX_OUTPUTS: tuple[str, ...] = tuple(
     int_out(n)
-    for n in (OUT_ACK, OUT_DONE, OUT_RESULT, OUT_ALIVE, OUT_TRIPS, OUT_SESSION, OUT_ACTIVE)
+    for n in (
+        OUT_ACK,
+        OUT_DONE,
+        OUT_RESULT,
+        OUT_ALIVE,
+        OUT_TRIPS,
+        OUT_SESSION,
+        OUT_ACTIVE,
+        OUT_FORCE,
+    )
 )
-ACK, DONE, RESULT, ALIVE, TRIPS, SESSION, ACTIVE = MAILBOX_OUTPUTS
+ACK, DONE, RESULT, ALIVE, TRIPS, SESSION, ACTIVE, FORCE = MAILBOX_OUTPUTS
 INT32_MAX = 2**31 - 1
 
 
@@ -55,6 +65,9 @@ class Code(enum.IntEnum):
     STOPJ = 6
     SET_TCP = 7
     SET_PAYLOAD = 8
+    FORCE_SETUP = 9
+    FORCE_MODE = 10
+    END_FORCE_MODE = 11
 
 
 class Result(enum.IntEnum):
@@ -121,6 +134,25 @@ def set_payload(mass_kg: float, cog_m: Iterable[float]) -> Command:
     if len(cog) != 3:
         raise ValueError("the centre of gravity has three coordinates")
     return Command(Code.SET_PAYLOAD, (mass_kg, *cog))
+
+
+def force_setup(limits: Iterable[float], damping: float, gain_scaling: float) -> Command:
+    """Force mode's speed limits (m/s, rad/s per task-frame axis), damping, gain scaling."""
+    return Command(Code.FORCE_SETUP, (*_six(limits), damping, gain_scaling))
+
+
+def force_mode(
+    wrench: Iterable[float], selection_mask: int, tool_frame: bool, time_s: float
+) -> Command:
+    """Comply along the axes of ``selection_mask`` (bit i = axis i) to apply ``wrench``, in
+    the base frame or the TCP's frame at the start, for at most ``time_s``."""
+    return Command(
+        Code.FORCE_MODE, (*_six(wrench), float(selection_mask), float(tool_frame), time_s)
+    )
+
+
+def end_force_mode() -> Command:
+    return Command(Code.END_FORCE_MODE)
 
 
 def idle() -> Command:

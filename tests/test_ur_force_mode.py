@@ -1,0 +1,115 @@
+"""Force mode: the driver's ``Arm.force_mode`` through the control program, against the fake's
+compliance (``fakes/ur/compliance.py``) in the kinematic world; the checks on bad requests."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+
+import numpy as np
+import pytest
+from test_ur_arm_fake import config_for
+
+from sdi_hw.drivers.ur.arm import Arm
+from sdi_hw.drivers.ur.errors import IllegalRequest
+from sdi_hw.drivers.ur.force import force_request
+from sdi_hw.fakes.ur.controller import FakeURController
+
+WAIT = 10.0
+#: The fingertips sit this far along the tool axis in the kinematic world.
+TIP_M = 0.212
+
+
+@pytest.fixture
+async def ctrl() -> AsyncIterator[FakeURController]:
+    c = FakeURController(version="5.x", unlock_delay_s=0.2)
+    await c.start()
+    try:
+        yield c
+    finally:
+        await c.stop()
+
+
+@pytest.fixture
+async def arm(ctrl: FakeURController) -> AsyncIterator[Arm]:
+    a = Arm(config_for(ctrl.ports))
+    await a.connect()
+    try:
+        yield a
+    finally:
+        await a.close()
+
+
+async def test_force_mode_pushes_on_the_surface_with_the_asked_force(
+    ctrl: FakeURController, arm: Arm
+) -> None:
+    # the fingertips 5 mm above the table, away from the part
+    pose = arm.tcp_pose()
+    pose[:3] = [0.6, -0.25, TIP_M + 0.005]
+    await arm.move_l(pose, speed_m_s=0.2, accel_m_s2=1.0)
+    await arm.force_mode([0, 0, -10.0, 0, 0, 0], [0, 0, 1, 0, 0, 0], time_s=20.0, damping=0.05)
+    assert ctrl.compliance.mode == "force"
+    await ctrl.wait_until(arm.force_mode_active, WAIT)
+    # pressed into the table until it pushes back with 10 N; x and y stay where they were
+    await ctrl.wait_until(
+        lambda: abs(ctrl.tcp_force[2] - 10.0) < 0.5 and abs(ctrl.tcp_twist[2]) < 1e-4, WAIT
+    )
+    assert ctrl.tcp_pose[:2] == pytest.approx([0.6, -0.25], abs=1e-6)
+    await arm.end_force_mode()
+    assert ctrl.compliance.mode is None
+    await ctrl.wait_until(lambda: not arm.force_mode_active(), WAIT)
+    await arm.idle()
+
+
+async def test_force_mode_ends_by_itself_after_its_time(ctrl: FakeURController, arm: Arm) -> None:
+    z0 = float(arm.tcp_pose()[2])
+    await arm.force_mode([0, 0, 5.0, 0, 0, 0], [0, 0, 1, 0, 0, 0], time_s=0.3)
+    await ctrl.wait_until(lambda: ctrl.compliance.mode == "force", WAIT)
+    await ctrl.wait_until(lambda: ctrl.compliance.mode is None, WAIT)
+    # nothing against it: it moved up the way it pushed, then stopped complying
+    assert ctrl.tcp_pose[2] > z0
+    assert any("force mode time limit" in e.detail["text"] for e in ctrl.log.find("textmsg"))
+    await ctrl.wait_until(lambda: not arm.force_mode_active(), WAIT)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"wrench": [0, 0, -150.0, 0, 0, 0]}, "force"),
+        ({"wrench": [0, 0, 0, 20.0, 0, 0]}, "torque"),
+        ({"wrench": [0, 0, float("nan"), 0, 0, 0]}, "non-finite"),
+        ({"selection": [0, 0, 0, 0, 0, 0]}, "at least one"),
+        ({"selection": [0, 0, 2, 0, 0, 0]}, "0/1"),
+        ({"frame": "world"}, "frame"),
+        ({"limits": [0.05, 0.05, 1.0, 0.3, 0.3, 0.3]}, "limits"),
+        ({"limits": [0.05, 0.05, 0.0, 0.3, 0.3, 0.3]}, "limits"),
+        ({"damping": 1.5}, "damping"),
+        ({"gain_scaling": -1.0}, "gain_scaling"),
+        ({"time_s": 0.0}, "time_s"),
+        ({"time_s": 600.0}, "time_s"),
+    ],
+)
+def test_bad_force_requests_are_refused(kwargs: dict, match: str) -> None:
+    args = {"wrench": [0, 0, -10.0, 0, 0, 0], "selection": [0, 0, 1, 0, 0, 0], "time_s": 1.0}
+    args.update(kwargs)
+    with pytest.raises(IllegalRequest, match=match):
+        force_request(args.pop("wrench"), args.pop("selection"), **args)
+
+
+async def test_a_refused_request_sends_nothing(ctrl: FakeURController, arm: Arm) -> None:
+    with pytest.raises(IllegalRequest):
+        await arm.force_mode([0, 0, -500.0, 0, 0, 0], [0, 0, 1, 0, 0, 0], time_s=1.0)
+    assert ctrl.compliance.mode is None
+    await arm.idle()
+
+
+async def test_watchdog_ends_force_mode(ctrl: FakeURController) -> None:
+    a = Arm(config_for(ctrl.ports, watchdog_s=0.1))
+    await a.connect()
+    try:
+        await a.force_mode([0, 0, 5.0, 0, 0, 0], [0, 0, 1, 0, 0, 0], time_s=30.0)
+        await ctrl.wait_until(lambda: ctrl.compliance.mode == "force", WAIT)
+        await a.program.stop_heartbeat()
+        await ctrl.wait_until(lambda: ctrl.compliance.mode is None, WAIT)
+        assert np.all(np.isfinite(ctrl.q))
+    finally:
+        await a.close()
