@@ -123,3 +123,54 @@ async def test_rtde_control_interface_on_the_simulated_cell() -> None:
         proc.terminate()
         await asyncio.wait_for(proc.wait(), SIM_START_TIMEOUT_S)
     check_moves_and_ik(got, "UR10e")
+
+
+HOLD_CHILD = """
+import sys, rtde_control
+c = rtde_control.RTDEControlInterface(
+    sys.argv[1], 500.0,
+    rtde_control.RTDEControlInterface.FLAGS_DEFAULT
+    | rtde_control.RTDEControlInterface.FLAG_UPPER_RANGE_REGISTERS,
+)
+print("ready", c.isProgramRunning(), flush=True)
+sys.stdin.readline()
+c.stopScript()
+c.disconnect()
+"""
+
+
+async def test_our_driver_refuses_registers_ur_rtde_holds() -> None:
+    # ur_rtde on the upper register range (offset 24) holds input_int_register_24 ..., the
+    # mailbox's own registers: the fake answers IN_USE and our Arm refuses to start.
+    from sdi_hw.config.ur import URConfig
+    from sdi_hw.drivers.ur.arm import Arm
+    from sdi_hw.drivers.ur.errors import InputInUse
+
+    host = free_loopback()
+    ctrl = FakeURController(host=host, ports=dict(STANDARD), unlock_delay_s=0.2)
+    await ctrl.start()
+    proc = await asyncio.create_subprocess_exec(
+        sys.executable,
+        "-c",
+        HOLD_CHILD,
+        host,
+        stdin=asyncio.subprocess.PIPE,
+        stdout=asyncio.subprocess.PIPE,
+    )
+    try:
+        assert proc.stdout is not None and proc.stdin is not None
+        line = await asyncio.wait_for(proc.stdout.readline(), FULL_RUN_TIMEOUT_S)
+        assert line.split() == [b"ready", b"True"]
+        arm = Arm(URConfig(host=host, unlock_delay_s=0.2))
+        with pytest.raises(InputInUse, match="input_int_register_24"):
+            await arm.connect()
+        await arm.close()
+        assert ctrl.program_name == "rtde_control"  # ur_rtde's program runs on
+        proc.stdin.write(b"\n")
+        await proc.stdin.drain()
+        await asyncio.wait_for(proc.wait(), FULL_RUN_TIMEOUT_S)
+    finally:
+        if proc.returncode is None:
+            proc.kill()
+            await proc.wait()
+        await ctrl.stop()

@@ -120,8 +120,8 @@ class FakeURController:
         self.tcp_twist = np.zeros(6)
         self.tcp_force = np.zeros(6)
         self.raw_wrench = np.zeros(6)
-        #: ``zero_ftsensor``'s offset (base frame); ``ft_rtde_input_enable`` on.
-        self.ft_zero = np.zeros(6)
+        #: ``zero_ftsensor``'s offset (base frame; None: never zeroed); ``ft_rtde_input_enable``.
+        self.ft_zero: np.ndarray | None = None
         self.external_ft = False
         self.motion: Motion = Idle()
         #: Force mode, teach mode, freedrive (``compliance.py``); off until a program asks.
@@ -340,7 +340,9 @@ class FakeURController:
         self.raw_wrench = np.asarray(self.world.wrist_wrench(), float)
         # ft_rtde_input_enable: the RTDE input external_force_torque replaces the sensor
         sensed = self.raw_wrench if not self.external_ft else self.registers.external_wrench()
-        self.tcp_force = tcp_force_base(sensed, flange[:3, :3], self.payload_kg) - self.ft_zero
+        self.tcp_force = tcp_force_base(sensed, flange[:3, :3], self.payload_kg)
+        if self.ft_zero is not None:
+            self.tcp_force = self.tcp_force - self.ft_zero
         fx_, fy_, fz_ = self.tcp_force[:3].tolist()
         if math.sqrt(fx_ * fx_ + fy_ * fy_ + fz_ * fz_) > self.force_limit_n:
             self.safety.protective_stop("force limit")  # a no-op outside NORMAL
@@ -385,7 +387,9 @@ class FakeURController:
 
     def zero_ft(self) -> None:
         """``zero_ftsensor()``: later readings are relative to this one."""
-        self.ft_zero = self.ft_zero + self.tcp_force
+        self.ft_zero = (
+            self.tcp_force.copy() if self.ft_zero is None else self.ft_zero + self.tcp_force
+        )
 
     def use_external_ft(self, on: bool) -> None:
         """``ft_rtde_input_enable``: the wrench from the RTDE input ``external_force_torque``
