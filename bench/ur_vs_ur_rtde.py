@@ -34,21 +34,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from ur_stream import NAMES  # the same 10-name recipe as the stream benchmark
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULT = ROOT / "bench" / "results" / "ur_vs_ur_rtde.json"
-NAMES = [
-    "timestamp",
-    "actual_q",
-    "actual_qd",
-    "actual_TCP_pose",
-    "actual_TCP_speed",
-    "actual_TCP_force",
-    "robot_mode",
-    "safety_mode",
-    "runtime_state",
-    "output_int_register_24",
-]
 PERIOD_S = 0.002
 STANDARD_PORTS = (30004, 30001, 30002, 30003, 29999)
 ROUND_TRIPS = 50

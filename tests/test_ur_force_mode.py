@@ -3,10 +3,9 @@ compliance (``fakes/ur/compliance.py``) in the kinematic world; the checks on ba
 
 from __future__ import annotations
 
-from collections.abc import AsyncIterator
-
 import numpy as np
 import pytest
+import test_ur_arm_fake
 from test_ur_arm_fake import config_for
 
 from sdi_hw.drivers.ur.arm import Arm
@@ -14,29 +13,12 @@ from sdi_hw.drivers.ur.errors import IllegalRequest
 from sdi_hw.drivers.ur.force import force_request
 from sdi_hw.fakes.ur.controller import FakeURController
 
+#: The fixtures of the Arm-against-the-fake tests: a fake controller, an Arm connected to it.
+ctrl = test_ur_arm_fake.ctrl
+arm = test_ur_arm_fake.arm
 WAIT = 10.0
 #: The fingertips sit this far along the tool axis in the kinematic world.
 TIP_M = 0.212
-
-
-@pytest.fixture
-async def ctrl() -> AsyncIterator[FakeURController]:
-    c = FakeURController(version="5.x", unlock_delay_s=0.2)
-    await c.start()
-    try:
-        yield c
-    finally:
-        await c.stop()
-
-
-@pytest.fixture
-async def arm(ctrl: FakeURController) -> AsyncIterator[Arm]:
-    a = Arm(config_for(ctrl.ports))
-    await a.connect()
-    try:
-        yield a
-    finally:
-        await a.close()
 
 
 async def test_force_mode_pushes_on_the_surface_with_the_asked_force(

@@ -295,8 +295,10 @@ class FakeURController:
             return
         tcp = self.kinematics.forward(self.q) @ self.tcp_matrix
         try:
+            # One nominal period per cycle, even after a stall: one long step against a stiff
+            # contact would overshoot it (the arm then complies slower in wall time, never harder).
             q_new = self.compliance.step(
-                self.q, tcp, self.tcp_matrix, self.tcp_force, self._dt_step, self.kinematics
+                self.q, tcp, self.tcp_matrix, self.tcp_force, self.dt, self.kinematics
             )
         except IKError:
             self.compliance.end()
