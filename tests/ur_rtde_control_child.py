@@ -17,6 +17,8 @@ import rtde_receive
 #: ur_rtde's servo stream: 500 Hz for this long (issue 17).
 SERVO_S = 10.0
 SERVO_DT = 0.002
+#: The longest wait for force mode to move the arm 2 mm.
+FORCE_WAIT_S = 20.0
 
 
 def main(host: str, what: str) -> dict:
@@ -58,7 +60,10 @@ def main(host: str, what: str) -> dict:
             2,
             [0.1, 0.1, 0.05, 0.1, 0.1, 0.1],
         )
-        time.sleep(0.5)
+        # it gives way downwards: wait for 2 mm (a loaded machine runs fewer cycles a second)
+        end = time.monotonic() + FORCE_WAIT_S
+        while r.getActualTCPPose()[2] - before[2] > -0.002 and time.monotonic() < end:
+            time.sleep(0.01)
         out["forcemode_moved_z"] = r.getActualTCPPose()[2] - before[2]
         out["forcemodestop_ok"] = c.forceModeStop()
     out["running_before_disconnect"] = c.isProgramRunning()
