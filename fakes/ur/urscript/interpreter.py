@@ -264,9 +264,9 @@ class Interpreter:
 
     def _s_kill(self, st: Tree, fr: Frame) -> Gen:
         h = yield from self.ev(st.children[0], fr)
+        if type(h) is int:  # a handle variable never set (its initial 0): nothing to kill
+            return None
         if not isinstance(h, ThreadHandle):
-            if isinstance(h, int) and not isinstance(h, bool):  # a handle never set: no-op
-                return None
             raise self._err(st, "kill needs a thread handle")
         if h is self.current:
             h.done = True
@@ -408,8 +408,7 @@ class Interpreter:
             raise self._err(node, exc.text) from None
 
     def value(self, node: Tree | Token, v: Any) -> Any:
-        """``v`` checked as a URScript value (:func:`values.check_value`), or a runtime error
-        at ``node``."""
+        """``v`` checked as a URScript value (``values.check_value``); else an error here."""
         try:
             return check_value(v)
         except ScriptRuntimeError as exc:
