@@ -130,6 +130,7 @@ async def test_state_queries() -> None:
     async with running() as ctrl:
         texts, errors = await run(
             ctrl,
+            "sleep(0.02)\n"
             "textmsg(is_within_safety_limits([0, 0, 0, 0, 0, 7]))\n"
             "textmsg(is_within_safety_limits(get_actual_joint_positions()))\n"
             "textmsg(is_within_safety_limits(p[5, 0, 0, 0, 0, 0]))\n"

@@ -85,7 +85,7 @@ async def test_a_refused_request_sends_nothing(ctrl: FakeURController, arm: Arm)
 
 
 async def test_watchdog_ends_force_mode(ctrl: FakeURController) -> None:
-    a = Arm(config_for(ctrl.ports, watchdog_s=0.1))
+    a = Arm(config_for(ctrl.ports))  # the 0.5 s watchdog
     await a.connect()
     try:
         await a.force_mode([0, 0, 5.0, 0, 0, 0], [0, 0, 1, 0, 0, 0], time_s=30.0)
@@ -95,3 +95,44 @@ async def test_watchdog_ends_force_mode(ctrl: FakeURController) -> None:
         assert np.all(np.isfinite(ctrl.q))
     finally:
         await a.close()
+
+
+async def test_force_mode_against_the_mujoco_physics() -> None:
+    # The simulated cell's world: the fingertips pressed onto the table beside the part
+    # holder until the physics pushes back with the commanded 10 N.
+    from sdi_hw.fakes.world.mujoco_world import MujocoWorld
+
+    world = MujocoWorld("card")
+    world.start()
+    ctrl = FakeURController(world, unlock_delay_s=0.2)
+    await ctrl.start()
+    a = Arm(config_for(ctrl.ports, watchdog_s=2.0))
+    try:
+        await a.connect()
+        await a.set_tcp([*world.scene.t_flange_tcp[:3, 3], 0.0, 0.0, 0.0])
+        await a.set_payload(world.scene.tool_mass_kg, [0.0, 0.0, 0.05])
+        pose = a.tcp_pose()
+        pose[:3] = [0.6, -0.25, -0.045]  # the pads a few millimetres above the table
+        await a.move_l(pose, speed_m_s=0.2, accel_m_s2=1.0)
+        await a.force_mode(
+            [0, 0, -10.0, 0, 0, 0],
+            [0, 0, 1, 0, 0, 0],
+            time_s=30.0,
+            limits=[0.02, 0.02, 0.02, 0.3, 0.3, 0.3],
+            damping=0.025,
+        )
+        await ctrl.wait_until(
+            lambda: (
+                "pad1-table" in world.snapshot().contacts
+                and abs(ctrl.tcp_force[2] - 10.0) < 0.5
+                and abs(ctrl.tcp_twist[2]) < 1e-4
+            ),
+            3 * WAIT,
+        )
+        assert ctrl.tcp_pose[:2] == pytest.approx([0.6, -0.25], abs=1e-6)
+        assert not ctrl.log.find("protective_stop")
+        await a.end_force_mode()
+    finally:
+        await a.close()
+        await ctrl.stop()
+        world.stop()

@@ -32,6 +32,10 @@ DEFAULT_GAIN_SCALING = 1.0
 #: Teach / freedrive: no target wrench, heavy damping, the hand-guiding speed limits.
 TEACH_DAMPING = 0.05
 TEACH_LIMITS = (0.25, 0.25, 0.25, 0.5, 0.5, 0.5)
+#: Against a stiffness seen, the share of the way to the wanted wrench one cycle may go, and
+#: how much of the stiffness seen is still believed a cycle later.
+APPROACH_SHARE = 0.25
+STIFFNESS_FADE = 0.99
 #: The force-mode types the fake runs: 2 (the task frame as given). 1 and 3 transform the
 #: frame by the TCP's position or speed; they are refused.
 SUPPORTED_TYPES = frozenset({2})
@@ -51,6 +55,11 @@ class Compliance:
     gain_scaling: float = DEFAULT_GAIN_SCALING
     #: The compliant speed along the task frame's axes (m/s, rad/s).
     vel: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    #: The stiffness each axis has shown (N/m, N·m/rad: the wrench's change over the last
+    #: step's), fading when nothing pushes back; the last step and wrench it comes from.
+    stiffness: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    _last_step: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    _last_ext: np.ndarray | None = None
 
     @property
     def active(self) -> bool:
@@ -74,6 +83,7 @@ class Compliance:
         new_frame = pose_to_matrix(np.array(frame, float))
         if self.mode != "force" or not np.allclose(new_frame, self.frame):
             self.vel = np.zeros(6)
+            self.stiffness = np.zeros(6)
         self.mode = "force"
         self.frame, self.selection = new_frame, sel
         self.wrench, self.limits = np.array(wrench, float), lim
@@ -127,7 +137,9 @@ class Compliance:
         vel = self.vel * keep + err * inv_mass * dt
         vel = np.clip(vel, -self.limits, self.limits)
         vel[~self.selection] = 0.0
+        vel = self._against_stiffness(vel, ext, err, dt)
         self.vel = vel
+        self._last_step = vel * dt
         if not vel.any():
             return q
         dp = r @ vel[:3] * dt
@@ -139,6 +151,25 @@ class Compliance:
             moved[:3, :3] = _rodrigues(dw / angle, angle) @ tcp[:3, :3]
         flange = moved @ np.linalg.inv(tcp_offset)
         return kin.inverse(flange, q)
+
+    def _against_stiffness(
+        self, vel: np.ndarray, ext: np.ndarray, err: np.ndarray, dt: float
+    ) -> np.ndarray:
+        """Against a stiff contact, step at most a quarter of the way to the wanted wrench a
+        cycle (its stiffness as seen so far): a position step there is a large force step,
+        and a full one would overshoot into a bounce (the wrench arrives a cycle or two late)."""
+        last = self._last_ext
+        self._last_ext = ext
+        if last is None:
+            return vel
+        moved = np.abs(self._last_step) > 1e-9
+        seen = np.zeros(6)
+        seen[moved] = -(ext[moved] - last[moved]) / self._last_step[moved]
+        self.stiffness = np.maximum(np.maximum(seen, 0.0), self.stiffness * STIFFNESS_FADE)
+        stiff = self.stiffness > 0
+        cap = np.full(6, np.inf)
+        cap[stiff] = APPROACH_SHARE * np.abs(err[stiff]) / (self.stiffness[stiff] * dt)
+        return np.clip(vel, -cap, cap)
 
 
 def _rodrigues(axis: np.ndarray, angle: float) -> np.ndarray:

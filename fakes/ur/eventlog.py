@@ -74,6 +74,12 @@ class CycleRing:
     def __len__(self) -> int:
         return min(self._n, len(self._buf))
 
+    def q_back(self, steps: int) -> list[float]:
+        """The joints recorded ``steps`` cycles ago (0: the newest); IndexError past the ring."""
+        if not 0 <= steps < len(self):
+            raise IndexError(steps)
+        return self._buf[(self._n - 1 - steps) % len(self._buf), 2:8].tolist()
+
     def __iter__(self) -> Iterator[CycleRecord]:
         size = len(self._buf)
         start = max(0, self._n - size)

@@ -28,12 +28,14 @@ def query_builtins(c: ScriptHost) -> dict[str, Builtin]:
 
     def history(steps: Any = 0) -> list[float]:
         n = int(steps)
-        cycles = list(c.log.cycles)
-        if not 0 <= n < max(len(cycles), 1):
-            raise ScriptRuntimeError(f"get_actual_joint_positions_history: {n} steps back")
-        if not cycles:
+        if n == 0 and not len(c.log.cycles):
             return [float(x) for x in c.q]
-        return list(cycles[-1 - n].q)
+        try:
+            return c.log.cycles.q_back(n)
+        except IndexError:
+            raise ScriptRuntimeError(
+                f"get_actual_joint_positions_history: {n} steps back (kept: {len(c.log.cycles)})"
+            ) from None
 
     def target_waypoint() -> Pose:
         m = c.motion
