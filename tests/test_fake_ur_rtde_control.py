@@ -174,3 +174,52 @@ async def test_our_driver_refuses_registers_ur_rtde_holds() -> None:
             proc.kill()
             await proc.wait()
         await ctrl.stop()
+
+
+async def test_ur_rtde_replacing_our_program_leaves_our_commands_unanswered() -> None:
+    # ur_rtde on its default registers takes none of ours, but its upload replaces our
+    # program: nothing answers the driver's mailbox any more. (The driver does not yet notice
+    # the replacement itself: ur_rtde's program leaves our session register as it was.)
+    from sdi_hw.config.ur import URConfig
+    from sdi_hw.drivers.ur.arm import Arm
+    from sdi_hw.drivers.ur.errors import CommandTimeout
+
+    host = free_loopback()
+    ctrl = FakeURController(host=host, ports=dict(STANDARD), unlock_delay_s=0.2)
+    await ctrl.start()
+    arm = Arm(URConfig(host=host, unlock_delay_s=0.2, watchdog_s=0.5))
+    proc = None
+    try:
+        await arm.connect()
+        await arm.idle()
+        proc = await asyncio.create_subprocess_exec(
+            sys.executable,
+            "-c",
+            HOLD_CHILD.replace(
+                "\n    | rtde_control.RTDEControlInterface.FLAG_UPPER_RANGE_REGISTERS", ""
+            ),
+            host,
+            stdin=asyncio.subprocess.PIPE,
+            stdout=asyncio.subprocess.PIPE,
+        )
+        assert proc.stdout is not None and proc.stdin is not None
+        line = await asyncio.wait_for(proc.stdout.readline(), FULL_RUN_TIMEOUT_S)
+        assert line.split() == [b"ready", b"True"]
+        assert ctrl.program_name == "rtde_control"
+        # (parsing ur_rtde's 42 kB program stalls the fake's loop for a while: our RTDE link
+        # may have gone quiet and reconnected meanwhile)
+        async with asyncio.timeout(FULL_RUN_TIMEOUT_S):
+            while not arm.rtde.is_streaming:  # noqa: ASYNC110 - the client has no event for it
+                await asyncio.sleep(0.05)
+        # our program no longer answers: the command times out (and the driver sends a stop)
+        with pytest.raises(CommandTimeout):
+            await arm.idle()
+        proc.stdin.write(b"\n")
+        await proc.stdin.drain()
+        await asyncio.wait_for(proc.wait(), FULL_RUN_TIMEOUT_S)
+    finally:
+        if proc is not None and proc.returncode is None:
+            proc.kill()
+            await proc.wait()
+        await arm.close()
+        await ctrl.stop()
