@@ -31,6 +31,7 @@ from sdi_hw.fakes.faults import DEVICES, Fault, FaultScheduler, Fired
 from sdi_hw.fakes.perturb import CellTruth, draw_truth, nominal_of
 from sdi_hw.fakes.robotiq.ft300_fake import DEFAULT_BIAS, NOISE, FakeFT300
 from sdi_hw.fakes.robotiq.gripper_fake import FakeGripper
+from sdi_hw.fakes.ur.cli import STANDARD
 from sdi_hw.fakes.ur.controller import FakeURController
 from sdi_hw.fakes.ur.models import DEFAULT_MODEL
 from sdi_hw.fakes.variation import Variation
@@ -82,6 +83,7 @@ class SimCell:
         perturb: int | None = None,
         model: str = DEFAULT_MODEL,
         stable_serial_paths: bool = False,
+        host: str | None = None,
     ) -> None:
         self.scenario = load_scenario(scenario)
         self.variation = v = variation or Variation()
@@ -100,7 +102,13 @@ class SimCell:
         t = self.truth
         arm = v.arm_error() if variation else None
         self.world = MujocoWorld(world_sc, layout=world_layout, params=params, arm_error=arm)
-        self.ur = FakeURController(self.world, model=model)
+        # ``host``: the arm on a real controller's ports at that (loopback) address, for
+        # clients that dial fixed ports (ur_rtde); else on OS-chosen ports of 127.0.0.1.
+        self.ur = (
+            FakeURController(self.world, model=model)
+            if host is None
+            else FakeURController(self.world, model=model, host=host, ports=dict(STANDARD))
+        )
         # Stable paths for the serial devices (as udev's symlinks on a real cell): a replugged
         # fake's new pty keeps the path the drivers were given (the fault campaign's retries).
         self._link_dir = Path(tempfile.mkdtemp(prefix="sdi-sim-")) if stable_serial_paths else None
@@ -333,7 +341,7 @@ class SimCell:
             f'sim_control = "{e["control"]["host"]}:{e["control"]["port"]}"',
             "",
             "[ur]",
-            'host = "127.0.0.1"',
+            f'host = "{self.ur.host}"',
             f'model = "{self.ur.model.name}"',
             f"rtde_port = {ur['rtde']}",
             f"primary_port = {ur['primary']}",
