@@ -5,7 +5,7 @@ The 2F gripper (``sdi_hw.drivers.robotiq.gripper.Gripper``), the FT 300
 (``sdi_hw.drivers.camera.locate.TagLocator``) fit their ports as they are. The arm's motion
 API fits too (same argument names and units; a guarded move that never trips raises the
 core's ``GuardNotTripped``); ``UrArm`` adds only what the port asks beyond the driver:
-``safety_fault`` and ``servo_period_s``.
+``safety_fault``, ``restart_if_stopped`` and ``servo_period_s``.
 """
 
 from __future__ import annotations
@@ -38,6 +38,9 @@ class UrArm:
         if self.arm.protective_stopped.is_set():
             return "protective stop"
         return None
+
+    async def restart_if_stopped(self) -> bool:
+        return await self.arm.restart_program_if_stopped()
 
     @property
     def servo_period_s(self) -> float:

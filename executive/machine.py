@@ -322,11 +322,8 @@ class Executive:
 
     def _may_retry(self, event: Any) -> bool:
         fault = self.raw_devices.arm.safety_fault()
-        if fault is not None:
-            self._retry_refusal = f"the arm reports {fault}; clear it first"
-            return False
-        self._retry_refusal = ""
-        return True
+        self._retry_refusal = "" if fault is None else f"the arm reports {fault}; clear it first"
+        return fault is None
 
     _retry_refusal = ""
 
@@ -376,6 +373,10 @@ class Executive:
         self.sink.write(
             "/log", {"level": "info", "message": f"retry after {failed}: from {self._resume_to}"}
         )
+        try:  # a stop over the secondary interface (RTDE lost) replaced the control program
+            await self.devices.arm.restart_if_stopped()
+        except Exception as exc:
+            self._log_error(f"control program restart failed: {exc!r}")
 
     def _state_changed(self, event: Any) -> None:
         now = time.monotonic()

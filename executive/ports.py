@@ -111,6 +111,11 @@ class ArmPort(Protocol):
         """None while the arm may move; else what stops it ("protective stop", "e-stop", ...)."""
         ...
 
+    async def restart_if_stopped(self) -> bool:
+        """Before a retry: start the arm's control program again if a stop replaced it
+        (True if it did)."""
+        ...
+
     @property
     def servo_period_s(self) -> float:
         """``servo_path`` takes one pose per this period (the RTDE state period)."""

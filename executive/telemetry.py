@@ -83,6 +83,10 @@ class LoggedArm:
     def safety_fault(self) -> str | None:
         return self._inner.safety_fault()
 
+    async def restart_if_stopped(self) -> bool:
+        self._cmd("restart_if_stopped")
+        return await self._inner.restart_if_stopped()
+
     @property
     def servo_period_s(self) -> float:
         return self._inner.servo_period_s

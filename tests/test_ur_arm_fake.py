@@ -15,7 +15,7 @@ import pytest
 
 from sdi_hw.config.ur import URConfig
 from sdi_hw.drivers.ur import mailbox as mb
-from sdi_hw.drivers.ur import probe
+from sdi_hw.drivers.ur import probe, stopping
 from sdi_hw.drivers.ur.arm import Arm
 from sdi_hw.drivers.ur.errors import (
     CommandPreempted,
@@ -222,6 +222,43 @@ async def test_watchdog_stops_the_arm_when_the_client_goes_quiet(
     assert len(ran) * arm.cycle_s <= arm.config.watchdog_s + 3 * arm.cycle_s
     assert arm.state().runtime_state == 2  # only the motion stopped, the program runs on
     assert int(arm.rtde.latest[mb.TRIPS]) >= 1
+
+
+async def test_a_stop_with_rtde_down_goes_over_the_secondary_interface(
+    ctrl: FakeURController, arm: Arm
+) -> None:
+    await arm.speed_l([0, 0.05, 0, 0, 0, 0], time_s=5.0)
+    await arm.rtde.wait_for(lambda s: abs(s["actual_TCP_speed"][1]) > 0.01, WAIT)
+    t0 = time.monotonic()
+    ctrl.faults.drop("rtde")
+    async with asyncio.timeout(WAIT):
+        await arm.rtde.disconnected.wait()
+    with pytest.raises(LinkLost):  # the mailbox cannot carry it: the secondary stop did
+        arm.stop_now()
+    ev = await ctrl.log.wait_for("decel_start", t0, timeout=WAIT)
+    assert ev.detail["cause"] in ("program_stopped", "stopl")  # replaced, or its stopl
+    assert ev.timestamp < t0 + arm.config.watchdog_s  # not the heartbeat watchdog's stop
+    assert [e.detail["name"] for e in ctrl.log.find("program_started", t0)] == ["sdi_stop"]
+
+
+async def test_a_stop_with_rtde_quiet_goes_both_ways_and_a_retry_restarts_the_program(
+    ctrl: FakeURController, arm: Arm
+) -> None:
+    await arm.speed_l([0, 0.05, 0, 0, 0, 0], time_s=5.0)
+    await arm.rtde.wait_for(lambda s: abs(s["actual_TCP_speed"][1]) > 0.01, WAIT)
+    assert not await arm.restart_program_if_stopped()  # running: nothing to do
+    t0 = time.monotonic()
+    ctrl.faults.stall("rtde", 0.6)  # no states for 0.6 s (below the silence timeout)
+    await asyncio.sleep(1.5 * stopping.QUIET_S)  # time itself is the condition: no state comes
+    assert arm.rtde.age_s() > stopping.QUIET_S
+    arm.stop_now()  # RTDE took it too, but cannot be trusted to: the secondary stop went out
+    ev = await ctrl.log.wait_for("decel_start", t0, timeout=WAIT)
+    assert ev.detail["cause"] in ("program_stopped", "stopl")
+    assert [e.detail["name"] for e in ctrl.log.find("program_started", t0)] == ["sdi_stop"]
+    await arm.rtde.wait_for(lambda s: s.integer("runtime_state") != 2, WAIT)  # replaced
+    assert await arm.restart_program_if_stopped()
+    await arm.idle()  # the mailbox works again, under a new session
+    assert ctrl.log.find("program_started", t0)[-1].detail["name"] == "sdi_control"
 
 
 async def test_protective_stop_and_recovery(ctrl: FakeURController, arm: Arm) -> None:

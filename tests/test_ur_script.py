@@ -123,6 +123,7 @@ def test_program_and_call() -> None:
     with pytest.raises(IllegalRequest):
         script.program("demo", ["textmsg(1)\nstopj(1)"])
     assert script.stop_program(2.0) == "def sdi_stop():\n  stopl(2.0)\nend\n"
+    assert script.stop_program(3.0, joint_space=True) == "def sdi_stop():\n  stopj(3.0)\nend\n"
 
 
 def test_control_program_settings_rewritten_only() -> None:

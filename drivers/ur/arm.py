@@ -30,6 +30,7 @@ from sdi_hw.drivers.ur.errors import (
     IllegalRequest,
     LinkLost,
     ModelMismatch,
+    ProgramStopped,
     UnsupportedModel,
     URError,
 )
@@ -43,7 +44,9 @@ from sdi_hw.drivers.ur.program_client import ACK_TIMEOUT_S, ProgramClient
 from sdi_hw.drivers.ur.recovery import RECOVERY_TIMEOUT_S, recover_protective_stop
 from sdi_hw.drivers.ur.rtde.client import RTDEClient
 from sdi_hw.drivers.ur.safety import SafetyEvent, SafetyMonitor, fault_in
+from sdi_hw.drivers.ur.script import stop_program
 from sdi_hw.drivers.ur.state import STATE_OUTPUTS, ArmState
+from sdi_hw.drivers.ur.stopping import send_stop
 from sdi_hw.errors import GuardNotTripped
 
 #: stop(): waiting for the arm to be at rest after the stop command (decelerating from 3 m/s at
@@ -173,6 +176,17 @@ class Arm:
         """The control program with this connection's settings and session token."""
         return self.program.program_text(session)
 
+    async def restart_program_if_stopped(self) -> bool:
+        """Upload the control program again and set the tool, if the program is not running
+        (before a retry: a stop over the secondary interface replaced it). True if it did."""
+        s = self.rtde.latest
+        if s is None or not isinstance(fault_in(s, self.session), ProgramStopped):
+            return False
+        await self.upload_program()
+        await self.set_tcp(self.config.tcp)
+        await self.set_payload(self.config.payload_kg, self.config.payload_cog_m)
+        return True
+
     async def upload_program(self) -> None:
         """Upload the control program and wait until it runs with our session token."""
         await self.program.upload(self.program_text)
@@ -296,17 +310,18 @@ class Arm:
         """Write a stop command immediately (synchronous: it is on the socket on return).
 
         ``stopl(decel_m_s2)`` by default, ``stopj(decel_rad_s2)`` with ``joint_space`` (each
-        deceleration defaults to the configured one).
+        deceleration defaults to the configured one). When RTDE is lost or quiet the stop also
+        goes over the secondary interface (``drivers.ur.stopping``).
         """
         if joint_space:
             if decel_m_s2 is not None:
                 raise IllegalRequest("a joint-space stop takes decel_rad_s2, not decel_m_s2")
             d = self.config.watchdog_decel_rad_s2 if decel_rad_s2 is None else decel_rad_s2
-            return self.program.send(mb.stopj(d))
+            return send_stop(self.program, self.secondary, mb.stopj(d), stop_program(d, True))
         if decel_rad_s2 is not None:
             raise IllegalRequest("a linear stop takes decel_m_s2; decel_rad_s2 is for joint_space")
         d = self.config.stop_accel_m_s2 if decel_m_s2 is None else decel_m_s2
-        return self.program.send(mb.stopl(d))
+        return send_stop(self.program, self.secondary, mb.stopl(d), stop_program(d))
 
     async def stop(
         self,

@@ -115,9 +115,10 @@ def program(name: str, body_lines: Iterable[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def stop_program(decel_m_s2: float) -> str:
-    """The fallback stop: a program that replaces whatever runs and decelerates the TCP."""
-    return program("sdi_stop", [call("stopl", format_number(decel_m_s2))])
+def stop_program(decel: float, joint_space: bool = False) -> str:
+    """The fallback stop: a program that replaces whatever runs and decelerates the TCP
+    (``stopl``, m/s²) or the joints (``stopj``, rad/s²)."""
+    return program("sdi_stop", [call("stopj" if joint_space else "stopl", format_number(decel))])
 
 
 # --- the control program ------------------------------------------------------------------

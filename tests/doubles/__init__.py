@@ -157,6 +157,9 @@ class ArmDouble:
     def safety_fault(self) -> str | None:
         return self.cell.safety
 
+    async def restart_if_stopped(self) -> bool:
+        return False  # the double's "program" never stops
+
     async def move_l(self, pose: Sequence[float], speed_m_s: float, accel_m_s2: float) -> None:
         await self.cell.enter("arm", "move_l", pose=list(pose), speed_m_s=speed_m_s)
         self._halt()
