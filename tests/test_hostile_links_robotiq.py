@@ -209,3 +209,30 @@ async def test_ft300_noise_on_the_line_is_skipped() -> None:
                 got = await take(sub, 30)
             assert all(abs(x.raw[2]) < 1e3 for x in got)  # no garbage decoded as a wrench
             assert r.down.stats.drop_events > 0 and s.decoder.skipped_bytes > START_ACK_BYTES
+
+
+async def test_gripper_a_late_reply_is_not_taken_for_the_next_request() -> None:
+    # Modbus RTU has no transaction id: pymodbus pairs whatever arrives with the request
+    # outstanding. A status read that timed out (replies held in the relay) and then a
+    # write: the held FC04 replies arrive while the FC16 is outstanding. Found by the soak on
+    # a loaded host as "write echo 0/0 != 1000/3" (and, the other way round, as a status read
+    # "returning 0 registers"). The driver must tell the stale reply by its function code,
+    # let it go, and get the write's own echo.
+    async with FakeGripper(activation_s=0.2) as fake, PtyRelay(fake.port) as r:
+        async with Gripper(gripper_cfg(r.path, timeout_s=0.1, retries=1)) as g:
+            await g.activate()
+            r.down.stall()
+            with pytest.raises(E.RobotiqNoResponse):
+                await g.read_status()
+            sent = r.up.stats.bytes_in
+            cmd = encode_command(act=True, gto=True, position=120, force=50)
+            writing = asyncio.create_task(g.write_command(cmd))
+            async with asyncio.timeout(WAIT_S):
+                while r.up.stats.bytes_in == sent:  # the FC16 is on its way up
+                    await asyncio.sleep(0.001)
+            r.down.resume()  # two late FC04 replies, then the FC16's echo
+            async with asyncio.timeout(WAIT_S):
+                await writing
+            assert g.stale_replies >= 1
+            st = await g.read_status()
+            assert st.gPR == 120

@@ -53,6 +53,14 @@ RESET_TIMEOUT_S = 0.5
 REOPEN_INTERVAL_S = 0.05
 #: Faults that stop a move or an activation at once (the minor 0x09 and priority 0x05 pass).
 TOLERATED_FAULTS = frozenset({0x00, 0x05, 0x09})
+#: The Modbus function code of each exchange: RTU has no transaction id, and pymodbus pairs
+#: whatever arrives with the request outstanding, so a late reply to an earlier request (a
+#: timeout on a loaded host) is told apart by its function code.
+FUNCTION_CODES = {
+    "read_input_registers": 0x04,
+    "write_registers": 0x10,
+    "readwrite_registers": 0x17,
+}
 
 Outcome = Literal["reached", "object_closing", "object_opening", "stopped"]
 
@@ -89,6 +97,8 @@ class Gripper:
         self.reconnects = 0
         #: Status reads that came back well framed but of the wrong length (then retried).
         self.short_replies = 0
+        #: Late replies to an earlier request, let go (the exchange asked again).
+        self.stale_replies = 0
 
     # --- link ---------------------------------------------------------------------------
     async def connect(self) -> None:
@@ -146,36 +156,59 @@ class Gripper:
                 return
 
     async def _exchange(self, fn_name: str, *args, **kwargs):
-        """One request/reply under the lock; reopens the port once if the link was lost."""
+        """One request/reply under the lock. A late reply to an earlier request (another
+        function code) is let go and the request sent again, up to ``retries`` times: its own
+        reply then pairs with the repeat, and the repeat's is dropped by pymodbus as
+        unsolicited."""
         async with self._lock:
-            for attempt in (0, 1):
-                if not self.connected:
-                    await self._reopen()
-                assert self._client is not None
-                try:
-                    reply = await getattr(self._client, fn_name)(
-                        *args, device_id=self.config.device_id, **kwargs
-                    )
-                except ConnectionException as exc:
-                    if attempt:
-                        raise RobotiqLinkError(f"gripper link lost: {exc}") from exc
+            for _ in range(self.config.retries + 1):
+                reply = await self._send(fn_name, *args, **kwargs)
+                if reply.function_code & 0x7F == FUNCTION_CODES[fn_name]:
+                    break
+                self.stale_replies += 1
+                log.warning(
+                    "gripper: a late reply (function %#04x) came for %s, asking again",
+                    reply.function_code,
+                    fn_name,
+                )
+            else:
+                raise RobotiqProtocolError(
+                    f"{fn_name}: only late replies to earlier requests in "
+                    f"{self.config.retries + 1} tries"
+                )
+            if reply.isError():
+                raise RobotiqProtocolError(
+                    f"gripper answered {fn_name} with Modbus exception "
+                    f"{getattr(reply, 'exception_code', '?')}"
+                )
+            return reply
+
+    async def _send(self, fn_name: str, *args, **kwargs):
+        """One request and the reply pymodbus pairs with it; reopens the port once if the
+        link was lost (the caller holds the lock)."""
+        for attempt in (0, 1):
+            if not self.connected:
+                await self._reopen()
+            assert self._client is not None
+            try:
+                reply = await getattr(self._client, fn_name)(
+                    *args, device_id=self.config.device_id, **kwargs
+                )
+            except ConnectionException as exc:
+                if attempt:
+                    raise RobotiqLinkError(f"gripper link lost: {exc}") from exc
+                continue
+            except ModbusIOException as exc:
+                if not self.connected and not attempt:
                     continue
-                except ModbusIOException as exc:
-                    if not self.connected and not attempt:
-                        continue
-                    raise RobotiqNoResponse(
-                        f"gripper did not answer {fn_name} on {self.config.port} "
-                        f"({self.config.retries + 1} tries of {self.config.timeout_s} s)"
-                    ) from exc
-                except ModbusException as exc:
-                    raise RobotiqProtocolError(f"{fn_name}: {exc}") from exc
-                if reply.isError():
-                    raise RobotiqProtocolError(
-                        f"gripper answered {fn_name} with Modbus exception "
-                        f"{getattr(reply, 'exception_code', '?')}"
-                    )
-                return reply
-            raise RobotiqLinkError("unreachable")  # pragma: no cover
+                raise RobotiqNoResponse(
+                    f"gripper did not answer {fn_name} on {self.config.port} "
+                    f"({self.config.retries + 1} tries of {self.config.timeout_s} s)"
+                ) from exc
+            except ModbusException as exc:
+                raise RobotiqProtocolError(f"{fn_name}: {exc}") from exc
+            return reply
+        raise RobotiqLinkError("unreachable")  # pragma: no cover
 
     # --- raw register access ----------------------------------------------------------
     async def read_status(self) -> GripperStatus:
