@@ -17,6 +17,7 @@ import logging
 import os
 import socket
 import struct
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -222,6 +223,8 @@ class ControlServer:
             watchers=sum(c.watching for c in self._clients.values()),
             skipped_updates=self.skipped_updates,
             dropped_watchers=self.dropped_watchers,
+            tasks=_task_count(),
+            threads=threading.active_count(),
         )
 
     def status(self, cell: CellStatus | None = None) -> Status:
@@ -360,3 +363,11 @@ class ControlServer:
             elif outcome == "dropped":
                 self.dropped_watchers += 1
                 client.watching = False
+
+
+def _task_count() -> int:
+    """The running loop's unfinished tasks (0 outside a loop)."""
+    try:
+        return len(asyncio.all_tasks())
+    except RuntimeError:
+        return 0

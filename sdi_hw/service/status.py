@@ -89,6 +89,10 @@ class ServiceInfo(msgspec.Struct, kw_only=True):
     #: Updates a slow watcher did not get (skipped), and watchers dropped for being too slow.
     skipped_updates: int = 0
     dropped_watchers: int = 0
+    #: The service's own asyncio tasks and Python threads now (``bench/soak.py`` watches
+    #: them for growth from run to run).
+    tasks: int = 0
+    threads: int = 0
 
 
 class Status(msgspec.Struct, kw_only=True):
