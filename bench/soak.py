@@ -44,7 +44,7 @@ RUN_TIMEOUT_S = 300.0
 #: After a run's end, let its tasks and the child's start-up settle before sampling (s).
 SETTLE_S = 2.0
 #: Cycles left out of the fits (first imports, caches, the first MuJoCo build).
-WARMUP = 2
+WARMUP = 3
 METRICS = ("rss_mb", "fds", "threads", "tasks")
 TITLES = {
     "rss_mb": "resident memory (MB)",
@@ -194,9 +194,7 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     used = [r for r in rows if r["cycle"] > WARMUP] if len(rows) > WARMUP + 3 else rows
     service = {m: fit([r["service"][m] for r in used if m in r["service"]]) for m in METRICS}
     sim = {
-        m: fit([r["sim"][m] for r in used if r["sim"] is not None])
-        for m in METRICS
-        if m != "tasks"
+        m: fit([r["sim"][m] for r in used if r["sim"] is not None]) for m in METRICS if m != "tasks"
     }
     return {
         "cycles": len(runs),
@@ -239,14 +237,18 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
 
 
 def table(summary: dict[str, Any]) -> str:
-    lines = ["| metric | mean | slope per 100 cycles (± s.e.) | noise (sd) | flat |", "|---|---|---|---|---|"]
+    lines = [
+        "| metric | mean | slope per 100 cycles (± s.e.) | noise (sd) | flat |",
+        "|---|---|---|---|---|",
+    ]
     for who in ("service", "sim_child"):
         for m, f in summary[who].items():
             if f["slope_per_100"] is None:
                 continue
             lines.append(
-                f"| {who} {m} | {f['mean']} | {f['slope_per_100']:+} ({f['slope_pct_per_100']:+} %) "
-                f"± {f['slope_se_per_100']} | {f['noise_sd']} | {'yes' if f['flat'] else 'NO'} |"
+                f"| {who} {m} | {f['mean']} | {f['slope_per_100']:+} "
+                f"({f['slope_pct_per_100']:+} %) ± {f['slope_se_per_100']} | {f['noise_sd']} | "
+                f"{'yes' if f['flat'] else 'NO'} |"
             )
     return "\n".join(lines)
 

@@ -228,8 +228,7 @@ async def test_gripper_a_late_reply_is_not_taken_for_the_next_request() -> None:
             cmd = encode_command(act=True, gto=True, position=120, force=50)
             writing = asyncio.create_task(g.write_command(cmd))
             async with asyncio.timeout(WAIT_S):
-                while r.up.stats.bytes_in == sent:  # the FC16 is on its way up
-                    await asyncio.sleep(0.001)
+                await r.up.changes.until(lambda: r.up.stats.bytes_in > sent)  # the FC16 is up
             r.down.resume()  # two late FC04 replies, then the FC16's echo
             async with asyncio.timeout(WAIT_S):
                 await writing

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 from collections.abc import AsyncIterator
 
 import numpy as np
@@ -83,7 +84,7 @@ async def take_states(c: RTDEClient, n: int) -> list:
 
 def consecutive(states: list, period_s: float) -> bool:
     ts = [s["timestamp"] for s in states]
-    return all(abs((b - a) - period_s) < period_s / 2 for a, b in zip(ts, ts[1:], strict=False))
+    return all(abs((b - a) - period_s) < period_s / 2 for a, b in itertools.pairwise(ts))
 
 
 # --- RTDE ------------------------------------------------------------------------------------
@@ -173,8 +174,7 @@ async def test_rtde_unusable_link_fails_waiters_with_link_lost(ctrl: FakeURContr
                 await c.wait_for(lambda s: False, WAIT)
             assert not c.is_streaming
             async with asyncio.timeout(WAIT):  # it keeps trying, and is refused each time
-                while r["rtde"].accepted < 3:
-                    await asyncio.sleep(0.01)
+                await r["rtde"].changes.until(lambda: r["rtde"].accepted >= 3)
             with pytest.raises(LinkLost):
                 await c.wait_for(lambda s: False, WAIT)
 

@@ -59,12 +59,29 @@ class PipeStats:
     one_byte_writes: int = 0
 
 
+class Changes:
+    """An event set on every change of a counter, so a test waits for a count, not a time."""
+
+    def __init__(self) -> None:
+        self._changed = asyncio.Event()
+
+    def changed(self) -> None:
+        self._changed.set()
+
+    async def until(self, predicate: Callable[[], bool]) -> None:
+        """Return once ``predicate()`` holds (checked at each change; bound it with a timeout)."""
+        while not predicate():
+            self._changed.clear()
+            await self._changed.wait()
+
+
 class Pipe:
     """One direction's schedule and state, shared by every connection of a relay."""
 
     def __init__(self, hostility: Hostility, name: str) -> None:
         self.name = name
         self.stats = PipeStats()
+        self.changes = Changes()
         self._flowing = asyncio.Event()
         self._flowing.set()
         self._blackhole = False
@@ -134,6 +151,7 @@ class Pipe:
             if chunk is None:
                 return
             self.stats.bytes_in += len(chunk)
+            self.changes.changed()
             buf, reads = bytearray(chunk), 1
             if self.hostility.coalesce_s > 0:
                 deadline = loop.time() + self.hostility.coalesce_s
@@ -187,6 +205,7 @@ class TcpRelay:
         #: Refuse new connections (accept them and reset them at once).
         self.refuse = False
         self.accepted = 0
+        self.changes = Changes()  # set on every accepted connection
         self.resets = 0
         self.port = 0
         self._server: asyncio.Server | None = None
@@ -234,6 +253,7 @@ class TcpRelay:
         self._tasks.add(task)
         try:
             self.accepted += 1
+            self.changes.changed()
             if self.refuse:
                 _abort(dwriter)
                 return
@@ -268,7 +288,9 @@ def _abort(w: asyncio.StreamWriter) -> None:
         transport.abort()
 
 
-async def _tcp_direction(pipe: Pipe, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+async def _tcp_direction(
+    pipe: Pipe, reader: asyncio.StreamReader, writer: asyncio.StreamWriter
+) -> None:
     """Read from ``reader`` and pump through ``pipe`` into ``writer``; an end or an error on
     either side ends both (the other direction sees its socket aborted)."""
     inbox: asyncio.Queue[bytes | None] = asyncio.Queue()
