@@ -24,6 +24,7 @@ import os
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +42,8 @@ RESULTS = ROOT / "bench" / "results"
 SCENARIO = "expedited"
 #: One run, the simulated cell's rebuild included, must end within this (s).
 RUN_TIMEOUT_S = 300.0
+#: Pause between two refused starts (s).
+REFUSED_RETRY_S = 2.0
 #: After a run's end, let its tasks and the child's start-up settle before sampling (s).
 SETTLE_S = 2.0
 #: Cycles left out of the fits (first imports, caches, the first MuJoCo build).
@@ -146,19 +149,40 @@ class Soak(Bench):
         row["run"] = run
         return row
 
+    async def begin(self) -> str:
+        """``start`` until it is taken (a device of the rebuilt cell may not be up yet: each
+        refusal noted); its run id. ``ErrorReply`` after ``RUN_TIMEOUT_S`` of refusals."""
+        assert self.client is not None
+        deadline = time.monotonic() + RUN_TIMEOUT_S
+        while True:
+            try:
+                reply = await self.client.request(p.Start())
+                return str(reply["run_id"])
+            except ErrorReply as exc:
+                self.faults.append(f"start refused: {exc.reason}")
+                if time.monotonic() > deadline:
+                    raise
+                await asyncio.sleep(REFUSED_RETRY_S)
+
     async def one(self) -> dict[str, Any]:
         """Start a run and wait for its end: its id, ending, time and reason."""
         assert self.client is not None
         t0 = time.monotonic()
         try:
-            reply = await self.client.request(p.Start())
-        except ErrorReply as exc:  # a device of the rebuilt cell not up yet: once more
-            self.faults.append(f"start refused: {exc.reason}")
-            await self.all_up()
-            reply = await self.client.request(p.Start())
-        run_id = reply["run_id"]
-        async with asyncio.timeout(RUN_TIMEOUT_S):
-            run = await self.client.wait_for_end(run_id)
+            run_id = await self.begin()
+            async with asyncio.timeout(RUN_TIMEOUT_S):
+                run = await self.client.wait_for_end(run_id)
+        except (ErrorReply, TimeoutError) as exc:
+            self.faults.append(f"cycle lost: {type(exc).__name__}: {exc}")
+            return {
+                "id": None,
+                "state": "not started" if isinstance(exc, ErrorReply) else "timed out",
+                "success": False,
+                "elapsed_s": None,
+                "wall_s": round(time.monotonic() - t0, 2),
+                "stopped_in": None,
+                "reason": str(exc),
+            }
         return {
             "id": run_id,
             "state": run.state,
@@ -169,14 +193,16 @@ class Soak(Bench):
             "reason": run.reason,
         }
 
-    async def soak(self, n: int) -> list[dict[str, Any]]:
-        rows = []
+    async def soak(self, n: int, save: Callable[[list[dict[str, Any]]], None]) -> None:
+        """``n`` cycles, ``save(rows)`` after each (an interrupted soak keeps its rows)."""
+        rows: list[dict[str, Any]] = []
         await asyncio.sleep(SETTLE_S)
         rows.append(self.sample(0, await self.status(timed=False), None))
         for cycle in range(1, n + 1):
             run = await self.one()
             await asyncio.sleep(SETTLE_S)
             rows.append(self.sample(cycle, await self.status(timed=False), run))
+            save(rows)
             s = rows[-1]["service"]
             print(
                 f"cycle {cycle}/{n}: {run['state']} in {run['wall_s']} s · service "
@@ -185,7 +211,6 @@ class Soak(Bench):
                 file=sys.stderr,
                 flush=True,
             )
-        return rows
 
 
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
@@ -258,33 +283,40 @@ async def main() -> int:
     ap.add_argument("-n", type=int, default=100, help="insertions (default 100)")
     ap.add_argument("--out", type=Path, default=RESULTS / "soak.json")
     args = ap.parse_args()
+    t0 = time.monotonic()
+    notes: list[str] = []
+
+    def save(rows: list[dict[str, Any]]) -> None:
+        summary = summarize(rows)
+        result = {
+            "machine": machine(),
+            "scenario": SCENARIO,
+            "command": f"bench/soak.py -n {args.n}",
+            "complete": len(rows) == args.n + 1,
+            "wall_s": round(time.monotonic() - t0, 1),
+            "settle_s": SETTLE_S,
+            "warmup_cycles": WARMUP,
+            "summary": summary,
+            "notes": notes,
+            "rows": rows,
+        }
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(result, indent=1) + "\n")
+        plot(rows, args.out.with_suffix(".png"))
+
     with tempfile.TemporaryDirectory(prefix="sdi-soak-") as tmp:
         bench = Soak(Path(tmp))
-        t0 = time.monotonic()
+        bench.faults = notes
         try:
             await bench.start()
-            rows = await bench.soak(args.n)
+            await bench.soak(args.n, save)
         finally:
             await bench.stop()
-        wall = time.monotonic() - t0
-    summary = summarize(rows)
-    result = {
-        "machine": machine(),
-        "scenario": SCENARIO,
-        "command": f"bench/soak.py -n {args.n}",
-        "wall_s": round(wall, 1),
-        "settle_s": SETTLE_S,
-        "warmup_cycles": WARMUP,
-        "summary": summary,
-        "notes": bench.faults,
-        "rows": rows,
-    }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1) + "\n")
-    plot(rows, args.out.with_suffix(".png"))
+    result = json.loads(args.out.read_text())
+    summary = result["summary"]
     print(
         f"{summary['done']}/{summary['cycles']} done ({summary['success_rate']}), "
-        f"{wall:.0f} s; {args.out}"
+        f"{result['wall_s']:.0f} s; {args.out}"
     )
     print(table(summary))
     return 0

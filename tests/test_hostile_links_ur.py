@@ -16,9 +16,10 @@ import pytest
 from doubles.hostile_link import Hostility, TcpRelay
 
 from sdi_hw.config.ur import URConfig
+from sdi_hw.drivers.ur import program_client
 from sdi_hw.drivers.ur.arm import Arm
 from sdi_hw.drivers.ur.dashboard import DashboardClient
-from sdi_hw.drivers.ur.errors import LinkLost, URError
+from sdi_hw.drivers.ur.errors import LinkLost, ScriptError, URError
 from sdi_hw.drivers.ur.rtde.client import RTDEClient
 from sdi_hw.fakes.ur.controller import FakeURController
 
@@ -82,9 +83,16 @@ async def take_states(c: RTDEClient, n: int) -> list:
     return states
 
 
-def consecutive(states: list, period_s: float) -> bool:
-    ts = [s["timestamp"] for s in states]
-    return all(abs((b - a) - period_s) < period_s / 2 for a, b in itertools.pairwise(ts))
+def unbroken(states: list, period_s: float, ctrl: FakeURController) -> bool:
+    """In order, and every gap one the controller made itself (cycles it skipped on a starved
+    host, logged as ``cycles_skipped``), none the link made (a lost or reordered package)."""
+    skips = [e.t for e in ctrl.log.find("cycles_skipped")]
+    for a, b in itertools.pairwise(s["timestamp"] for s in states):
+        if b <= a:
+            return False
+        if b - a > 1.5 * period_s and not any(a - period_s <= t <= b + period_s for t in skips):
+            return False
+    return True
 
 
 # --- RTDE ------------------------------------------------------------------------------------
@@ -96,8 +104,8 @@ async def test_rtde_one_byte_writes_both_ways(ctrl: FakeURController) -> None:
     one = Hostility(max_piece=1)
     async with relays(ctrl, one, one) as r, rtde_client(r["rtde"].port, 25.0) as c:
         states = await take_states(c, 10)
-        assert consecutive(states, 1 / 25)
-        assert c.stats.missed_cycles == 0 and not c.stats.errors
+        assert unbroken(states, 1 / 25, ctrl)
+        assert not c.stats.errors
         c.write_inputs("cmd", [7, 0.25])
         await ctrl.log.wait_for("rtde_input", timeout=WAIT)
         assert ctrl.registers.in_int[24] == 7
@@ -113,8 +121,8 @@ async def test_rtde_random_cuts_and_coalesced_packages(ctrl: FakeURController) -
     async with relays(ctrl, Hostility(max_piece=5, seed=3), down) as r:
         async with rtde_client(r["rtde"].port) as c:
             states = await take_states(c, 300)
-            assert consecutive(states, 1 / 500)
-            assert c.stats.missed_cycles == 0 and not c.stats.errors
+            assert unbroken(states, 1 / 500, ctrl)
+            assert not c.stats.errors
     assert r["rtde"].down.stats.most_reads_joined >= 3
 
 
@@ -123,7 +131,7 @@ async def test_rtde_delayed_pieces_still_decode(ctrl: FakeURController) -> None:
     async with relays(ctrl, Hostility(delay_s=0.005), down) as r:
         async with rtde_client(r["rtde"].port, 125.0) as c:
             states = await take_states(c, 50)
-            assert consecutive(states, 1 / 125)
+            assert unbroken(states, 1 / 125, ctrl)
             assert not c.stats.errors
 
 
@@ -182,6 +190,16 @@ async def test_rtde_unusable_link_fails_waiters_with_link_lost(ctrl: FakeURContr
 # --- the whole arm: RTDE, script upload on primary, messages on secondary, dashboard ----------
 
 
+@pytest.fixture
+def slack_bounds(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The driver's bounds for a real controller (the program running within 5 s of its
+    upload, the script error's text within 0.2 s of the stop) are not what these tests try:
+    here every relay pumps in the test's one loop beside the fake controller, and a loaded
+    host stretches that. Generous ones, so the tests are about what the links do to bytes."""
+    monkeypatch.setattr(program_client, "PROGRAM_START_TIMEOUT_S", 30.0)
+    monkeypatch.setattr(program_client, "SCRIPT_ERROR_GRACE_S", 5.0)
+
+
 def arm_config(r: dict[str, TcpRelay]) -> URConfig:
     return URConfig(
         rtde_port=r["rtde"].port,
@@ -191,11 +209,15 @@ def arm_config(r: dict[str, TcpRelay]) -> URConfig:
         dashboard_port=r["dashboard"].port,
         unlock_delay_s=0.2,
         watchdog_s=0.5,
+        # 125 Hz: every relay pumps in this one loop beside the fake controller; the 500 Hz
+        # stream through the relay is the RTDE tests' (a loaded CI host made 500 Hz here
+        # miss the program's 5 s start bound).
+        frequency_hz=125.0,
     )
 
 
 async def test_arm_connects_and_moves_over_cut_and_coalesced_links(
-    ctrl: FakeURController,
+    ctrl: FakeURController, slack_bounds: None
 ) -> None:
     # The control program goes up the secondary interface in 1..7-byte writes; robot messages,
     # RTDE and dashboard replies come back cut and joined. The arm connects, moves, stops.
@@ -210,11 +232,13 @@ async def test_arm_connects_and_moves_over_cut_and_coalesced_links(
             assert np.allclose(arm.tcp_pose()[:3], target[:3], atol=1e-3)
             assert await arm.dashboard.robot_mode() == "RUNNING"
     # the control program really went up the secondary interface in pieces
-    assert r["secondary"].up.stats.writes > 100
+    assert r["secondary"].up.stats.writes > 1000
     assert r["secondary"].down.stats.bytes_out > 0
 
 
-async def test_arm_command_over_a_dead_link_is_link_lost(ctrl: FakeURController) -> None:
+async def test_arm_command_over_a_dead_link_is_link_lost(
+    ctrl: FakeURController, slack_bounds: None
+) -> None:
     async with relays(ctrl, Hostility(), Hostility()) as r:
         cfg = arm_config(r)
         async with Arm(cfg) as arm:
@@ -226,6 +250,25 @@ async def test_arm_command_over_a_dead_link_is_link_lost(ctrl: FakeURController)
                 await arm.rtde.disconnected.wait()
             with pytest.raises(LinkLost):
                 await arm.move_l(target, speed_m_s=0.05, accel_m_s2=0.5)
+
+
+async def test_script_error_arrives_over_cut_messages(
+    ctrl: FakeURController, slack_bounds: None
+) -> None:
+    # The runtime exception comes back on the secondary interface one byte a write, and is
+    # the driver's ScriptError with the controller's line; the arm recovers by a new upload.
+    async with relays(ctrl, Hostility(), Hostility()) as r:
+        async with Arm(arm_config(r)) as arm:
+            r["secondary"].down.set(Hostility(max_piece=1, seed=41))
+            p = arm.tcp_pose()
+            p[:3] = [1.25, 1.25, 0.5]  # inside the workspace box, beyond the UR10's reach
+            with pytest.raises(ScriptError, match="inverse kinematics") as info:
+                await arm.move_l(p, timeout_s=WAIT)
+            assert info.value.line > 0
+            await arm.rtde.wait_for(lambda s: s["runtime_state"] != 2, WAIT)
+            await arm.upload_program()
+            await arm.idle()
+    assert r["secondary"].down.stats.one_byte_writes > 100
 
 
 # --- dashboard -------------------------------------------------------------------------------

@@ -145,7 +145,6 @@ class Pipe:
         drain: Callable[[], Awaitable[None]],
     ) -> None:
         """Forward the chunks of ``inbox`` (None = end) through this schedule until the end."""
-        loop = asyncio.get_running_loop()
         while True:
             chunk = await inbox.get()
             if chunk is None:
@@ -154,14 +153,12 @@ class Pipe:
             self.changes.changed()
             buf, reads = bytearray(chunk), 1
             if self.hostility.coalesce_s > 0:
-                deadline = loop.time() + self.hostility.coalesce_s
-                while (left := deadline - loop.time()) > 0:
-                    try:
-                        more = await asyncio.wait_for(inbox.get(), left)
-                    except TimeoutError:
-                        break
+                # one timer per window, then whatever came meanwhile (cheap: no task per read)
+                await asyncio.sleep(self.hostility.coalesce_s)
+                while not inbox.empty():
+                    more = inbox.get_nowait()
                     if more is None:
-                        inbox.put_nowait(None)
+                        inbox.put_nowait(None)  # the end, after this window's bytes
                         break
                     self.stats.bytes_in += len(more)
                     buf += more
