@@ -20,6 +20,7 @@ from sdi_hw.drivers.ur import program_client
 from sdi_hw.drivers.ur.arm import Arm
 from sdi_hw.drivers.ur.dashboard import DashboardClient
 from sdi_hw.drivers.ur.errors import LinkLost, ScriptError, URError
+from sdi_hw.drivers.ur.rtde import client as rtde_session
 from sdi_hw.drivers.ur.rtde.client import RTDEClient
 from sdi_hw.fakes.ur.controller import FakeURController
 
@@ -86,7 +87,7 @@ async def take_states(c: RTDEClient, n: int) -> list:
 def unbroken(states: list, period_s: float, ctrl: FakeURController) -> bool:
     """In order, and every gap one the controller made itself (cycles it skipped on a starved
     host, logged as ``cycles_skipped``), none the link made (a lost or reordered package)."""
-    skips = [e.t for e in ctrl.log.find("cycles_skipped")]
+    skips = [e.timestamp for e in ctrl.log.find("cycles_skipped")]
     for a, b in itertools.pairwise(s["timestamp"] for s in states):
         if b <= a:
             return False
@@ -190,14 +191,24 @@ async def test_rtde_unusable_link_fails_waiters_with_link_lost(ctrl: FakeURContr
 # --- the whole arm: RTDE, script upload on primary, messages on secondary, dashboard ----------
 
 
-@pytest.fixture
+@pytest.fixture(autouse=True)
 def slack_bounds(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The driver's bounds for a real controller (the program running within 5 s of its
-    upload, the script error's text within 0.2 s of the stop) are not what these tests try:
+    """The driver's bounds for a real controller (a handshake reply within 2 s, the program
+    running within 5 s of its upload, the script error's text within 0.2 s of the stop) are
+    not what these tests try (the silence bound is, where a test sets it):
     here every relay pumps in the test's one loop beside the fake controller, and a loaded
     host stretches that. Generous ones, so the tests are about what the links do to bytes."""
     monkeypatch.setattr(program_client, "PROGRAM_START_TIMEOUT_S", 30.0)
     monkeypatch.setattr(program_client, "SCRIPT_ERROR_GRACE_S", 5.0)
+    monkeypatch.setattr(rtde_session, "REPLY_TIMEOUT_S", 10.0)
+
+
+def slack_arm(r: dict[str, TcpRelay]) -> Arm:
+    """An arm through the relays whose RTDE silence bound rides out a loaded host's loop
+    stalls (the backlog then crosses two more hops); the bound itself is the RTDE tests'."""
+    arm = Arm(arm_config(r))
+    arm.rtde.silence_timeout_s = 5.0
+    return arm
 
 
 def arm_config(r: dict[str, TcpRelay]) -> URConfig:
@@ -208,23 +219,21 @@ def arm_config(r: dict[str, TcpRelay]) -> URConfig:
         realtime_port=r["realtime"].port,
         dashboard_port=r["dashboard"].port,
         unlock_delay_s=0.2,
-        watchdog_s=0.5,
-        # 125 Hz: every relay pumps in this one loop beside the fake controller; the 500 Hz
-        # stream through the relay is the RTDE tests' (a loaded CI host made 500 Hz here
-        # miss the program's 5 s start bound).
+        # The heartbeat crosses a relay in a loaded loop (the watchdog's own test is
+        # test_ur_arm_fake's); 125 Hz: every relay pumps in this one loop beside the fake
+        # controller, the 500 Hz stream through the relay is the RTDE tests'.
+        watchdog_s=2.0,
         frequency_hz=125.0,
     )
 
 
-async def test_arm_connects_and_moves_over_cut_and_coalesced_links(
-    ctrl: FakeURController, slack_bounds: None
-) -> None:
+async def test_arm_connects_and_moves_over_cut_and_coalesced_links(ctrl: FakeURController) -> None:
     # The control program goes up the secondary interface in 1..7-byte writes; robot messages,
     # RTDE and dashboard replies come back cut and joined. The arm connects, moves, stops.
     up = Hostility(max_piece=7, seed=21)
     down = Hostility(max_piece=200, coalesce_s=0.01, seed=22)
     async with relays(ctrl, up, down) as r:
-        async with Arm(arm_config(r)) as arm:
+        async with slack_arm(r) as arm:
             assert ctrl.log.find("program_started")
             target = np.array(arm.tcp_pose())
             target[2] += 0.005
@@ -236,12 +245,9 @@ async def test_arm_connects_and_moves_over_cut_and_coalesced_links(
     assert r["secondary"].down.stats.bytes_out > 0
 
 
-async def test_arm_command_over_a_dead_link_is_link_lost(
-    ctrl: FakeURController, slack_bounds: None
-) -> None:
+async def test_arm_command_over_a_dead_link_is_link_lost(ctrl: FakeURController) -> None:
     async with relays(ctrl, Hostility(), Hostility()) as r:
-        cfg = arm_config(r)
-        async with Arm(cfg) as arm:
+        async with slack_arm(r) as arm:
             r["rtde"].refuse = True
             r["rtde"].reset()
             target = np.array(arm.tcp_pose())
@@ -252,13 +258,11 @@ async def test_arm_command_over_a_dead_link_is_link_lost(
                 await arm.move_l(target, speed_m_s=0.05, accel_m_s2=0.5)
 
 
-async def test_script_error_arrives_over_cut_messages(
-    ctrl: FakeURController, slack_bounds: None
-) -> None:
+async def test_script_error_arrives_over_cut_messages(ctrl: FakeURController) -> None:
     # The runtime exception comes back on the secondary interface one byte a write, and is
     # the driver's ScriptError with the controller's line; the arm recovers by a new upload.
     async with relays(ctrl, Hostility(), Hostility()) as r:
-        async with Arm(arm_config(r)) as arm:
+        async with slack_arm(r) as arm:
             r["secondary"].down.set(Hostility(max_piece=1, seed=41))
             p = arm.tcp_pose()
             p[:3] = [1.25, 1.25, 0.5]  # inside the workspace box, beyond the UR10's reach

@@ -157,9 +157,10 @@ class Gripper:
 
     async def _exchange(self, fn_name: str, *args, **kwargs):
         """One request/reply under the lock. A late reply to an earlier request (another
-        function code) is let go and the request sent again, up to ``retries`` times: its own
-        reply then pairs with the repeat, and the repeat's is dropped by pymodbus as
-        unsolicited."""
+        function code) is let go; the line is left quiet for one ``timeout_s`` (the other late
+        replies of a timed-out exchange, and this request's own, arrive with no request
+        outstanding and pymodbus drops them) and the request sent again, up to ``retries``
+        times."""
         async with self._lock:
             for _ in range(self.config.retries + 1):
                 reply = await self._send(fn_name, *args, **kwargs)
@@ -171,6 +172,7 @@ class Gripper:
                     reply.function_code,
                     fn_name,
                 )
+                await asyncio.sleep(self.config.timeout_s)
             else:
                 raise RobotiqProtocolError(
                     f"{fn_name}: only late replies to earlier requests in "

@@ -208,6 +208,7 @@ class TcpRelay:
         self._server: asyncio.Server | None = None
         self._conns: set[tuple[asyncio.StreamWriter, asyncio.StreamWriter]] = set()
         self._tasks: set[asyncio.Task[None]] = set()
+        self._stopping = False
 
     async def start(self) -> int:
         self._server = await asyncio.start_server(self._serve, "127.0.0.1", 0)
@@ -215,8 +216,10 @@ class TcpRelay:
         return self.port
 
     async def stop(self) -> None:
+        self._stopping = True
         if self._server is not None:
             self._server.close()
+        await asyncio.sleep(0)  # a handler created at the last accept registers itself
         self.reset(count=False)
         for task in list(self._tasks):
             task.cancel()
@@ -251,7 +254,7 @@ class TcpRelay:
         try:
             self.accepted += 1
             self.changes.changed()
-            if self.refuse:
+            if self.refuse or self._stopping:
                 _abort(dwriter)
                 return
             try:
