@@ -159,10 +159,12 @@ async def test_ft300_resyncs_after_dropped_bytes() -> None:
             with s.subscribe() as sub:
                 await take(sub, 10)
                 for n in (1, 3, 7):  # a byte, a few, most of a frame
-                    before = s.decoder.frames
+                    assert s.latest is not None
+                    last = s.latest.seq
                     r.down.drop_next(n)
-                    after = await take(sub, 20)
-                    assert len(after) == 20 and s.decoder.frames >= before + 20
+                    async with asyncio.timeout(WAIT_S):  # the stream goes on past the drop
+                        while (await sub.get()).seq < last + 20:
+                            pass
             assert r.down.stats.dropped_bytes == 11
             assert s.decoder.skipped_bytes > START_ACK_BYTES  # it threw the torn frames away ...
             assert not s.stale  # ... and never went stale
