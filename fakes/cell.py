@@ -58,6 +58,8 @@ VIEWS: dict[str, tuple[float, float, float]] = {
     "part": (0.35, 20.0, 180.0),
     "hole": (0.4, 30.0, 30.0),
 }
+#: The camera's distance from the calibration board at ``SimCell.board_view_pose`` (m).
+BOARD_VIEW_M = 0.41
 #: Height the held part's lower tip keeps above the hole's rim at the hole's view pose (m).
 HOLE_VIEW_CLEARANCE_M = 0.01
 #: The FT 300 stream watchdog the simulated cell's configuration asks for (s): 25 frames.
@@ -309,6 +311,14 @@ class SimCell:
             out[name] = flange_for_camera(cam, t_flange_cam)
         return out
 
+    def board_view_pose(self) -> np.ndarray:
+        """A flange pose (base frame) with the camera straight over the calibration board,
+        ``BOARD_VIEW_M`` away: where an operator jogs the arm before ``sdi calibrate camera``
+        or ``hand-eye`` (tests and benches stand in for the operator with it)."""
+        board = self.world.boards()[0]
+        cam = camera_facing(board.t_base_board, BOARD_VIEW_M)
+        return flange_for_camera(cam, self.world.scene.layout.cam_in_flange)
+
     def hole_view_distance(self, tilt_deg: float) -> float:
         """The least camera distance from the hole's tag at which the part held in the hand
         stays above the rim (m).
@@ -386,6 +396,7 @@ class SimCell:
         e = self._endpoints
         ur = e["ur"]
         cam = self.camera_config()
+        b = self.world.scene.layout.board
         lines = [
             "# Written by `sdi sim`: the drivers' cell configuration for the simulated cell.",
             "# On hardware only these endpoints (and calibration) change.",
@@ -422,6 +433,9 @@ class SimCell:
             f"body_in_tag = {_toml_list(cam.part_tag.body_in_tag)} }}",
             f"hole_tag = {{ tag_id = {cam.hole_tag.tag_id}, size_m = {cam.hole_tag.size_m}, "
             f"body_in_tag = {_toml_list(cam.hole_tag.body_in_tag)} }}",
+            "# The ChArUco board on the table (sdi calibrate camera, hand-eye): as printed.",
+            f"board = {{ squares_x = {b.squares_x}, squares_y = {b.squares_y}, square_m = "
+            f'{b.square_m}, marker_m = {b.marker_m}, dictionary = "{b.dictionary}" }}',
         ]
         return "\n".join(lines) + "\n"
 

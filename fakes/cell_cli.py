@@ -73,7 +73,8 @@ async def serve(
                 endpoints = {**endpoints, "config": config_out}
             if as_json:
                 views = {k: _pose6(v) for k, v in cell.view_poses().items()}
-                emit_json({**endpoints, "views": views})
+                board_view = _pose6(cell.board_view_pose())
+                emit_json({**endpoints, "views": views, "board_view": board_view})
             else:
                 print(cell.cell_config_toml(), end="", flush=True)
             progress(f"simulated cell ({cell.scenario.name}) running; Ctrl-C to stop")

@@ -117,6 +117,7 @@ class WebcamFake:
             shown_id={b.tag_id: f.shown_id(b.tag_id) for b in bodies},
             occluded={b.tag_id for b in bodies if f.is_occluded(b.tag_id)},
             black=f.is_black,
+            boards=self.world.boards(),
         )
 
     # --- render thread --------------------------------------------------------------------

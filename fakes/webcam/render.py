@@ -16,6 +16,7 @@ follow.
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import cast
 
@@ -24,7 +25,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sdi_hw.config.camera import Intrinsics
-from sdi_hw.fakes.world.base import Array, TaggedBody
+from sdi_hw.fakes.webcam.board import board_texture, paper_half_m, px_per_square
+from sdi_hw.fakes.world.base import Array, PrintedBoard, TaggedBody
 
 #: tag36h11: 6×6 data cells inside a one-cell black border = 8 cells across the edge length.
 TAG_CELLS = 8
@@ -102,8 +104,10 @@ class TagRenderer:
         shown_id: dict[int, int] | None = None,
         occluded: set[int] | frozenset[int] = frozenset(),
         black: bool = False,
+        boards: Sequence[PrintedBoard] = (),
     ) -> tuple[Image, dict[int, Array]]:
-        """One grey frame, and the true camera-frame pose of every tag drawn in it."""
+        """One grey frame, and the true camera-frame pose of every tag drawn in it (the
+        boards are drawn first, under the tags)."""
         s = self.s
         if black:
             return np.zeros((s.height, s.width), np.uint8), {}
@@ -112,6 +116,10 @@ class TagRenderer:
         t_cam_base = _invert(t_base_cam)
         truth: dict[int, Array] = {}
         regions: list[tuple[int, int, int, int]] = []
+        for board in boards:
+            roi = self._draw_board(img, t_cam_base @ board.t_base_board, board)
+            if roi is not None:
+                regions.append(roi)
         for body in bodies:
             t_cam_tag = t_cam_base @ body.t_base_tag
             shown = (shown_id or {}).get(body.tag_id, body.tag_id)
@@ -136,11 +144,39 @@ class TagRenderer:
     # --- drawing --------------------------------------------------------------------------
     def _draw_tag(self, img: Image, t_cam_tag: Array, size: float, shown: int) -> tuple | None:
         s = self.s
-        r, t = t_cam_tag[:3, :3], t_cam_tag[:3, 3]
+        half = size / 2 * (TAG_CELLS + 2 * QUIET_CELLS) / TAG_CELLS
+        depth = float(t_cam_tag[2, 3])
+        ppc = int(
+            np.clip(
+                np.ceil(s.fx * size / TAG_CELLS / max(depth, NEAR_M)),
+                MIN_PX_PER_CELL,
+                MAX_PX_PER_CELL,
+            )
+        )
+        return self.draw_plane(img, t_cam_tag, (half, half), lambda: self._texture(shown, ppc))
+
+    def _draw_board(self, img: Image, t_cam_board: Array, board: PrintedBoard) -> tuple | None:
+        s, spec = self.s, board.spec
+        pps = px_per_square(spec, s.fx, float(t_cam_board[2, 3]))
+        lo, hi = s.black_level * s.exposure_gain, s.white_level * s.exposure_gain
+        half = paper_half_m(spec)
+        return self.draw_plane(img, t_cam_board, half, lambda: board_texture(spec, pps, lo, hi))
+
+    def draw_plane(
+        self,
+        img: Image,
+        t_cam_plane: Array,
+        half: tuple[float, float],
+        texture: Callable[[], Image],
+    ) -> tuple[int, int, int, int] | None:
+        """Draw a printed rectangle (its frame: centre, z out of the print, x right, y up as
+        printed; ``half`` its half-extents in x and y, m) textured with ``texture()`` (first
+        row at the top as printed); the image region drawn, or None when not in view."""
+        s = self.s
+        r, t = t_cam_plane[:3, :3], t_cam_plane[:3, 3]
         if r[:, 2] @ t >= 0:  # the printed face points away from the lens
             return None
-        half = size / 2 * (TAG_CELLS + 2 * QUIET_CELLS) / TAG_CELLS
-        outline = _square_outline(half)
+        outline = _rect_outline(*half)
         cam_pts = outline @ r.T + t
         if np.any(cam_pts[:, 2] < NEAR_M):
             return None
@@ -154,23 +190,21 @@ class TagRenderer:
         x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, s.width), min(y1, s.height)
         if x1 <= x0 or y1 <= y0:
             return None
-        # Pixel rays (undistorted, normalised) → tag plane through the inverse homography.
-        h_inv = np.linalg.inv(np.column_stack([r[:, 0], r[:, 1], t]))
-        ray = self._rays[y0:y1, x0:x1]
-        xn, yn = ray[..., 0], ray[..., 1]
-        w = h_inv[2, 0] * xn + h_inv[2, 1] * yn + h_inv[2, 2]
-        tx = (h_inv[0, 0] * xn + h_inv[0, 1] * yn + h_inv[0, 2]) / w
-        ty = (h_inv[1, 0] * xn + h_inv[1, 1] * yn + h_inv[1, 2]) / w
-        ppc = int(
-            np.clip(np.ceil(s.fx * size / TAG_CELLS / t[2]), MIN_PX_PER_CELL, MAX_PX_PER_CELL)
+        tex = texture()
+        rows, cols = tex.shape[:2]
+        # Pixel rays (undistorted, normalised) → the plane (the inverse homography) → texture
+        # pixels; texture pixel i covers [i, i+1): its centre is i + 0.5, hence the −0.5.
+        to_tex = np.array(
+            [
+                [cols / (2 * half[0]), 0.0, cols / 2 - 0.5],
+                [0.0, -rows / (2 * half[1]), rows / 2 - 0.5],
+                [0.0, 0.0, 1.0],
+            ]
         )
-        tex = self._texture(shown, ppc)
-        n = tex.shape[0]
-        # Texture pixel i covers [i, i+1): its centre is i + 0.5, hence the −0.5.
-        map_x = ((tx + half) / (2 * half) * n - 0.5).astype(np.float32)
-        map_y = ((half - ty) / (2 * half) * n - 0.5).astype(np.float32)
+        h = to_tex @ np.linalg.inv(np.column_stack([r[:, 0], r[:, 1], t]))
+        maps = cv2.perspectiveTransform(self._rays[y0:y1, x0:x1], h)
         patch = np.ascontiguousarray(img[y0:y1, x0:x1])
-        cv2.remap(tex, map_x, map_y, cv2.INTER_LINEAR, dst=patch, borderMode=cv2.BORDER_TRANSPARENT)
+        cv2.remap(tex, maps, None, cv2.INTER_LINEAR, dst=patch, borderMode=cv2.BORDER_TRANSPARENT)
         img[y0:y1, x0:x1] = patch
         return x0, y0, x1, y1
 
@@ -246,10 +280,12 @@ def _invert(t: Array) -> Array:
     return out
 
 
-def _square_outline(half: float) -> Array:
-    """Points along the edges of a square of half-size ``half`` in the tag plane, (N, 3)."""
-    a = np.linspace(-half, half, EDGE_SAMPLES)
-    e = np.full_like(a, half)
-    xs = np.concatenate([a, e, a[::-1], -e])
-    ys = np.concatenate([e, a[::-1], -e, a])
+def _rect_outline(half_x: float, half_y: float) -> Array:
+    """Points along the edges of a rectangle of half-extents ``half_x``, ``half_y`` in its
+    plane, (N, 3)."""
+    a = np.linspace(-half_x, half_x, EDGE_SAMPLES)
+    b = np.linspace(-half_y, half_y, EDGE_SAMPLES)
+    ex, ey = np.full_like(a, half_x), np.full_like(b, half_y)
+    xs = np.concatenate([a, ex, a[::-1], -ex])
+    ys = np.concatenate([ey, b[::-1], -ey, b])
     return np.stack([xs, ys, np.zeros_like(xs)], axis=-1)

@@ -19,6 +19,8 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from sdi_hw.config.camera import CharucoBoardSpec
+
 Array = NDArray[np.float64]
 
 
@@ -30,6 +32,17 @@ class TaggedBody:
     tag_id: int
     size_m: float
     t_base_tag: Array
+
+
+@dataclass(frozen=True)
+class PrintedBoard:
+    """A calibration board lying in the cell: what is printed on it and where it lies (its
+    frame in base: origin at the sheet's centre, z out of the printed face, x right and y up
+    as printed). Only the webcam fake reads the pose; a calibration never learns it."""
+
+    name: str
+    spec: CharucoBoardSpec
+    t_base_board: Array
 
 
 @dataclass(frozen=True)
@@ -84,6 +97,9 @@ class CellWorld(Protocol):
 
     def tagged_bodies(self) -> list[TaggedBody]:
         """Every tag in the cell with its current pose."""
+
+    def boards(self) -> list[PrintedBoard]:
+        """Every calibration board lying in the cell (fixed: they do not move)."""
 
     # --- ground truth -------------------------------------------------------------------
     def snapshot(self) -> WorldSnapshot:

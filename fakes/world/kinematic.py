@@ -15,7 +15,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sdi_hw.fakes.world.base import Array, TaggedBody, WorldSnapshot
+from sdi_hw.config.camera import CharucoBoardSpec
+from sdi_hw.fakes.world.base import Array, PrintedBoard, TaggedBody, WorldSnapshot
+from sdi_hw.fakes.world.scene import CellLayout, board_pose
 
 G = 9.81
 
@@ -61,6 +63,9 @@ class KinematicWorldParams:
     hole_tag_size_m: float = 0.03
     #: Camera optical frame in the flange frame (4×4); default looks along the tool axis.
     cam_in_flange: Array = field(default_factory=lambda: _pose(0.0, -0.08, 0.05))
+    #: The ChArUco board on the table: where the simulated cell's layout puts it.
+    board: CharucoBoardSpec = field(default_factory=CharucoBoardSpec)
+    t_base_board: Array = field(default_factory=lambda: board_pose(CellLayout()))
 
 
 class KinematicWorld:
@@ -137,6 +142,9 @@ class KinematicWorld:
                 TaggedBody("part", p.part_tag_id, p.part_tag_size_m, part_tag),
                 TaggedBody("hole", p.hole_tag_id, p.hole_tag_size_m, hole_tag),
             ]
+
+    def boards(self) -> list[PrintedBoard]:
+        return [PrintedBoard("board", self.p.board, self.p.t_base_board)]
 
     def snapshot(self) -> WorldSnapshot:
         with self._lock:

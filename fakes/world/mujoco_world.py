@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 
 from sdi_hw.config import Scenario, load_scenario
-from sdi_hw.fakes.world.base import Array, TaggedBody, WorldSnapshot
+from sdi_hw.fakes.world.base import Array, PrintedBoard, TaggedBody, WorldSnapshot
 from sdi_hw.fakes.world.contact import ContactParams, load_contact_params
 from sdi_hw.fakes.world.errors import WorldError, WorldInputError, WorldUnstable
 from sdi_hw.fakes.world.inputs import check_opening, check_pose
@@ -152,6 +152,9 @@ class MujocoWorld:
             TaggedBody("part", lay.part_tag_id, lay.part_tag_size_m, part_tag),
             TaggedBody("hole", lay.hole_tag_id, lay.hole_tag_size_m, hole_tag),
         ]
+
+    def boards(self) -> list[PrintedBoard]:
+        return [PrintedBoard("board", self.scene.layout.board, self.scene.t_base_board)]
 
     def snapshot(self) -> WorldSnapshot:
         with self._lock:

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from sdi_hw.config import Scenario
+from sdi_hw.config.camera import CharucoBoardSpec
 from sdi_hw.fakes.world.base import Array
 from sdi_hw.fakes.world.contact import ContactParams
 from sdi_hw.fakes.world.mjcf import axial as _axial
@@ -118,6 +119,12 @@ class CellLayout:
     #: ``TOOL_COM_Z_M``. The palm's inertial is set so that the whole tool has exactly these.
     payload_kg: float | None = None
     payload_cog_m: tuple[float, float, float] | None = None
+    #: The ChArUco board lying on the table (``sdi calibrate camera``, ``hand-eye``): its
+    #: sheet's centre (x, y) and the heading of its x axis about +z; clear of the part, the
+    #: hole and the vertical wall, in reach from above.
+    board: CharucoBoardSpec = field(default_factory=CharucoBoardSpec)
+    board_center_xy: tuple[float, float] = (0.75, -0.35)
+    board_heading_rad: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -142,6 +149,8 @@ class Scene:
     tool_mass_kg: float
     #: The part body's frame in the part frame (MuJoCo's body sits at the part's centre).
     t_part_body: Array = field(default_factory=lambda: np.eye(4))
+    #: The calibration board's sheet (``base.PrintedBoard``'s frame) in base.
+    t_base_board: Array = field(default_factory=lambda: np.eye(4))
 
 
 def task_frame_of(scenario: Scenario, layout: CellLayout) -> TaskFrame:
@@ -163,11 +172,25 @@ def _tag_on_face(center: Array, outward: Array, right: Array) -> Array:
     return se3(np.column_stack([x, y, z]), np.asarray(center, float) + z * TAG_THICKNESS_M)
 
 
-def _tag_geom(name: str, t_body_tag: Array, size: float) -> str:
+def board_pose(layout: CellLayout) -> Array:
+    """The board's frame in base: lying face up on the table, a print's thickness above it."""
+    c, s = np.cos(layout.board_heading_rad), np.sin(layout.board_heading_rad)
+    z = layout.part_home[2] - TABLE_DROP_M + TAG_THICKNESS_M
+    return se3([[c, -s, 0], [s, c, 0], [0, 0, 1]], (*layout.board_center_xy, z))
+
+
+def _board_geom(t_base_board: Array, spec: CharucoBoardSpec) -> str:
+    w, h = spec.size_m
+    m = spec.square_m  # the sheet's paper margin, drawn or not
+    return _tag_geom("board", t_base_board, w + m, h + m)
+
+
+def _tag_geom(name: str, t_body_tag: Array, size: float, size_y: float | None = None) -> str:
     c = t_body_tag[:3, 3] - t_body_tag[:3, 2] * (TAG_THICKNESS_M / 2)
+    sy = size if size_y is None else size_y
     return (
         f'<geom name="{name}" type="box" pos="{_v(*c)}" quat="{_quat(t_body_tag[:3, :3])}" '
-        f'size="{_v(size / 2, size / 2, TAG_THICKNESS_M / 2)}" contype="0" conaffinity="0" '
+        f'size="{_v(size / 2, sy / 2, TAG_THICKNESS_M / 2)}" contype="0" conaffinity="0" '
         f'group="2" rgba="0.1 0.1 0.1 1" mass="0"/>'
     )
 
@@ -327,6 +350,7 @@ def build_scene(
         palm_com = _v(*(tool_mass * np.asarray(lay.payload_cog_m) - pads) / m_palm)
 
     tf = t_flange_home
+    t_base_board = board_pose(lay)
     part_q = _quat(t_base_part[:3, :3])
     xml = f"""
 <mujoco model="sdi_cell_{scenario.name}">
@@ -343,6 +367,7 @@ def build_scene(
   <worldbody>
     <geom name="table" type="plane" pos="0 0 {surface - TABLE_DROP_M}" size="2 2 0.1"
           {fric(fx.table)} rgba="0.8 0.8 0.75 1"/>
+    {_board_geom(t_base_board, lay.board)}
     <body name="holder" pos="{_v(*t_base_part[:3, 3])}" quat="{part_q}">
       {"".join(holder_geoms)}
     </body>
@@ -431,4 +456,5 @@ def build_scene(
         hole_dims_m=(floor, w_h, depth),
         tool_mass_kg=tool_mass,
         t_part_body=t_part_body,
+        t_base_board=t_base_board,
     )

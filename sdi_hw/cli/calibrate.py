@@ -29,13 +29,14 @@ from sdi_hw.calibration.ft import (
     calibrate_ft,
 )
 from sdi_hw.calibration.records import RECORDS_DIR
+from sdi_hw.cli import calibrate_vision
 from sdi_hw.config.cell import load_cell_config
 from sdi_hw.errors import ConfigError
 from sdi_hw.output import emit_json, progress
 from sdi_hw.service.lock import hold_cell
 
-HELP = "calibrate the cell: ft (the FT 300's bias and payload)"
-PROCEDURES = ("ft",)
+HELP = "calibrate the cell: ft (the FT 300's bias and payload), camera, hand-eye"
+PROCEDURES = ("ft", *calibrate_vision.PROCEDURES)
 
 
 def add_arguments(parser: argparse.ArgumentParser, name: str = "calibrate") -> None:
@@ -53,9 +54,12 @@ def add_arguments(parser: argparse.ArgumentParser, name: str = "calibrate") -> N
     ft.add_argument("--tilt-deg", type=float, default=DEFAULT_TILT_DEG, help="tilt of each")
     ft.add_argument("--samples", type=int, default=DEFAULT_SAMPLES, help="readings per pose")
     ft.add_argument("--settle-s", type=float, default=SETTLE_S, help="wait after each stop")
+    calibrate_vision.add_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.procedure in calibrate_vision.PROCEDURES:
+        return calibrate_vision.run(args)
     if args.write and args.check:
         raise ConfigError("--write and --check: one or the other (--check never writes)")
     cfg_path = Path(args.config)

@@ -32,6 +32,30 @@ class TagLayout(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only
     face_normal_in_base: tuple[float, float, float] | None = None
 
 
+class CharucoBoardSpec(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
+    """The printed ChArUco board ``sdi calibrate camera`` and ``hand-eye`` look at: squares
+    across and down, the square's and the marker's edge (m, as printed: measure them), the
+    ArUco dictionary (a ``cv2.aruco.DICT_*`` name). Where it lies is not needed."""
+
+    squares_x: Annotated[int, msgspec.Meta(ge=3, le=40)] = 9
+    squares_y: Annotated[int, msgspec.Meta(ge=3, le=40)] = 6
+    square_m: Annotated[float, msgspec.Meta(gt=0, le=0.5)] = 0.03
+    marker_m: Annotated[float, msgspec.Meta(gt=0, le=0.5)] = 0.022
+    dictionary: Literal["DICT_4X4_50", "DICT_5X5_100", "DICT_6X6_250"] = "DICT_5X5_100"
+
+    def __post_init__(self) -> None:
+        if self.marker_m >= self.square_m:
+            raise ValueError(
+                f"camera.board: marker_m = {self.marker_m} must be smaller than square_m = "
+                f"{self.square_m} (the marker sits inside a white square)"
+            )
+
+    @property
+    def size_m(self) -> tuple[float, float]:
+        """The board's chequered area, across and down (m)."""
+        return self.squares_x * self.square_m, self.squares_y * self.square_m
+
+
 class CameraConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
     """Where frames come from and how tags are turned into poses."""
 
@@ -81,3 +105,5 @@ class CameraConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_o
     latency_offset_s: Annotated[float, msgspec.Meta(ge=0, le=1)] = 0.0
     part_tag: TagLayout = TagLayout(tag_id=1, size_m=0.02)
     hole_tag: TagLayout = TagLayout(tag_id=2, size_m=0.03)
+    #: The ChArUco board the camera and hand-eye calibrations look at.
+    board: CharucoBoardSpec = CharucoBoardSpec()
