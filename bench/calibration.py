@@ -7,7 +7,9 @@ the procedure run in this process as ``sdi calibrate ft --yes`` runs it, its res
 with the truth file (which the procedure never reads). Per seed and overall (the worst seed)
 to ``bench/results/calibration.json``. Real time: run it alone.
 
-Run: ``.venv/bin/python bench/calibration.py [--seeds 1 2 3 4 5] [--poses 8]``.
+Run: ``.venv/bin/python bench/calibration.py [--seeds 1 2 3 4 5] [--poses 8]``;
+``--procedure vision``: ``sdi calibrate camera`` and ``hand-eye`` instead
+(``bench/calibration_vision.py``, ``bench/results/calibration_vision.json``).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench import calibration_vision
 from bench._machine import machine
 from sdi_hw.calibration.ft import FTOptions, calibrate_ft
 from sdi_hw.calibration.motion import always_yes
@@ -116,7 +119,11 @@ def main() -> int:
     p.add_argument("--samples", type=int, default=100)
     p.add_argument("--scenario", default="card")
     p.add_argument("--out", type=Path, default=RESULTS)
+    p.add_argument("--procedure", choices=("ft", "vision"), default="ft")
+    calibration_vision.add_arguments(p)
     args = p.parse_args()
+    if args.procedure == "vision":
+        return calibration_vision.main(args)
     result = asyncio.run(main_async(args))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")

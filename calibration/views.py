@@ -28,7 +28,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from sdi_hw.calibration import motion
-from sdi_hw.calibration.board_detect import BoardFinder, BoardView, board_pose
+from sdi_hw.calibration.board_detect import MIN_CORNERS, BoardFinder, BoardView, board_pose
 from sdi_hw.calibration.errors import CalibrationError, CalibrationRefused
 from sdi_hw.charuco import opencv_in_sheet
 from sdi_hw.config.camera import Intrinsics
@@ -62,6 +62,14 @@ MOVE_ACCEL = 0.8
 #: The arm is at rest when its TCP speed is below this on every axis (m/s, rad/s).
 REST_SPEED = 1e-3
 REST_TIMEOUT_S = 5.0
+#: Frames at one view agree when every corner is within this of the frame before (px); at
+#: most this many frames are read at a view before it is skipped as not still.
+STILL_PX = 0.5
+MAX_FRAMES = 15
+#: A view whose link dropped is taken again (at most this many times per view) once the
+#: arm's state is fresh again, waiting at most this long (s).
+LINK_RETRIES = 2
+LINK_WAIT_S = 15.0
 #: The statement's bounds are the plan's rounded up to these (m, deg).
 ROUND_M, ROUND_DEG = 0.01, 1.0
 
@@ -322,20 +330,16 @@ async def _take(
 ) -> tuple[list[BoardView], dict[int, str]]:
     views: list[BoardView] = []
     skipped: dict[int, str] = {}
-    speed = min(MOVE_SPEED, cfg.ur.limits.max_tcp_speed_m_s)
-    accel = min(MOVE_ACCEL, cfg.ur.limits.max_tcp_accel_m_s2)
+    speed, accel = _speeds(cfg)
     try:
         for k, pose in enumerate(targets):
             broken = bounds.holds(start, pose, sheet)
             if broken is not None:
                 raise CalibrationError(f"view {k + 1} would leave the stated bounds ({broken})")
-            await motion.move_to(arm, pose, speed, accel)
-            await arm.rtde.wait_for(_at_rest, REST_TIMEOUT_S)
-            await asyncio.sleep(opts.settle_s)
-            view = await _look(cam, finder, flange_pose(arm, cfg), k, opts.frames)
+            view = await _view_with_retry(arm, cam, finder, cfg, pose, k, opts, say)
             if view is None or not finder.usable(view.ids, view.img):
                 n = 0 if view is None else view.corners
-                skipped[k] = f"{n} corners seen (too few, or on one line)"
+                skipped[k] = f"{n} corners seen (too few, on one line, or never still)"
                 say(f"view {k + 1}/{len(targets)}: board not seen well ({n} corners): skipped")
                 continue
             views.append(view)
@@ -347,33 +351,85 @@ async def _take(
     return views, skipped
 
 
+async def _view_with_retry(
+    arm: Arm,
+    cam: Camera,
+    finder: BoardFinder,
+    cfg: CellConfig,
+    pose: list[float],
+    k: int,
+    opts: ViewOptions,
+    say: Say,
+) -> BoardView | None:
+    """Move to ``pose``, come to rest, look. A link that drops meanwhile (the drivers
+    reconnect by themselves) costs the view, which is taken again once the arm's state is
+    fresh, up to ``LINK_RETRIES`` times."""
+    speed, accel = _speeds(cfg)
+    for attempt in range(LINK_RETRIES + 1):
+        try:
+            await motion.move_to(arm, pose, speed, accel)
+            await arm.rtde.wait_for(_at_rest, REST_TIMEOUT_S)
+            await asyncio.sleep(opts.settle_s)
+            return await _look(cam, finder, flange_pose(arm, cfg), k, opts.frames)
+        except ConnectionError as exc:
+            if attempt == LINK_RETRIES:
+                raise
+            say(f"view {k + 1}: {exc}; taking it again once the link is back")
+            async with asyncio.timeout(LINK_WAIT_S):
+                # The driver offers no event for a link that is back: poll its state's age.
+                while not arm.rtde.is_fresh():  # noqa: ASYNC110
+                    await asyncio.sleep(0.05)
+    return None
+
+
 async def _look(
     cam: Camera, finder: BoardFinder, t_base_flange: Array, k: int, frames: int
 ) -> BoardView | None:
-    """The board in ``frames`` frames taken from now on: the corners seen in all of them,
-    averaged (None when it is seen in none). The camera streams only meanwhile: neither it
-    nor the host decodes frames while the arm moves (and a simulated cell's webcam renders
-    none)."""
+    """The board in ``frames`` consecutive frames that agree (every corner within
+    ``STILL_PX``: the camera is still and the frames are new), their corners averaged; None
+    when no such run comes within ``MAX_FRAMES`` frames. The first frame of a stream is not
+    used (a server may hand out one it kept from before) nor is a frame identical to the one
+    before it (a real sensor's noise never repeats). The camera streams only meanwhile:
+    neither it nor the host decodes frames while the arm moves."""
     await cam.start()
     try:
-        # The first frame of a stream may be one the server kept from before: not used.
-        seq = (await cam.next_frame()).seq
-        found: list[dict[int, np.ndarray]] = []
-        for _ in range(frames):
-            frame = await cam.next_frame(after_seq=seq)
-            seq = frame.seq
+        last = await cam.next_frame()
+        run: list[dict[int, np.ndarray]] = []
+        for _ in range(MAX_FRAMES):
+            frame = await cam.next_frame(after_seq=last.seq)
+            if np.array_equal(frame.image, last.image):
+                last = frame
+                continue
+            last = frame
             ids, img = await asyncio.to_thread(finder.find, as_grey(frame.image))
-            found.append(dict(zip(ids.tolist(), img, strict=True)))
+            seen = dict(zip(ids.tolist(), img, strict=True))
+            run = [*run, seen] if run and _agree(run[-1], seen) else [seen]
+            if len(run) >= frames and len(seen) > 0:
+                break
+        else:
+            return None
     finally:
         await cam.stop()
-    common = sorted(set.intersection(*(set(f) for f in found)))
+    common = sorted(set.intersection(*(set(f) for f in run)))
     if not common:
         return None
     ids_arr = np.array(common, np.int32)
-    img_arr = np.array([np.mean([f[i] for f in found], axis=0) for i in common], np.float32)
+    img_arr = np.array([np.mean([f[i] for f in run], axis=0) for i in common], np.float32)
     return BoardView(
-        finder.object_points(ids_arr), img_arr, ids_arr, t_base_flange, k, frames, frame.size
+        finder.object_points(ids_arr), img_arr, ids_arr, t_base_flange, k, len(run), frame.size
     )
+
+
+def _agree(a: dict[int, np.ndarray], b: dict[int, np.ndarray]) -> bool:
+    common = set(a) & set(b)
+    if len(common) < MIN_CORNERS:
+        return False
+    return max(float(np.abs(a[i] - b[i]).max()) for i in common) <= STILL_PX
+
+
+def _speeds(cfg: CellConfig) -> tuple[float, float]:
+    lim = cfg.ur.limits
+    return min(MOVE_SPEED, lim.max_tcp_speed_m_s), min(MOVE_ACCEL, lim.max_tcp_accel_m_s2)
 
 
 def _at_rest(state: Any) -> bool:

@@ -6,34 +6,26 @@ truth, and the cell file keeps its comments and gains the values and the ids."""
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import json
 import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
+from doubles.operator import (
+    CAMERA_GOALS,
+    HAND_EYE_GOALS,
+    camera_errors,
+    hand_eye_errors,
+    jog_over_board,
+)
 
-from sdi_hw.calibration import motion
 from sdi_hw.config.cell import load_cell_config
-from sdi_hw.executive.cell import connect_arm
 from sdi_hw.fakes.cell_process import SimChild
-from sdi_hw.geometry import invert, matrix_to_pose, pose_to_matrix
 
 SEED = 2
 #: Each CLI run's bound (about 40 s each on an idle machine).
 CLI_TIMEOUT_S = 180.0
-
-
-async def _jog_over_board(cfg_path: Path, board_view: list[float]) -> None:
-    """The operator's part: the camera over the board (the arm's TCP moved there)."""
-    cfg = load_cell_config(cfg_path)
-    tcp = matrix_to_pose(pose_to_matrix(board_view) @ pose_to_matrix(cfg.ur.tcp))
-    async with contextlib.AsyncExitStack() as stack:
-        arm = await connect_arm(cfg.ur, stack)
-        await motion.move_to(arm, [float(v) for v in tcp], 0.25, 0.8)
 
 
 async def _calibrate(procedure: str, cfg_path: Path, *extra: str) -> tuple[dict[str, Any], str]:
@@ -64,15 +56,14 @@ async def test_camera_then_hand_eye_on_a_perturbed_cell_meet_the_figures(tmp_pat
     extra = ["--perturb", str(SEED), "--truth-out", str(truth_path)]
     async with SimChild("card", workdir=tmp_path, extra_args=extra) as sim:
         cfg_path = sim.config_path
-        await _jog_over_board(cfg_path, sim.endpoints["board_view"])
+        await jog_over_board(cfg_path, sim.endpoints["board_view"])
         truth = json.loads(truth_path.read_text())
 
         got, err = await _calibrate("camera", cfg_path, "--views", "15")
         assert "will move the camera through 15 views" in err
-        cam, want = got["camera"], truth["camera"]
-        assert abs(cam["fx"] / want["fx"] - 1) <= 0.005, (cam, want)
-        assert abs(cam["fy"] / want["fy"] - 1) <= 0.005, (cam, want)
-        assert abs(cam["cx"] - want["cx"]) <= 2.0 and abs(cam["cy"] - want["cy"]) <= 2.0
+        cam = got["camera"]
+        err = camera_errors(cam, truth["camera"])
+        assert all(err[k] <= CAMERA_GOALS[k] for k in CAMERA_GOALS), (err, cam, truth["camera"])
         record, png_bytes = _record_and_png(got)
         assert got["written"] and png_bytes > 0
         assert record["id"] == got["id"] and len(record["views"]) >= 15
@@ -81,10 +72,8 @@ async def test_camera_then_hand_eye_on_a_perturbed_cell_meet_the_figures(tmp_pat
         assert cfg.camera.intrinsics.fx == pytest.approx(cam["fx"], rel=1e-6)
 
         got, err = await _calibrate("hand-eye", cfg_path, "--views", "10")
-        x = pose_to_matrix(got["cam_in_flange"])
-        e = invert(pose_to_matrix(truth["cam_in_flange"])) @ x
-        assert np.linalg.norm(e[:3, 3]) <= 0.001, (got["cam_in_flange"], truth["cam_in_flange"])
-        assert np.degrees(Rotation.from_matrix(e[:3, :3]).magnitude()) <= 0.2
+        err = hand_eye_errors(got["cam_in_flange"], truth["cam_in_flange"])
+        assert all(err[k] <= HAND_EYE_GOALS[k] for k in HAND_EYE_GOALS), (err, got)
         assert set(got["methods"]) >= {"tsai", "park"}
         text = cfg_path.read_text()
         assert text.startswith("# Written by `sdi sim`")

@@ -121,9 +121,10 @@ class CellLayout:
     payload_cog_m: tuple[float, float, float] | None = None
     #: The ChArUco board lying on the table (``sdi calibrate camera``, ``hand-eye``): its
     #: sheet's centre (x, y) and the heading of its x axis about +z; clear of the part, the
-    #: hole and the vertical wall, in reach from above.
+    #: hole and the vertical wall, well inside the arm's reach from above (views around it
+    #: reach 0.3 m further out).
     board: CharucoBoardSpec = field(default_factory=CharucoBoardSpec)
-    board_center_xy: tuple[float, float] = (0.75, -0.35)
+    board_center_xy: tuple[float, float] = (0.3, -0.55)
     board_heading_rad: float = 0.0
 
 

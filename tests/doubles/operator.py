@@ -1,0 +1,51 @@
+"""The operator's part in the camera and hand-eye calibrations on the simulated cell, and
+their results against its hidden truth (shared by the tests and ``bench/calibration.py``).
+
+The operator jogs the arm until the camera sees the whole board; here the arm's TCP is moved
+to the flange pose ``sdi sim --json`` prints as ``board_view`` (only tests and benches use
+it; the procedures find the board themselves).
+"""
+
+from __future__ import annotations
+
+import contextlib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from sdi_hw.calibration import motion
+from sdi_hw.config.cell import load_cell_config
+from sdi_hw.executive.cell import connect_arm
+from sdi_hw.geometry import invert, matrix_to_pose, pose_to_matrix
+
+#: The figures (issue 15).
+CAMERA_GOALS = {"focal_rel": 0.005, "principal_px": 2.0}
+HAND_EYE_GOALS = {"position_mm": 1.0, "rotation_deg": 0.2}
+
+
+async def jog_over_board(cfg_path: Path, board_view: list[float]) -> None:
+    """Move the arm so the camera is straight over the board (``board_view``: the flange)."""
+    cfg = load_cell_config(cfg_path)
+    tcp = matrix_to_pose(pose_to_matrix(board_view) @ pose_to_matrix(cfg.ur.tcp))
+    async with contextlib.AsyncExitStack() as stack:
+        arm = await connect_arm(cfg.ur, stack)
+        await motion.move_to(arm, [float(v) for v in tcp], 0.25, 0.8)
+
+
+def camera_errors(got: dict[str, Any], truth: dict[str, Any]) -> dict[str, float]:
+    """``{"focal_rel", "principal_px"}``: the worse of fx, fy and of cx, cy."""
+    return {
+        "focal_rel": max(abs(got["fx"] / truth["fx"] - 1), abs(got["fy"] / truth["fy"] - 1)),
+        "principal_px": max(abs(got["cx"] - truth["cx"]), abs(got["cy"] - truth["cy"])),
+    }
+
+
+def hand_eye_errors(got: list[float], truth: list[float]) -> dict[str, float]:
+    """``{"position_mm", "rotation_deg"}`` of the found ``cam_in_flange`` from the truth."""
+    e = invert(pose_to_matrix(truth)) @ pose_to_matrix(got)
+    return {
+        "position_mm": 1000 * float(np.linalg.norm(e[:3, 3])),
+        "rotation_deg": float(np.degrees(Rotation.from_matrix(e[:3, :3]).magnitude())),
+    }
