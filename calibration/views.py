@@ -118,11 +118,12 @@ class View:
 
 def plan_views(opts: ViewOptions) -> list[View]:
     """``opts.views`` views: the first straight above the board at mid distance, then
-    azimuths in turn around it (neighbours one step apart, short moves), tilts, distances,
-    rolls and image shifts cycling so that every combination is spread over the circle."""
-    tilts = (1.0, 0.55, 0.85, 0.3)
+    azimuths in turn around it (neighbours one step apart, short moves), tilts, distances
+    and image shifts cycling so that every combination is spread over the circle, the roll
+    swinging twice each way around it (slowly: turning is what makes a move long)."""
+    tilts = (1.0, 0.8, 0.55, 0.3, 0.55, 0.8)
     dists = (0.5, 0.0, 1.0, 0.25, 0.75)
-    shifts = ((1, 1), (-1, -1), (1, -1), (-1, 1), (0, 0))
+    shifts = ((1, 1), (1, -1), (0, 0), (-1, -1), (-1, 1))
     mid = (opts.near_m + opts.far_m) / 2
     out = [View(mid, 0.0, 0.0, 0.0, (0.0, 0.0))]
     n = opts.views - 1
@@ -133,7 +134,7 @@ def plan_views(opts: ViewOptions) -> list[View]:
                 distance_m=opts.near_m + dists[k % len(dists)] * (opts.far_m - opts.near_m),
                 tilt_deg=opts.tilt_deg * tilts[k % len(tilts)],
                 azimuth_deg=360.0 * k / n,
-                roll_deg=opts.roll_deg * (1 if k % 2 else -1) * (1.0 if k % 3 else 0.5),
+                roll_deg=opts.roll_deg * math.sin(4 * math.pi * k / n),
                 shift=(opts.shift * sx, opts.shift * sy),
             )
         )
