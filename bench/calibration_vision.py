@@ -91,6 +91,19 @@ async def one_seed(
     }
 
 
+def _said(row: dict[str, Any]) -> dict[str, Any]:
+    """``row``, its errors printed on one line of stderr."""
+    e = row["errors"]
+    print(
+        f"seed {row['seed']}: f {100 * e['focal_rel']:.3f} %, c {e['principal_px']:.2f} px, "
+        f"mount {e['position_mm']:.3f} mm / {e['rotation_deg']:.4f} deg; "
+        f"{e['camera_s']:.0f} s + {e['hand_eye_s']:.0f} s",
+        file=sys.stderr,
+        flush=True,
+    )
+    return row
+
+
 def _quiet(message: str) -> None:
     if VERBOSE:
         print(f"{time.monotonic():.1f} {message}", file=sys.stderr, flush=True)
@@ -99,18 +112,7 @@ def _quiet(message: str) -> None:
 async def main_async(args: argparse.Namespace) -> dict[str, Any]:
     cam_opts = ViewOptions(**{**vars(camera.DEFAULT_OPTIONS), "views": args.camera_views})
     he_opts = ViewOptions(**{**vars(hand_eye.DEFAULT_OPTIONS), "views": args.hand_eye_views})
-    rows = []
-    for seed in args.seeds:
-        row = await one_seed(seed, cam_opts, he_opts, args.scenario)
-        e = row["errors"]
-        print(
-            f"seed {seed}: f {100 * e['focal_rel']:.3f} %, c {e['principal_px']:.2f} px, "
-            f"mount {e['position_mm']:.3f} mm / {e['rotation_deg']:.4f} deg; "
-            f"{e['camera_s']:.0f} s + {e['hand_eye_s']:.0f} s",
-            file=sys.stderr,
-            flush=True,
-        )
-        rows.append(row)
+    rows = [_said(await one_seed(seed, cam_opts, he_opts, args.scenario)) for seed in args.seeds]
     worst = {k: max(r["errors"][k] for r in rows) for k in GOALS}
     return {
         "benchmark": "calibration_vision",

@@ -12,15 +12,14 @@ reads the intrinsics from the file.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from sdi_hw.calibration import motion
 from sdi_hw.calibration.camera_fit import MIN_VIEWS, CameraFit, fit_intrinsics
-from sdi_hw.calibration.records import new_id, record_paths, write_record
-from sdi_hw.calibration.views import Say, Survey, ViewOptions, survey, survey_record
+from sdi_hw.calibration.views import Say, ViewOptions, survey
 from sdi_hw.calibration.vision_plot import draw_camera_residuals
+from sdi_hw.calibration.vision_result import VisionCalibration, record_run
 from sdi_hw.config.cell import CellConfig
 
 #: Default views: 18 (the issue: at least 15), spread in tilt, distance and image position.
@@ -30,15 +29,8 @@ CHECK_FOCAL_REL = 0.005
 CHECK_PRINCIPAL_PX = 2.0
 
 
-@dataclass(frozen=True)
-class CameraCalibration:
-    """One run: its id, the fit, the survey behind it, where its record went."""
-
-    cal_id: str
-    fit: CameraFit
-    survey: Survey
-    record: Path
-    png: Path
+class CameraCalibration(VisionCalibration[CameraFit]):
+    """One run (``VisionCalibration``) and what it writes and checks."""
 
     def file_updates(self) -> dict[tuple[str, ...], Any]:
         """The cell file's keys this calibration sets (``cell_file.update_cell_file``)."""
@@ -72,9 +64,6 @@ class CameraCalibration:
     def written(self) -> str:
         return "the camera's intrinsics"
 
-    def to_json(self) -> dict[str, Any]:
-        return {"id": self.cal_id, **self.fit.to_json(), "record": str(self.record)}
-
 
 async def calibrate_camera(
     cfg: CellConfig, opts: ViewOptions, confirm: motion.Confirm, out_dir: str | Path, say: Say
@@ -83,19 +72,18 @@ async def calibrate_camera(
     opts.check(MIN_VIEWS)
     sv = await survey("camera", cfg, opts, confirm, say)
     fit = fit_intrinsics(sv.views, sv.image_size, cfg.camera.intrinsics)
-    cal_id = new_id("camera")
-    record, png = record_paths(out_dir, cal_id)
-    cal = CameraCalibration(cal_id, fit, sv, record, png)
-    draw_camera_residuals(fit, sv.image_size, png, f"sdi calibrate camera: {cal_id}")
-    write_record(record, cal_id, "camera", _record_body(cal, opts))
+    cal_id, record, png = record_run(
+        "camera",
+        fit,
+        sv,
+        opts,
+        out_dir,
+        lambda p, t: draw_camera_residuals(fit, sv.image_size, p, t),
+    )
     k = fit.intrinsics
     say(
         f"fx {k.fx:.1f}, fy {k.fy:.1f}, cx {k.cx:.1f}, cy {k.cy:.1f} px, dist "
         f"{[round(d, 4) for d in k.dist]}; RMS {fit.rms_px:.3f} px over {len(fit.used)} views; "
         f"record {record}"
     )
-    return cal
-
-
-def _record_body(cal: CameraCalibration, opts: ViewOptions) -> dict[str, Any]:
-    return {**cal.fit.to_json(), **survey_record(cal.survey, opts), "png": str(cal.png)}
+    return CameraCalibration(cal_id, fit, sv, record, png)

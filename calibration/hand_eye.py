@@ -13,7 +13,6 @@ rad: the camera's optical frame, OpenCV's, in the flange frame) and its id in
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,9 +20,9 @@ import numpy as np
 
 from sdi_hw.calibration import motion
 from sdi_hw.calibration.hand_eye_fit import MIN_VIEWS, HandEyeFit, fit_hand_eye
-from sdi_hw.calibration.records import new_id, record_paths, write_record
-from sdi_hw.calibration.views import Say, Survey, ViewOptions, survey, survey_record
+from sdi_hw.calibration.views import Say, ViewOptions, survey
 from sdi_hw.calibration.vision_plot import draw_hand_eye_residuals
+from sdi_hw.calibration.vision_result import VisionCalibration, record_run
 from sdi_hw.config.cell import CellConfig
 from sdi_hw.geometry import angle_between_rotations, pose_to_matrix
 
@@ -35,15 +34,8 @@ CHECK_MM = 1.0
 CHECK_DEG = 0.2
 
 
-@dataclass(frozen=True)
-class HandEyeCalibration:
-    """One run: its id, the fit, the survey behind it, where its record went."""
-
-    cal_id: str
-    fit: HandEyeFit
-    survey: Survey
-    record: Path
-    png: Path
+class HandEyeCalibration(VisionCalibration[HandEyeFit]):
+    """One run (``VisionCalibration``) and what it writes and checks."""
 
     def file_updates(self) -> dict[tuple[str, ...], Any]:
         """The cell file's keys this calibration sets (``cell_file.update_cell_file``)."""
@@ -66,9 +58,6 @@ class HandEyeCalibration:
     def written(self) -> str:
         return "the camera's mount (cam_in_flange)"
 
-    def to_json(self) -> dict[str, Any]:
-        return {"id": self.cal_id, **self.fit.to_json(), "record": str(self.record)}
-
 
 async def calibrate_hand_eye(
     cfg: CellConfig, opts: ViewOptions, confirm: motion.Confirm, out_dir: str | Path, say: Say
@@ -77,14 +66,11 @@ async def calibrate_hand_eye(
     opts.check(MIN_VIEWS)
     sv = await survey("hand-eye", cfg, opts, confirm, say)
     fit = fit_hand_eye(sv.views, cfg.camera.intrinsics)
-    cal_id = new_id("hand_eye")
-    record, png = record_paths(out_dir, cal_id)
-    cal = HandEyeCalibration(cal_id, fit, sv, record, png)
-    draw_hand_eye_residuals(fit, png, f"sdi calibrate hand-eye: {cal_id}")
-    body = {**fit.to_json(), **survey_record(sv, opts), "png": str(png)}
-    write_record(record, cal_id, "hand-eye", body)
+    cal_id, record, png = record_run(
+        "hand-eye", fit, sv, opts, out_dir, lambda p, t: draw_hand_eye_residuals(fit, p, t)
+    )
     say(
         f"cam_in_flange {[round(v, 5) for v in fit.cam_in_flange]} ({fit.method}); "
         f"RMS {fit.rms_px:.3f} px over {len(fit.used)} views; record {record}"
     )
-    return cal
+    return HandEyeCalibration(cal_id, fit, sv, record, png)

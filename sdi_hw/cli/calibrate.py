@@ -16,10 +16,8 @@ from __future__ import annotations
 import argparse
 import asyncio
 from pathlib import Path
-from typing import Any
 
 from sdi_hw.calibration import motion
-from sdi_hw.calibration.cell_file import update_cell_file
 from sdi_hw.calibration.ft import (
     DEFAULT_POSES,
     DEFAULT_SAMPLES,
@@ -30,9 +28,10 @@ from sdi_hw.calibration.ft import (
 )
 from sdi_hw.calibration.records import RECORDS_DIR
 from sdi_hw.cli import calibrate_vision
+from sdi_hw.cli.calibrate_result import finish
 from sdi_hw.config.cell import load_cell_config
 from sdi_hw.errors import ConfigError
-from sdi_hw.output import emit_json, progress
+from sdi_hw.output import progress
 from sdi_hw.service.lock import hold_cell
 
 HELP = "calibrate the cell: ft (the FT 300's bias and payload), camera, hand-eye"
@@ -71,16 +70,4 @@ def run(args: argparse.Namespace) -> int:
     confirm = motion.always_yes if args.yes else motion.ask_operator
     with hold_cell(cfg_path):
         cal = asyncio.run(calibrate_ft(cfg, opts, confirm, out_dir, progress))
-    out: dict[str, Any] = {**cal.to_json(), "png": str(cal.png), "written": False}
-    code = 0
-    if args.check:
-        out["check"] = cal.check_against(cfg)
-        code = 0 if out["check"]["ok"] else 1
-        progress("check: " + ("within the figures" if code == 0 else f"OFF: {out['check']}"))
-    if args.write:
-        update_cell_file(cfg_path, cal.file_updates())
-        out["written"] = True
-        progress(f"wrote the FT 300's bias and payload and the UR payload to {cfg_path}")
-    if args.json:
-        emit_json(out)
-    return code
+    return finish(args, cfg_path, cfg, cal, "the FT 300's bias and payload and the UR payload")

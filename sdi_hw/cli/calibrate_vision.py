@@ -11,30 +11,17 @@ from __future__ import annotations
 import argparse
 import asyncio
 from pathlib import Path
-from typing import Any, Protocol
 
 from sdi_hw.calibration import camera, hand_eye, motion
-from sdi_hw.calibration.cell_file import update_cell_file
 from sdi_hw.calibration.records import RECORDS_DIR
 from sdi_hw.calibration.views import ViewOptions
-from sdi_hw.config.cell import CellConfig, load_cell_config
+from sdi_hw.cli.calibrate_result import finish
+from sdi_hw.config.cell import load_cell_config
 from sdi_hw.errors import ConfigError
-from sdi_hw.output import emit_json, progress
+from sdi_hw.output import progress
 from sdi_hw.service.lock import hold_cell
 
 PROCEDURES = ("camera", "hand-eye")
-
-
-class Calibration(Protocol):
-    """What the run does with a procedure's result."""
-
-    @property
-    def png(self) -> Path: ...
-
-    def to_json(self) -> dict[str, Any]: ...
-    def check_against(self, cfg: CellConfig) -> dict[str, Any]: ...
-    def file_updates(self) -> dict[tuple[str, ...], Any]: ...
-    def written(self) -> str: ...
 
 
 DEFAULTS = {"camera": camera.DEFAULT_OPTIONS, "hand-eye": hand_eye.DEFAULT_OPTIONS}
@@ -76,22 +63,10 @@ def run(args: argparse.Namespace) -> int:
     out_dir = Path(args.out_dir) if args.out_dir else cfg_path.parent / RECORDS_DIR
     confirm = motion.always_yes if args.yes else motion.ask_operator
     opts = options(args)
-    cal: Calibration
+    cal: camera.CameraCalibration | hand_eye.HandEyeCalibration
     with hold_cell(cfg_path):
         if args.procedure == "camera":
             cal = asyncio.run(camera.calibrate_camera(cfg, opts, confirm, out_dir, progress))
         else:
             cal = asyncio.run(hand_eye.calibrate_hand_eye(cfg, opts, confirm, out_dir, progress))
-    out: dict[str, Any] = {**cal.to_json(), "png": str(cal.png), "written": False}
-    code = 0
-    if args.check:
-        out["check"] = cal.check_against(cfg)
-        code = 0 if out["check"]["ok"] else 1
-        progress("check: " + ("within the figures" if code == 0 else f"OFF: {out['check']}"))
-    if args.write:
-        update_cell_file(cfg_path, cal.file_updates())
-        out["written"] = True
-        progress(f"wrote {cal.written()} to {cfg_path}")
-    if args.json:
-        emit_json(out)
-    return code
+    return finish(args, cfg_path, cfg, cal, cal.written())
