@@ -119,7 +119,8 @@ class CellLayout:
     #: ``TOOL_COM_Z_M``. The palm's inertial is set so that the whole tool has exactly these.
     payload_kg: float | None = None
     payload_cog_m: tuple[float, float, float] | None = None
-    #: The ChArUco board lying on the table (``sdi calibrate camera``, ``hand-eye``): its
+    #: The ChArUco board lying on the table (``sdi calibrate camera``, ``hand-eye``; only the
+    #: webcam fake draws it, the MJCF has no geom for it: it touches nothing): its
     #: sheet's centre (x, y) and the heading of its x axis about +z; clear of the part, the
     #: hole and the vertical wall, well inside the arm's reach from above (views around it
     #: reach 0.3 m further out).
@@ -180,18 +181,11 @@ def board_pose(layout: CellLayout) -> Array:
     return se3([[c, -s, 0], [s, c, 0], [0, 0, 1]], (*layout.board_center_xy, z))
 
 
-def _board_geom(t_base_board: Array, spec: CharucoBoardSpec) -> str:
-    w, h = spec.size_m
-    m = spec.square_m  # the sheet's paper margin, drawn or not
-    return _tag_geom("board", t_base_board, w + m, h + m)
-
-
-def _tag_geom(name: str, t_body_tag: Array, size: float, size_y: float | None = None) -> str:
+def _tag_geom(name: str, t_body_tag: Array, size: float) -> str:
     c = t_body_tag[:3, 3] - t_body_tag[:3, 2] * (TAG_THICKNESS_M / 2)
-    sy = size if size_y is None else size_y
     return (
         f'<geom name="{name}" type="box" pos="{_v(*c)}" quat="{_quat(t_body_tag[:3, :3])}" '
-        f'size="{_v(size / 2, sy / 2, TAG_THICKNESS_M / 2)}" contype="0" conaffinity="0" '
+        f'size="{_v(size / 2, size / 2, TAG_THICKNESS_M / 2)}" contype="0" conaffinity="0" '
         f'group="2" rgba="0.1 0.1 0.1 1" mass="0"/>'
     )
 
@@ -368,7 +362,6 @@ def build_scene(
   <worldbody>
     <geom name="table" type="plane" pos="0 0 {surface - TABLE_DROP_M}" size="2 2 0.1"
           {fric(fx.table)} rgba="0.8 0.8 0.75 1"/>
-    {_board_geom(t_base_board, lay.board)}
     <body name="holder" pos="{_v(*t_base_part[:3, 3])}" quat="{part_q}">
       {"".join(holder_geoms)}
     </body>
