@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from sdi_hw.config import Scenario
+from sdi_hw.config.camera import CharucoBoardSpec
 from sdi_hw.errors import ConfigError
 from sdi_hw.fakes.world.base import Array
 from sdi_hw.fakes.world.contact import ContactParams
@@ -140,6 +141,14 @@ class CellLayout:
     #: Where the part sits in its holder's play (``part_play``): across its thickness and its
     #: yaw about the vertical, each a fraction in [-1, 1] of what ``HOLDER_CLEARANCE_M`` allows.
     part_play: tuple[float, float] = (0.0, 0.0)
+    #: The ChArUco board lying on the table (``sdi calibrate camera``, ``hand-eye``; only the
+    #: webcam fake draws it, the MJCF has no geom for it: it touches nothing): its
+    #: sheet's centre (x, y) and the heading of its x axis about +z; clear of the part, the
+    #: hole and the vertical wall, well inside the arm's reach from above (views around it
+    #: reach 0.3 m further out).
+    board: CharucoBoardSpec = field(default_factory=CharucoBoardSpec)
+    board_center_xy: tuple[float, float] = (0.3, -0.55)
+    board_heading_rad: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -164,6 +173,8 @@ class Scene:
     tool_mass_kg: float
     #: The part body's frame in the part frame (MuJoCo's body sits at the part's centre).
     t_part_body: Array = field(default_factory=lambda: np.eye(4))
+    #: The calibration board's sheet (``base.PrintedBoard``'s frame) in base.
+    t_base_board: Array = field(default_factory=lambda: np.eye(4))
 
 
 def task_frame_of(scenario: Scenario, layout: CellLayout) -> TaskFrame:
@@ -183,6 +194,13 @@ def _tag_on_face(center: Array, outward: Array, right: Array) -> Array:
     x = np.asarray(right, float)
     y = np.cross(z, x)
     return se3(np.column_stack([x, y, z]), np.asarray(center, float) + z * TAG_THICKNESS_M)
+
+
+def board_pose(layout: CellLayout) -> Array:
+    """The board's frame in base: lying face up on the table, a print's thickness above it."""
+    c, s = np.cos(layout.board_heading_rad), np.sin(layout.board_heading_rad)
+    z = layout.part_home[2] - TABLE_DROP_M + TAG_THICKNESS_M
+    return se3([[c, -s, 0], [s, c, 0], [0, 0, 1]], (*layout.board_center_xy, z))
 
 
 def _tag_geom(name: str, t_body_tag: Array, size: float) -> str:
@@ -353,6 +371,7 @@ def build_scene(
         palm_com = _v(*(tool_mass * np.asarray(lay.payload_cog_m) - pads) / m_palm)
 
     tf = t_flange_home
+    t_base_board = board_pose(lay)
     part_q = _quat(t_base_part[:3, :3])
     xml = f"""
 <mujoco model="sdi_cell_{scenario.name}">
@@ -457,4 +476,5 @@ def build_scene(
         hole_dims_m=(floor, w_h, depth),
         tool_mass_kg=tool_mass,
         t_part_body=t_part_body,
+        t_base_board=t_base_board,
     )
