@@ -61,9 +61,6 @@ SETTLE_S = 0.5
 #: Turning speed (rad/s) and acceleration (rad/s²): at most the arm's configured TCP limits.
 TURN_SPEED_RAD_S = 0.25
 TURN_ACCEL_RAD_S2 = 0.5
-#: The arm is at rest when its TCP speed is below this on every axis (m/s, rad/s).
-REST_SPEED = 1e-3
-REST_TIMEOUT_S = 5.0
 #: A TCP target farther than this from the start (m) or tilted beyond the stated bound by
 #: more than this (deg) is never sent (the plan is built inside them; this is the check).
 BOUND_SLACK_M = 0.001
@@ -246,7 +243,7 @@ async def _measure(
             _check_bounds(start, pose, opts)
             say(f"pose {k + 1}/{len(plan)}: turning the tool")
             await motion.move_to(arm, pose, speed, accel)
-            await arm.rtde.wait_for(_at_rest, REST_TIMEOUT_S)
+            await motion.wait_at_rest(arm)
             await asyncio.sleep(opts.settle_s)  # the tool's swing after the stop dies out
             r = orientation()
             if r is None:
@@ -270,10 +267,6 @@ async def _read(ft: FT300, n: int) -> tuple[np.ndarray, np.ndarray]:
         async with asyncio.timeout(n * 0.01 * 3 + 1.0):
             values = np.array([(await sub.get()).raw for _ in range(n)])
     return values.mean(axis=0), values.std(axis=0, ddof=1)
-
-
-def _at_rest(state: Any) -> bool:
-    return max(abs(v) for v in state.values["actual_TCP_speed"]) < REST_SPEED
 
 
 def _check_bounds(start: list[float], pose: list[float], opts: FTOptions) -> None:

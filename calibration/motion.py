@@ -19,6 +19,9 @@ from sdi_hw.geometry import angle_between_rotations, rotvec_matrix
 #: A move's timeout: its nominal duration times this, plus ``MOVE_SLACK_S``.
 MOVE_TIMEOUT_FACTOR = 2.0
 MOVE_SLACK_S = 5.0
+#: The arm is at rest when its TCP speed is below this on every axis (m/s, rad/s).
+REST_SPEED = 1e-3
+REST_TIMEOUT_S = 5.0
 
 Confirm = Callable[[str], Awaitable[bool]]
 
@@ -64,3 +67,12 @@ async def move_to(arm: Arm, pose: Sequence[float], speed: float, accel: float) -
 
 def _turn_rad(a: Sequence[float] | NDArray[Any], b: Sequence[float]) -> float:
     return float(angle_between_rotations(rotvec_matrix(*a), rotvec_matrix(*b)))
+
+
+async def wait_at_rest(arm: Arm, timeout_s: float = REST_TIMEOUT_S) -> None:
+    """Until the arm reports its TCP at rest (``TimeoutError`` after ``timeout_s``)."""
+    await arm.rtde.wait_for(_at_rest, timeout_s)
+
+
+def _at_rest(state: Any) -> bool:
+    return max(abs(v) for v in state.values["actual_TCP_speed"]) < REST_SPEED

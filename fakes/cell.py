@@ -314,7 +314,7 @@ class SimCell:
         stays above the rim (m).
 
         The camera looks along the tool axis, so the held part points at the tag: its lower
-        tip is up to ``flange_to_fingertip - camera z + part length`` ahead of the camera (held
+        tip is up to ``TCP z - camera z + part length`` ahead of the camera (held
         anywhere along its length), and off the optical axis by the camera's offset from the
         tool axis. At 0.4 m the 385 mm container lid went 0.1 m into the cell (a protective
         stop in locate_hole); the shorter parts keep the 0.4 m of ``VIEWS``.

@@ -28,6 +28,7 @@ from scipy.spatial.transform import Rotation
 from sdi_hw.config import Scenario
 from sdi_hw.config.camera import Intrinsics
 from sdi_hw.config.robotiq import GRIPPER_MODELS, GripperModelSpec
+from sdi_hw.config.ur import NOMINAL_TCP
 from sdi_hw.fakes.world.base import Array
 from sdi_hw.fakes.world.contact import ContactParams
 from sdi_hw.fakes.world.scene import CellLayout, nominal_tool_cog
@@ -79,7 +80,7 @@ def nominal_of(
         intrinsics=intrinsics,
         payload_kg=grip.mass_kg,
         cog_m=nominal_tool_cog(scenario, params),
-        tcp_m=(0.0, 0.0, grip.flange_to_fingertip_mm / 1000),
+        tcp_m=(NOMINAL_TCP[0], NOMINAL_TCP[1], NOMINAL_TCP[2]),
         open_mm=open_mm,
         mm_per_count=slope,
     )

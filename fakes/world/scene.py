@@ -14,7 +14,7 @@ What is in it, in the robot base frame (z up):
   (its frame at the TCP, the weld anchored at the flange: see the note on free bodies' frames),
   and under it the ``tool`` body (sensor site ``ft`` at the flange origin, palm, two finger pads
   on slide joints along the tool x axis: finger #1 at −x, finger #2 at +x, fingertips
-  ``flange_to_fingertip`` along the tool z axis);
+  at the nominal TCP, ``NOMINAL_TCP``, 212 mm along the tool z axis);
 - AprilTags as thin visual-only plates on the part and beside the hole;
 - the dry cell's receptacle: a spring terminal at G (``SpringTerminal``, a plate on a sprung
   slide joint) that the cell must compress to lie in the pocket; the container lid's hole: a
@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from sdi_hw.config import Scenario
+from sdi_hw.config.ur import NOMINAL_TCP
 from sdi_hw.fakes.world.base import Array
 from sdi_hw.fakes.world.contact import ContactParams
 from sdi_hw.fakes.world.mjcf import axial as _axial
@@ -110,8 +111,8 @@ class CellLayout:
     part_tag_size_m: float = 0.02
     hole_tag_id: int = 2
     hole_tag_size_m: float = 0.03
-    #: The fingertips' midpoint (TCP) in the flange frame (m); None: on the tool axis at the
-    #: scenario's ``flange_to_fingertip_mm`` (a perturbed cell, ``fakes.perturb``, moves it).
+    #: The fingertips' midpoint (TCP) in the flange frame (m); None: the nominal TCP's
+    #: (``sdi_hw.config.ur.NOMINAL_TCP``; a perturbed cell, ``fakes.perturb``, moves it).
     tcp_in_flange_m: tuple[float, float, float] | None = None
     #: The payload below the sensor (the gripper): its mass (kg) and centre of mass in the
     #: sensor frame (m); None: the scenario's gripper mass, its palm's mass at
@@ -219,7 +220,7 @@ def nominal_tool_cog(scenario: Scenario, params: ContactParams) -> tuple[float, 
     """The nominal tool's centre of mass in the sensor frame (m): the palm's at
     ``TOOL_COM_Z_M``, the two pads' midway between them at the fingers' middle."""
     grip, pad_mass = scenario.gripper, params.fingers.pad_mass_kg
-    pad_z = (grip.flange_to_fingertip_mm - grip.finger_length_mm / 2) / 1000
+    pad_z = NOMINAL_TCP[2] - grip.finger_length_mm / 2000
     z = ((grip.mass_kg - 2 * pad_mass) * TOOL_COM_Z_M + 2 * pad_mass * pad_z) / grip.mass_kg
     return 0.0, 0.0, z
 
@@ -234,7 +235,7 @@ def build_scene(
     floor, w_h, depth = hole.floor_mm / 1000, hole.width_mm / 1000, hole.depth_mm / 1000
     f_len, f_th = grip.finger_length_mm / 1000, grip.finger_thickness_mm / 1000
     f_w = grip.finger_width_mm / 1000
-    tcp_x, tcp_y, tip_z = lay.tcp_in_flange_m or (0.0, 0.0, grip.flange_to_fingertip_mm / 1000)
+    tcp_x, tcp_y, tip_z = lay.tcp_in_flange_m or NOMINAL_TCP[:3]
     max_open = grip.max_opening_mm / 1000
     op, ct, wd, fg, fx = params.option, params.contact, params.weld, params.fingers, params.friction
     surface = lay.part_home[2]

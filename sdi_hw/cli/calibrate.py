@@ -7,8 +7,9 @@ JSON record and a PNG of the residuals go to ``--out-dir`` (default: ``calibrati
 the cell file). ``--write`` updates the cell file in place (comments and order kept);
 ``--check`` compares the measurement with the file and exits 1 when it is off by more than the
 figures, without writing. ``--json`` prints one object: the procedure's result (``ft``:
-``{"ft300": {"bias", "payload_kg", "cog_m"}, "residuals": ...}``), its id and record, and what
-was written or checked.
+``{"ft300": {"bias", "payload_kg", "cog_m"}, "residuals": ...}``; ``tcp``: ``{"tcp_m": [x, y,
+z], "residuals": ...}``; ``gripper``: ``{"gripper": {"open_mm", "mm_per_count"},
+"stroke_residuals": ...}``), its id and record, and what was written or checked.
 """
 
 from __future__ import annotations
@@ -29,13 +30,13 @@ from sdi_hw.calibration.ft import (
     calibrate_ft,
 )
 from sdi_hw.calibration.records import RECORDS_DIR
-from sdi_hw.config.cell import load_cell_config
+from sdi_hw.config.cell import CellConfig, load_cell_config
 from sdi_hw.errors import ConfigError
 from sdi_hw.output import emit_json, progress
 from sdi_hw.service.lock import hold_cell
 
-HELP = "calibrate the cell: ft (the FT 300's bias and payload)"
-PROCEDURES = ("ft",)
+HELP = "calibrate the cell: ft (the FT 300's bias and payload), tcp, gripper (the stroke)"
+PROCEDURES = ("ft", "tcp", "gripper")
 
 
 def add_arguments(parser: argparse.ArgumentParser, name: str = "calibrate") -> None:
@@ -53,6 +54,8 @@ def add_arguments(parser: argparse.ArgumentParser, name: str = "calibrate") -> N
     ft.add_argument("--tilt-deg", type=float, default=DEFAULT_TILT_DEG, help="tilt of each")
     ft.add_argument("--samples", type=int, default=DEFAULT_SAMPLES, help="readings per pose")
     ft.add_argument("--settle-s", type=float, default=SETTLE_S, help="wait after each stop")
+    grip = parser.add_argument_group("gripper")
+    grip.add_argument("--widths", type=float, nargs="+", metavar="MM", help="openings to measure")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -61,12 +64,9 @@ def run(args: argparse.Namespace) -> int:
     cfg_path = Path(args.config)
     cfg = load_cell_config(cfg_path)
     out_dir = Path(args.out_dir) if args.out_dir else cfg_path.parent / RECORDS_DIR
-    opts = FTOptions(
-        poses=args.poses, tilt_deg=args.tilt_deg, samples=args.samples, settle_s=args.settle_s
-    )
     confirm = motion.always_yes if args.yes else motion.ask_operator
     with hold_cell(cfg_path):
-        cal = asyncio.run(calibrate_ft(cfg, opts, confirm, out_dir, progress))
+        cal = asyncio.run(_measure(args, cfg, confirm, out_dir))
     out: dict[str, Any] = {**cal.to_json(), "png": str(cal.png), "written": False}
     code = 0
     if args.check:
@@ -76,7 +76,29 @@ def run(args: argparse.Namespace) -> int:
     if args.write:
         update_cell_file(cfg_path, cal.file_updates())
         out["written"] = True
-        progress(f"wrote the FT 300's bias and payload and the UR payload to {cfg_path}")
+        progress(f"wrote {', '.join('.'.join(k) for k in cal.file_updates())} to {cfg_path}")
     if args.json:
         emit_json(out)
     return code
+
+
+async def _measure(
+    args: argparse.Namespace, cfg: CellConfig, confirm: motion.Confirm, out_dir: Path
+) -> Any:
+    """The procedure's run (its result has ``to_json``, ``png``, ``file_updates`` and
+    ``check_against``)."""
+    if args.procedure == "tcp":
+        from sdi_hw.calibration.tcp import TCPOptions, calibrate_tcp
+
+        return await calibrate_tcp(cfg, TCPOptions(), confirm, out_dir, progress)
+    if args.procedure == "gripper":
+        from sdi_hw.calibration.gripper import GripperOptions, calibrate_gripper
+
+        widths = tuple(args.widths) if args.widths else GripperOptions().widths_mm
+        return await calibrate_gripper(
+            cfg, GripperOptions(widths_mm=widths), confirm, out_dir, progress
+        )
+    opts = FTOptions(
+        poses=args.poses, tilt_deg=args.tilt_deg, samples=args.samples, settle_s=args.settle_s
+    )
+    return await calibrate_ft(cfg, opts, confirm, out_dir, progress)

@@ -48,7 +48,7 @@ HELPS: dict[str, str] = {
     "abort": "ask the service to abort the run now (returns once the arm is stopping)",
     "retry": "ask the service to retry after an abort or a fault (--wait: until it ends)",
     "recover": "ask the service to recover the arm after a protective stop",
-    "calibrate": "calibrate the cell (ft: the FT 300's bias and payload) and update its file",
+    "calibrate": "calibrate the cell (ft, tcp, gripper) and update its file",
     "teach": "store the arm's current pose in the cell file's [poses] (nothing moves)",
 }
 

@@ -34,8 +34,6 @@ class Gripper(_Strict, frozen=True, kw_only=True):
     finger_length_mm: Pos = 38.0
     finger_thickness_mm: Pos = 8.0
     finger_width_mm: Pos = 22.0
-    #: Distance along the tool axis from the flange (sensor side) to the fingertips.
-    flange_to_fingertip_mm: Pos = 212.0
     #: Radius of the fan swept by finger #2 about the part's upper tip during regrasp.
     rho_mm: Pos = 20.0
     mass_kg: Pos = 0.925

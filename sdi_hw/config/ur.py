@@ -12,6 +12,11 @@ ArmModelName = Literal["UR3e", "UR5e", "UR10e", "UR16e", "UR10"]
 Range = tuple[float, float]
 
 
+#: The nominal TCP: the fingertips' midpoint 212 mm out along the flange axis (FT 300, its
+#: coupling and a 2F-85 with its standard fingertips).
+NOMINAL_TCP = (0.0, 0.0, 0.212, 0.0, 0.0, 0.0)
+
+
 class Workspace(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=True):
     """An axis-aligned box in the robot base frame (metres) that every TCP target must lie in.
 
@@ -54,8 +59,10 @@ class URConfig(msgspec.Struct, forbid_unknown_fields=True, frozen=True, kw_only=
     watchdog_s: Annotated[float, msgspec.Meta(gt=0, le=1.0)] = 0.1
     connect_timeout_s: Annotated[float, msgspec.Meta(gt=0, le=60)] = 5.0
     limits: URLimits = URLimits()
-    #: TCP offset from the flange [x, y, z, rx, ry, rz] (m, rad): the fingertip centre.
-    tcp: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.212, 0.0, 0.0, 0.0)
+    #: TCP offset from the flange [x, y, z, rx, ry, rz] (m, rad): the fingertip centre. The
+    #: cell's one fingertip offset (``sdi calibrate tcp`` writes its translation); the
+    #: scenarios do not carry one.
+    tcp: tuple[float, float, float, float, float, float] = NOMINAL_TCP
     payload_kg: Annotated[float, msgspec.Meta(ge=0, le=16.0)] = 1.2
     #: Payload centre of gravity in the flange frame (m).
     payload_cog_m: tuple[float, float, float] = (0.0, 0.0, 0.08)

@@ -1,0 +1,204 @@
+"""``sdi calibrate gripper``: the 2F's position → opening line, measured with the arm.
+
+The method (no gauges needed): with the fingers open at a count, the tool tilted about its y
+axis touches the table with the outer edge of the lower finger, which reaches half the
+opening plus one pad's thickness out along x; touches tilted both ways give that reach
+(``touch_fit``, with the calibrated TCP's t_z from the cell file and the table's height from
+two touches tilted about x). The opening is twice the reach less two pads' thickness (the
+scenario's ``finger_thickness_mm``: on a real cell measure the pads with calipers). Openings at
+``widths`` (commanded through the nominal line; the count the 2F reports is what is used) give
+the line ``opening = open_mm − mm_per_count · count`` (``stroke_fit``). Needs ``sdi calibrate
+tcp`` first (refused otherwise): a TCP off by 1 mm along the tool would shift every opening by
+about 0.5 mm.
+
+What it writes (``file_updates``): ``[gripper] stroke_calibration``, the line at the model's
+open and closed end stops (the driver's ``StrokeMap``: every width the executive asks for, and
+every width the driver reports, goes through it), and its id in ``[calibration]``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import msgspec
+import numpy as np
+
+from sdi_hw.calibration import motion
+from sdi_hw.calibration.errors import CalibrationRefused
+from sdi_hw.calibration.records import new_id, record_paths, write_record
+from sdi_hw.calibration.stroke_fit import StrokeFit, fit_stroke
+from sdi_hw.calibration.tcp import half_width_m, max_reach_m, record_body
+from sdi_hw.calibration.touch import Say, Tilt, Toucher, TouchOptions, bounds_text
+from sdi_hw.calibration.touch_fit import Touch, TouchFit, fit_touches
+from sdi_hw.calibration.touch_plot import draw_touch_residuals
+from sdi_hw.config import load_scenario
+from sdi_hw.config.cell import CellConfig
+from sdi_hw.drivers.robotiq.gripper import Gripper
+from sdi_hw.drivers.robotiq.gripper_codec import StrokeMap
+from sdi_hw.executive.cell import connect_arm, connect_ft, connect_gripper
+
+#: ``--check``: the file's line within this of the measured one over the whole stroke (mm).
+CHECK_STROKE_MM = 0.2
+#: The fingers move slowly and gently (the model's least speed and force).
+FINGER_SPEED_MM_S = 20.0
+FINGER_FORCE_N = 20.0
+
+
+@dataclass(frozen=True)
+class GripperOptions:
+    """The openings to measure at (mm, nominal), the tilts (deg), how each touch moves."""
+
+    widths_mm: tuple[float, ...] = (80.0, 55.0, 30.0, 8.0)
+    x_deg: float = 30.0
+    y_deg: float = 30.0
+    touch: TouchOptions = field(default_factory=TouchOptions)
+
+    def check(self, max_opening_mm: float) -> None:
+        for w in self.widths_mm:
+            if not 0 < w <= max_opening_mm:
+                raise CalibrationRefused(f"gripper width {w} mm: in (0, {max_opening_mm}]")
+        for v in (self.x_deg, self.y_deg):
+            if not 10 <= v <= 40:
+                raise CalibrationRefused(f"gripper tilt {v} deg: in [10, 40]")
+
+
+@dataclass(frozen=True)
+class GripperCalibration:
+    """One run: its id, the touch fit, the line, the model's end stops, the record."""
+
+    cal_id: str
+    touch_fit: TouchFit
+    line: StrokeFit
+    end_stops: tuple[int, int]
+    touches: list[Touch]
+    record: Path
+    png: Path
+
+    def file_updates(self) -> dict[tuple[str, ...], Any]:
+        pts = self.line.points(*self.end_stops)
+        return {
+            ("gripper", "stroke_calibration"): [list(p) for p in pts],
+            ("calibration", "gripper"): self.cal_id,
+        }
+
+    def check_against(self, cfg: CellConfig) -> dict[str, Any]:
+        """The file's stroke map against the measured line over the whole stroke."""
+        current = StrokeMap.for_model(cfg.gripper.model_spec, cfg.gripper.stroke_calibration)
+        lo, hi = self.end_stops
+        off = max(abs(current.to_mm(c) - self.line.opening_mm(c)) for c in range(lo, hi + 1))
+        return {"stroke_mm": off, "limit_mm": CHECK_STROKE_MM, "ok": off <= CHECK_STROKE_MM}
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "id": self.cal_id,
+            **self.line.to_json(),
+            "touches": self.touch_fit.to_json(),
+            "record": str(self.record),
+        }
+
+
+async def calibrate_gripper(
+    cfg: CellConfig, opts: GripperOptions, confirm: motion.Confirm, out_dir: str | Path, say: Say
+) -> GripperCalibration:
+    """The whole procedure on ``cfg``'s arm, FT 300 and gripper (the module's docstring)."""
+    grip = load_scenario(cfg.scenario).gripper
+    opts.check(grip.max_opening_mm)
+    if cfg.calibration.tcp is None:
+        raise CalibrationRefused(
+            "the cell file's TCP is nominal: run `sdi calibrate tcp --write` first (the "
+            "openings are measured from it)"
+        )
+    b, pad = half_width_m(cfg), grip.finger_thickness_mm / 1000
+    x_tilts = [Tilt("x", opts.x_deg), Tilt("x", -opts.x_deg)]
+    async with contextlib.AsyncExitStack() as stack:
+        arm = await connect_arm(cfg.ur, stack)
+        ft = await connect_ft(msgspec.structs.replace(cfg.ft300, payload_kg=None), stack)
+        nominal = msgspec.structs.replace(cfg.gripper, stroke_calibration=[])
+        gripper = await connect_gripper(nominal, stack)
+        toucher = Toucher(arm, ft, cfg.ur, opts.touch, say)
+        y_tilts = [Tilt("y", d) for d in (opts.y_deg, -opts.y_deg)]
+        toucher.top_z = toucher.top_for(x_tilts + y_tilts, max_reach_m(cfg), b)
+        await motion.confirm_or_stop(confirm, statement(toucher, x_tilts, opts))
+        touches, tilts = await _measure(toucher, gripper, x_tilts, opts, b, pad, say)
+    fit = fit_touches(touches, b, known_tcp_z_m=cfg.ur.tcp[2])
+    groups = sorted(g for g in fit.reach_x_m if g is not None)
+    openings = [2 * (fit.reach_x_m[g] - pad) * 1000 for g in groups]
+    line = fit_stroke(groups, openings)
+    cal_id = new_id("gripper")
+    record, png = record_paths(out_dir, cal_id)
+    spec = cfg.gripper.model_spec
+    cal = GripperCalibration(
+        cal_id, fit, line, (spec.open_count, spec.closed_count), touches, record, png
+    )
+    labels = [f"{t.axis}{t.deg:+.0f}" + ("" if t.group is None else f"@{t.group}") for t in tilts]
+    draw_touch_residuals(
+        fit, labels, png, f"sdi calibrate gripper: {cal_id}", (line.counts, line.residuals_mm)
+    )
+    body = record_body(fit, touches, labels, png)
+    body.update(line.to_json(), openings_mm=dict(zip(map(str, groups), openings, strict=True)))
+    write_record(record, cal_id, "gripper", body)
+    say(
+        f"stroke: {line.open_mm:.3f} mm at count 0, {line.mm_per_count:.5f} mm per count; "
+        f"record {record}"
+    )
+    return cal
+
+
+def statement(toucher: Toucher, x_tilts: list[Tilt], opts: GripperOptions) -> str:
+    n = len(x_tilts) + 2 * len(opts.widths_mm) + 1
+    widths = ", ".join(f"{w:g}" for w in opts.widths_mm)
+    return "\n".join(
+        [
+            f"sdi calibrate gripper will touch the table with the fingertips {n} times:",
+            bounds_text(toucher.start, toucher.top_z, [*x_tilts, Tilt("y", opts.y_deg)], opts.touch),
+            f"The fingers open to about {widths} mm in turn (slowly, at the least force), "
+            "only while the tool is up at the top.",
+        ]
+    )
+
+
+async def _measure(
+    toucher: Toucher,
+    gripper: Gripper,
+    x_tilts: list[Tilt],
+    opts: GripperOptions,
+    b: float,
+    pad: float,
+    say: Say,
+) -> tuple[list[Touch], list[Tilt]]:
+    touches: list[Touch] = []
+    done: list[Tilt] = []
+    reach = max(opts.widths_mm) / 2000 + pad
+    try:
+        await toucher.find_surface()
+        for tilt in x_tilts:
+            say(f"touch: tilted {tilt.deg:+.0f} deg about x")
+            touches.append(await toucher.touch(tilt, reach, b))
+            done.append(tilt)
+        for w in opts.widths_mm:
+            moved = await gripper.move(w, speed_mm_s=FINGER_SPEED_MM_S, force_n=FINGER_FORCE_N)
+            if moved.outcome != "reached":
+                raise CalibrationRefused(
+                    f"the fingers did not reach {w} mm ({moved.outcome} at count "
+                    f"{moved.position_count}): is something between them?"
+                )
+            count = moved.position_count
+            for d in (opts.y_deg, -opts.y_deg):
+                tilt = Tilt("y", d, count)
+                say(f"count {count} (about {w:g} mm): tilted {d:+.0f} deg about y")
+                touches.append(await toucher.touch(tilt, w / 2000 + pad, b))
+                done.append(tilt)
+    finally:
+        with contextlib.suppress(Exception):  # best effort; the arm's own limits still hold
+            say("back to the start")
+            await toucher.back_to_start()
+    return touches, done
+
+
+def opening_error_mm(line: StrokeFit, open_mm: float, mm_per_count: float, lo: int, hi: int) -> float:
+    """The largest difference (mm) between ``line`` and another over counts ``lo``..``hi``."""
+    c = np.arange(lo, hi + 1)
+    return float(np.abs(line.opening_mm(c) - (open_mm - mm_per_count * c)).max())  # type: ignore[arg-type]

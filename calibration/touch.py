@@ -1,0 +1,307 @@
+"""Force-guarded touch-offs of the fingertips on a level surface (the table), shared by
+``sdi calibrate tcp`` and ``sdi calibrate gripper``.
+
+The operator leaves the fingertips 10 to 50 mm above a clear, flat, level patch of the table,
+the tool pointing down. The first touch finds the surface straight below (``find_surface``).
+Every touch after it (``Toucher.touch``) tilts the tool about one of its axes with the TCP on
+the vertical line through its start and high enough that the lowest fingertip corner clears
+the surface by ``clearance_mm``, then moves straight down: fast until the force rises past
+``fast_threshold_n``, back up ``backoff_mm``, tare, and slowly until ``probe_threshold_n``;
+the flange pose at that trip is the touch (``touch_fit.Touch``). Then back up. Every TCP
+target is checked against the bounds stated before anything moved (``bounds_text``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from sdi_hw.calibration import motion
+from sdi_hw.calibration.errors import CalibrationError
+from sdi_hw.calibration.touch_fit import Touch
+from sdi_hw.config.ur import URConfig
+from sdi_hw.drivers.robotiq.errors import FTStaleData
+from sdi_hw.drivers.robotiq.ft300 import FT300
+from sdi_hw.drivers.ur.arm import Arm
+from sdi_hw.errors import GuardNotTripped
+from sdi_hw.geometry import invert, matrix_to_pose, pose_to_matrix, rotation_about_axis
+
+Say = Callable[[str], None]
+
+#: A TCP target off the stated vertical line by more than this (m) is never sent.
+LINE_SLACK_M = 0.001
+#: The nominal TCP may be this far off the true one (m): the clearances allow for it.
+TCP_UNCERTAINTY_M = 0.003
+#: Consecutive readings past a threshold that make a contact (one noisy reading does not).
+TRIP_SAMPLES = 4
+#: Readings averaged at rest in contact, the stiffness the first lift is sized by (N/m: the
+#: simulated arm's is 45 to 70 N/mm), its least size (m), the least force that is contact (N).
+FORCE_SAMPLES = 20
+NOMINAL_STIFFNESS_N_M = 50_000.0
+MIN_STEP_M = 2e-5
+MIN_FORCE_N = 0.5
+#: The tool has settled when two successive means differ by less than this (N); the wait
+#: for it is bounded (s).
+SETTLED_N = 0.1
+SETTLE_TIMEOUT_S = 10.0
+#: Tries of one touch when the FT 300's stream pauses.
+STREAM_ATTEMPTS = 2
+#: Probes tried before giving up when the guard trips but nothing presses at rest.
+PROBE_ATTEMPTS = 3
+#: Accelerations of the approaches (m/s²): gentle, so the start does not shake the tool
+#: (the guard would read the swing as a contact).
+FAST_ACCEL_M_S2 = 0.2
+PROBE_ACCEL_M_S2 = 0.05
+
+
+@dataclass(frozen=True)
+class TouchOptions:
+    """Speeds (mm/s), force thresholds (N), distances (mm) and the turn rate (rad/s)."""
+
+    approach_mm_s: float = 3.0
+    probe_mm_s: float = 1.5
+    fast_threshold_n: float = 5.0
+    probe_threshold_n: float = 3.0
+    clearance_mm: float = 3.0
+    max_descent_mm: float = 60.0
+    turn_rad_s: float = 0.25
+    accel: float = 0.5
+    settle_s: float = 0.2
+
+
+@dataclass(frozen=True)
+class Tilt:
+    """One touch's orientation: a turn of ``deg`` about the tool's ``axis`` ("x" or "y")
+    from the start orientation; ``group``: the gripper's count then (None: the TCP's)."""
+
+    axis: str
+    deg: float
+    group: int | None = None
+
+    def rotation(self) -> np.ndarray:
+        axis = (1.0, 0.0, 0.0) if self.axis == "x" else (0.0, 1.0, 0.0)
+        return rotation_about_axis(axis, math.radians(self.deg))
+
+
+def dip_m(r_base_flange: np.ndarray, reach_x_m: float, half_width_m: float) -> float:
+    """How far the lowest fingertip corner is below the TCP at this orientation (m)."""
+    return abs(float(r_base_flange[2, 0])) * reach_x_m + abs(float(r_base_flange[2, 1])) * (
+        half_width_m
+    )
+
+
+def bounds_text(start: list[float], top_z_m: float, tilts: list[Tilt], opts: TouchOptions) -> str:
+    """The motion's bounds, in words (part of what the operator says yes to)."""
+    x, y, z = start[:3]
+    biggest = max((abs(t.deg) for t in tilts), default=0.0)
+    return "\n".join(
+        [
+            f"  - the TCP stays on the vertical line through ({x:.3f}, {y:.3f}) m (base frame), "
+            f"from at most {opts.max_descent_mm:.0f} mm below its start ({z:.3f} m) up to "
+            f"{top_z_m:.3f} m at most;",
+            f"  - the tool tilts up to {biggest:.0f} deg about its own x and y axes from where "
+            f"it points now, {len(tilts)} touches;",
+            f"  - each touch moves down at {opts.approach_mm_s:.0f} mm/s until "
+            f"{opts.fast_threshold_n:.1f} N, then at {opts.probe_mm_s:.0f} mm/s until "
+            f"{opts.probe_threshold_n:.1f} N (the arm stops in the same step); turning at most "
+            f"{opts.turn_rad_s:.2f} rad/s;",
+            "The fingertips must be 10 to 50 mm above a clear, flat, level patch of the table, "
+            "nothing else within 60 mm of the fingers, the gripper empty.",
+        ]
+    )
+
+
+class Toucher:
+    """Touch-offs from one start (the module's docstring)."""
+
+    def __init__(
+        self, arm: Arm, ft: FT300, cfg: URConfig, opts: TouchOptions, say: Say
+    ) -> None:
+        self.arm, self.ft, self.opts, self.say = arm, ft, opts, say
+        self.tcp_in_flange = pose_to_matrix(cfg.tcp)
+        self.start = [float(v) for v in arm.tcp_pose()]
+        self.t_start = pose_to_matrix(self.start)
+        self.r0_flange = (self.t_start @ invert(self.tcp_in_flange))[:3, :3]
+        #: The TCP's height (base) when the untilted fingertips touch: ``find_surface``.
+        self.surface_tcp_z: float | None = None
+        self.top_z = self.start[2]
+        self.limits = cfg.limits
+
+    def top_for(self, tilts: list[Tilt], reach_x_m: float, half_width_m: float) -> float:
+        """The highest TCP target these tilts need, from the surface found (or the start)."""
+        base = self.surface_tcp_z if self.surface_tcp_z is not None else self.start[2]
+        dips = [dip_m(self.r0_flange @ t.rotation(), reach_x_m, half_width_m) for t in tilts]
+        need = base + max(dips, default=0.0) + self._margin_m()
+        return max(self.start[2], need)
+
+    async def find_surface(self) -> float:
+        """The first, untilted touch straight down from the start: the TCP's height then."""
+        self.say("finding the surface straight below")
+        trip = await self._approach(self.opts.max_descent_mm / 1000)
+        self.surface_tcp_z = float(trip[2])
+        await self._up_to(self.start[2])
+        return self.surface_tcp_z
+
+    async def touch(self, tilt: Tilt, reach_x_m: float, half_width_m: float) -> Touch:
+        """One touch at ``tilt`` (see the module's docstring); once more if the FT 300's
+        stream paused meanwhile (a busy host), which on its own does not spoil the data."""
+        for attempt in range(STREAM_ATTEMPTS):
+            try:
+                return await self._touch(tilt, reach_x_m, half_width_m)
+            except FTStaleData as exc:
+                if attempt == STREAM_ATTEMPTS - 1:
+                    raise
+                self.say(f"  the FT 300's stream paused ({exc}): this touch again")
+                await self._up_to(self.top_z)
+        raise AssertionError("unreachable")
+
+    async def _touch(self, tilt: Tilt, reach_x_m: float, half_width_m: float) -> Touch:
+        if self.surface_tcp_z is None:
+            raise CalibrationError("find_surface() first")
+        r_flange = self.r0_flange @ tilt.rotation()
+        above = self.surface_tcp_z + dip_m(r_flange, reach_x_m, half_width_m) + self._margin_m()
+        t = np.eye(4)
+        t[:3, :3] = r_flange @ self.tcp_in_flange[:3, :3]
+        t[:3, 3] = (self.start[0], self.start[1], above)
+        pose = [float(v) for v in matrix_to_pose(t)]
+        high = list(pose)
+        high[2] = self.top_z
+        await self._move(high)  # turn up high, where no orientation reaches the surface
+        await self._move(pose)
+        # Only the last few mm are left: the whole approach goes at the probe's speed, so
+        # however late the stream reports the contact the press stays small.
+        travel = above - self.surface_tcp_z + self.opts.clearance_mm / 1000 + TCP_UNCERTAINTY_M
+        await self._approach(travel, fast=False)
+        pressed = await self._at_rest_force()
+        probe, force = await self._contact_point(*pressed)
+        touch = Touch(
+            r_base_flange=r_flange,
+            p_base_flange=(pose_to_matrix(probe) @ invert(self.tcp_in_flange))[:3, 3],
+            group=tilt.group,
+            force_n=force,
+        )
+        await self._move(high)
+        return touch
+
+    async def back_to_start(self) -> None:
+        """Up to the top with the start orientation, then down to the start."""
+        high = list(self.start)
+        high[2] = self.top_z
+        await self._move(high)
+        await self._move(self.start)
+
+    async def _approach(self, distance_m: float, fast: bool = True) -> list[float]:
+        """Down until a contact, again from where it stopped when nothing presses at rest (a
+        transient tripped it: the tool's swing, or a stall of the stream)."""
+        low = float(self.arm.tcp_pose()[2]) - distance_m
+        speed = self.opts.approach_mm_s if fast else self.opts.probe_mm_s
+        for _ in range(PROBE_ATTEMPTS):
+            here = float(self.arm.tcp_pose()[2])
+            trip = await self._down(here - low, speed, fast)
+            _, force = await self._at_rest_force()
+            if force >= 2 * MIN_FORCE_N:
+                return trip
+            self.say(f"  no contact at rest ({force:.2f} N): approaching again")
+        raise CalibrationError(f"{PROBE_ATTEMPTS} approaches tripped without a contact at rest")
+
+    async def _contact_point(self, pressed: list[float], f1: float) -> tuple[list[float], float]:
+        """Where the surface starts to push back: the TCP pose at rest pressed in, and again
+        a little higher, each with its mean force; the line through the two goes to zero
+        force at the contact. Static readings only, so the time the stream and the stop took
+        (which moves the trip point by speed × latency) does not enter."""
+        step = max(f1 / (3 * NOMINAL_STIFFNESS_N_M), MIN_STEP_M)
+        higher = list(pressed)
+        higher[2] += step
+        await self._move(higher)
+        lifted, f2 = await self._at_rest_force()
+        if not (MIN_FORCE_N <= f2 < f1 - MIN_FORCE_N):
+            raise CalibrationError(
+                f"the contact's force did not fall as the tool rose ({f1:.2f} N, then "
+                f"{f2:.2f} N {step * 1000:.2f} mm higher): is the surface rigid and level?"
+            )
+        k = (f1 - f2) / (lifted[2] - pressed[2])
+        point = list(lifted)
+        point[2] = lifted[2] - f2 / k
+        self.say(f"  contact at {point[2] * 1000:.3f} mm ({f1:.1f} N, {f2:.1f} N; {k / 1000:.0f} N/mm)")
+        return point, f1
+
+    async def _settle(self) -> None:
+        """Until the arm is at rest and the tool's swing has died out: two successive means
+        of ``FORCE_SAMPLES`` readings within ``SETTLED_N`` (the simulated cell may run slower
+        than the wall clock, so no fixed wait would do)."""
+        await motion.wait_at_rest(self.arm)
+        await asyncio.sleep(self.opts.settle_s)
+        async with asyncio.timeout(SETTLE_TIMEOUT_S):
+            with self.ft.subscribe(depth=4 * FORCE_SAMPLES) as sub:
+                before = None
+                while True:
+                    chunk = [(await sub.get()).force for _ in range(FORCE_SAMPLES)]
+                    mean = np.mean(chunk, axis=0)
+                    if before is not None and np.linalg.norm(mean - before) < SETTLED_N:
+                        return
+                    before = mean
+
+    async def _at_rest_force(self) -> tuple[list[float], float]:
+        await self._settle()
+        with self.ft.subscribe(depth=FORCE_SAMPLES + 16) as sub:
+            forces = [math.hypot(*(await sub.get()).force) for _ in range(FORCE_SAMPLES)]
+        return [float(v) for v in self.arm.tcp_pose()], float(np.mean(forces))
+
+    def _margin_m(self) -> float:
+        return self.opts.clearance_mm / 1000 + TCP_UNCERTAINTY_M
+
+    async def _down(self, distance_m: float, speed_mm_s: float, fast: bool) -> list[float]:
+        """Tare at rest, then straight down until the force holds past the threshold."""
+        await self._settle()
+        await self.ft.tare()
+        threshold = self.opts.fast_threshold_n if fast else self.opts.probe_threshold_n
+        low = self.start[2] - self.opts.max_descent_mm / 1000
+        here = float(self.arm.tcp_pose()[2])
+        distance_m = min(distance_m, here - low)
+        if distance_m <= 0:
+            raise CalibrationError("the next approach would leave the stated bounds: not sent")
+        count = [0]
+
+        def contact(sample: Any) -> bool:
+            over = math.hypot(*sample.force) > threshold
+            count[0] = count[0] + 1 if over else 0
+            return count[0] >= TRIP_SAMPLES
+
+        with self.ft.subscribe() as sub:
+            try:
+                result = await self.arm.move_until(
+                    (0.0, 0.0, -1.0),
+                    speed_mm_s / 1000,
+                    sub,
+                    contact,
+                    max_distance_m=distance_m,
+                    accel_m_s2=FAST_ACCEL_M_S2 if fast else PROBE_ACCEL_M_S2,
+                )
+            except GuardNotTripped:
+                raise CalibrationError(
+                    f"no contact within {distance_m * 1000:.0f} mm below "
+                    f"({here:.3f} m): is the surface there, and clear?"
+                ) from None
+        return [float(v) for v in result.pose_at_trip]
+
+    async def _up_to(self, z: float) -> None:
+        pose = [float(v) for v in self.arm.tcp_pose()]
+        pose[2] = z
+        await self._move(pose)
+
+    async def _move(self, pose: list[float]) -> None:
+        off = math.dist(pose[:2], self.start[:2])
+        low = self.start[2] - self.opts.max_descent_mm / 1000
+        if off > LINE_SLACK_M or not low - LINE_SLACK_M <= pose[2] <= self.top_z + LINE_SLACK_M:
+            raise CalibrationError(
+                f"a planned TCP target leaves the stated bounds ({off * 1000:.1f} mm off the "
+                f"line, z {pose[2]:.3f} m): not sent"
+            )
+        speed = min(self.opts.turn_rad_s, self.limits.max_tcp_speed_m_s)
+        accel = min(self.opts.accel, self.limits.max_tcp_accel_m_s2)
+        await motion.move_to(self.arm, pose, speed, accel)

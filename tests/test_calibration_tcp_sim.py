@@ -1,0 +1,104 @@
+"""``sdi calibrate tcp`` and then ``sdi calibrate gripper`` on ``sdi sim --perturb``: the CLI
+as a script runs them (``--yes --json --write``), each result is held to issue 15's figures
+against the hidden truth (TCP within 0.3 mm, stroke line within 0.2 mm over the whole
+stroke), the cell file keeps its comments and gains the values and the ids, and the gripper
+driver then maps counts to openings by the calibrated line."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from sdi_hw.calibration import motion
+from sdi_hw.config.cell import load_cell_config
+from sdi_hw.drivers.robotiq.gripper_codec import StrokeMap
+from sdi_hw.executive.cell import connect_arm
+from sdi_hw.fakes.cell_process import SimChild
+
+SEED = 3
+#: Where the operator leaves the fingertips: 30 mm above a clear patch of the simulated
+#: cell's table (its plane is 50 mm below the working surface), between the part's holder
+#: and the hole.
+TABLE_SPOT = (0.45, -0.02, -0.05 + 0.03)
+CLI_TIMEOUT_S = 240.0
+
+
+async def _cli(*args: str) -> tuple[int, dict[str, Any] | None, str]:
+    cmd = [sys.executable, "-m", "sdi_hw.cli.main", "calibrate", *args]
+    proc = await asyncio.create_subprocess_exec(
+        *cmd, stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE
+    )
+    try:
+        async with asyncio.timeout(CLI_TIMEOUT_S):
+            out, err = await proc.communicate()
+    finally:
+        if proc.returncode is None:
+            proc.kill()
+            await proc.wait()
+    lines = out.decode().splitlines()
+    return proc.returncode or 0, json.loads(lines[-1]) if lines else None, err.decode()
+
+
+async def jog_to_table(cfg_path: Path) -> None:
+    """What the operator does with the pendant before the touch-offs."""
+    cfg = load_cell_config(cfg_path)
+    async with contextlib.AsyncExitStack() as stack:
+        arm = await connect_arm(cfg.ur, stack)
+        pose = [float(v) for v in arm.tcp_pose()]
+        pose[:3] = TABLE_SPOT
+        await motion.move_to(arm, pose, 0.2, 0.5)
+
+
+@pytest.mark.timeout(600)
+async def test_tcp_then_gripper_on_a_perturbed_cell_meet_the_figures(tmp_path: Path) -> None:
+    truth_path = tmp_path / "truth.json"
+    extra = ["--perturb", str(SEED), "--truth-out", str(truth_path)]
+    async with SimChild("card", workdir=tmp_path, extra_args=extra) as sim:
+        cfg_path = sim.config_path
+        await jog_to_table(cfg_path)
+        # Without a calibrated TCP the gripper's procedure refuses, before anything moves.
+        code, _, err = await _cli("gripper", "--config", str(cfg_path), "--yes")
+        assert code == 1 and "calibrate tcp --write` first" in err
+        code, result, err = await _cli("tcp", "--config", str(cfg_path), "--yes", "--json", "--write")
+        assert code == 0, err[-3000:]
+        assert "will touch the table with the fingertips" in err
+        truth = json.loads(truth_path.read_text())
+        assert result is not None and result["written"]
+        err_tcp = np.linalg.norm(np.subtract(result["tcp_m"], truth["tcp_m"]))
+        assert err_tcp <= 0.0003, (result["tcp_m"], truth["tcp_m"])
+        record = json.loads(Path(result["record"]).read_text())
+        assert record["id"] == result["id"] and len(record["touches"]) == 6
+        assert Path(result["png"]).stat().st_size > 0
+        cfg = load_cell_config(cfg_path)
+        assert cfg.calibration.tcp == result["id"]
+        assert cfg.ur.tcp[:3] == pytest.approx(result["tcp_m"], abs=1e-8)
+        assert cfg_path.read_text().startswith("# Written by `sdi sim`")
+
+        code, result, err = await _cli(
+            "gripper", "--config", str(cfg_path), "--yes", "--json", "--write"
+        )
+        assert code == 0, err[-3000:]
+        assert result is not None and result["written"]
+        got, true = result["gripper"], truth["gripper"]
+        spec = cfg.gripper.model_spec
+        counts = np.arange(spec.open_count, spec.closed_count + 1)
+        off = np.abs(
+            (got["open_mm"] - got["mm_per_count"] * counts)
+            - (true["open_mm"] - true["mm_per_count"] * counts)
+        )
+        assert off.max() <= 0.2, (got, true)
+        cfg = load_cell_config(cfg_path)
+        assert cfg.calibration.gripper == result["id"]
+        # The driver's width <-> count now follows the calibrated line.
+        stroke = StrokeMap.for_model(spec, cfg.gripper.stroke_calibration)
+        for c in (10, 120, 220):
+            assert stroke.to_mm(c) == pytest.approx(
+                true["open_mm"] - true["mm_per_count"] * c, abs=0.2
+            )
