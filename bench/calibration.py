@@ -8,6 +8,10 @@ with the truth file (which the procedure never reads). Per seed and overall (the
 to ``bench/results/calibration.json``. Real time: run it alone.
 
 Run: ``.venv/bin/python bench/calibration.py [--seeds 1 2 3 4 5] [--poses 8]``.
+
+``--procedure touch``: ``sdi calibrate tcp`` and then (with the TCP written to the cell file)
+``sdi calibrate gripper`` on each seed, against TCP within 0.3 mm and the stroke line within
+0.2 mm over the whole stroke, each under 3 minutes (``bench/results/calibration_touch.json``).
 """
 
 from __future__ import annotations
@@ -109,15 +113,103 @@ async def main_async(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+TOUCH_GOALS = {"tcp_m": 0.0003, "stroke_mm": 0.2, "tcp_s": 180.0, "gripper_s": 180.0}
+#: Where the operator leaves the fingertips for the touch-offs (as the test does).
+TABLE_SPOT = (0.30, -0.05, -0.05 + 0.03)
+
+
+async def one_seed_touch(seed: int, scenario: str) -> dict[str, Any]:
+    """``tcp`` then ``gripper`` on one perturbed cell, against its truth."""
+    import contextlib
+
+    from sdi_hw.calibration import motion
+    from sdi_hw.calibration.cell_file import update_cell_file
+    from sdi_hw.calibration.gripper import GripperOptions, calibrate_gripper, opening_error_mm
+    from sdi_hw.calibration.tcp import TCPOptions, calibrate_tcp
+    from sdi_hw.executive.cell import connect_arm
+
+    with tempfile.TemporaryDirectory(prefix="sdi-bench-cal-") as tmp:
+        truth_path = Path(tmp) / "truth.json"
+        extra = ["--perturb", str(seed), "--truth-out", str(truth_path)]
+        async with SimChild(scenario, workdir=tmp, extra_args=extra) as sim:
+            cfg = load_cell_config(sim.config_path)
+            async with contextlib.AsyncExitStack() as stack:
+                arm = await connect_arm(cfg.ur, stack)
+                pose = [float(v) for v in arm.tcp_pose()]
+                pose[:3] = TABLE_SPOT
+                await motion.move_to(arm, pose, 0.2, 0.5)
+            out = Path(tmp) / "calibrations"
+            t0 = time.monotonic()
+            tcp = await calibrate_tcp(cfg, TCPOptions(), always_yes, out, lambda m: None)
+            t1 = time.monotonic()
+            update_cell_file(sim.config_path, tcp.file_updates())
+            cfg = load_cell_config(sim.config_path)
+            grip = await calibrate_gripper(cfg, GripperOptions(), always_yes, out, lambda m: None)
+            t2 = time.monotonic()
+        truth = json.loads(truth_path.read_text())
+    spec = cfg.gripper.model_spec
+    g = truth["gripper"]
+    err = {
+        "tcp_m": float(np.linalg.norm(np.subtract(tcp.fit.tcp_m, truth["tcp_m"]))),
+        "stroke_mm": opening_error_mm(
+            grip.line, g["open_mm"], g["mm_per_count"], spec.open_count, spec.closed_count
+        ),
+        "tcp_s": t1 - t0,
+        "gripper_s": t2 - t1,
+    }
+    return {
+        "seed": seed,
+        "truth": {"tcp_m": truth["tcp_m"], "gripper": g},
+        "result": {"tcp_m": list(tcp.fit.tcp_m), **grip.line.to_json()["gripper"]},
+        "errors": err,
+        "met": {k: err[k] <= TOUCH_GOALS[k] for k in TOUCH_GOALS},
+        "residual_rms_mm": {
+            "tcp": tcp.fit.to_json()["residuals"]["rms_mm"],
+            "gripper_touches": grip.touch_fit.to_json()["residuals"]["rms_mm"],
+        },
+    }
+
+
+async def main_touch(args: argparse.Namespace) -> dict[str, Any]:
+    rows = []
+    for seed in args.seeds:
+        row = await one_seed_touch(seed, args.scenario)
+        e = row["errors"]
+        print(
+            f"seed {seed}: TCP {1000 * e['tcp_m']:.3f} mm, stroke {e['stroke_mm']:.3f} mm, "
+            f"{e['tcp_s']:.0f} s + {e['gripper_s']:.0f} s",
+            file=sys.stderr,
+            flush=True,
+        )
+        rows.append(row)
+    worst = {k: max(r["errors"][k] for r in rows) for k in TOUCH_GOALS}
+    return {
+        "benchmark": "calibration",
+        "procedure": "tcp+gripper",
+        "machine": machine(),
+        "scenario": args.scenario,
+        "goals": TOUCH_GOALS,
+        "worst": worst,
+        "met": {k: worst[k] <= TOUCH_GOALS[k] for k in TOUCH_GOALS},
+        "seeds": rows,
+    }
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--procedure", choices=("ft", "touch"), default="ft")
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     p.add_argument("--poses", type=int, default=8)
     p.add_argument("--samples", type=int, default=100)
     p.add_argument("--scenario", default="card")
     p.add_argument("--out", type=Path, default=RESULTS)
     args = p.parse_args()
-    result = asyncio.run(main_async(args))
+    if args.procedure == "touch":
+        if args.out == RESULTS:
+            args.out = RESULTS.with_name("calibration_touch.json")
+        result = asyncio.run(main_touch(args))
+    else:
+        result = asyncio.run(main_async(args))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result["worst"]), flush=True)

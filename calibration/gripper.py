@@ -153,7 +153,9 @@ def statement(toucher: Toucher, x_tilts: list[Tilt], opts: GripperOptions) -> st
     return "\n".join(
         [
             f"sdi calibrate gripper will touch the table with the fingertips {n} times:",
-            bounds_text(toucher.start, toucher.top_z, [*x_tilts, Tilt("y", opts.y_deg)], opts.touch),
+            bounds_text(
+                toucher.start, toucher.top_z, [*x_tilts, Tilt("y", opts.y_deg)], opts.touch
+            ),
             f"The fingers open to about {widths} mm in turn (slowly, at the least force), "
             "only while the tool is up at the top.",
         ]
@@ -198,7 +200,10 @@ async def _measure(
     return touches, done
 
 
-def opening_error_mm(line: StrokeFit, open_mm: float, mm_per_count: float, lo: int, hi: int) -> float:
+def opening_error_mm(
+    line: StrokeFit, open_mm: float, mm_per_count: float, lo: int, hi: int
+) -> float:
     """The largest difference (mm) between ``line`` and another over counts ``lo``..``hi``."""
-    c = np.arange(lo, hi + 1)
-    return float(np.abs(line.opening_mm(c) - (open_mm - mm_per_count * c)).max())  # type: ignore[arg-type]
+    c = np.arange(lo, hi + 1, dtype=float)
+    mine = line.open_mm - line.mm_per_count * c
+    return float(np.abs(mine - (open_mm - mm_per_count * c)).max())

@@ -96,6 +96,5 @@ def _check(counts: list[int]) -> None:
     span = max(counts) - min(counts)
     if span < MIN_SPAN_COUNTS:
         raise CalibrationRefused(
-            f"the counts span {span}: at least {MIN_SPAN_COUNTS} to fix the slope over the "
-            "stroke"
+            f"the counts span {span}: at least {MIN_SPAN_COUNTS} to fix the slope over the stroke"
         )

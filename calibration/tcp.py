@@ -16,7 +16,7 @@ read — and its id in ``[calibration]``.
 from __future__ import annotations
 
 import contextlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -47,7 +47,7 @@ class TCPOptions:
     small_deg: float = 15.0
     large_deg: float = 50.0
     y_deg: float = 30.0
-    touch: TouchOptions = TouchOptions()
+    touch: TouchOptions = field(default_factory=TouchOptions)
 
     def check(self) -> None:
         for name, v in (("small", self.small_deg), ("large", self.large_deg), ("y", self.y_deg)):
@@ -101,8 +101,11 @@ def max_reach_m(cfg: CellConfig) -> float:
 def statement(toucher: Toucher, tilts: list[Tilt]) -> str:
     head = f"sdi calibrate tcp will touch the table with the fingertips {len(tilts) + 1} times:"
     return "\n".join(
-        [head, bounds_text(toucher.start, toucher.top_z, tilts, toucher.opts)]
-        + ["The gripper does not move."]
+        [
+            head,
+            bounds_text(toucher.start, toucher.top_z, tilts, toucher.opts),
+            "The gripper does not move.",
+        ]
     )
 
 

@@ -69,7 +69,7 @@ async def teach(config_path: str | Path, name: str) -> TaughtPose:
         {
             ("poses", name): {
                 "tcp_pose": list(pose.tcp_pose),
-                "joints": list(pose.joints),
+                "joints": list(pose.joints or ()),
                 "tcp_offset": list(pose.tcp_offset),
                 "taught_utc": pose.taught_utc,
             }

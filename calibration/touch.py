@@ -111,7 +111,8 @@ def bounds_text(start: list[float], top_z_m: float, tilts: list[Tilt], opts: Tou
             f"{opts.probe_threshold_n:.1f} N (the arm stops in the same step); turning at most "
             f"{opts.turn_rad_s:.2f} rad/s;",
             "The fingertips must be 10 to 50 mm above a clear, flat, level patch of the table, "
-            "nothing else within 60 mm of the fingers, the gripper empty.",
+            "nothing standing on it within 100 mm (the tilted tool sweeps out to the side), "
+            "the gripper empty.",
         ]
     )
 
@@ -119,9 +120,7 @@ def bounds_text(start: list[float], top_z_m: float, tilts: list[Tilt], opts: Tou
 class Toucher:
     """Touch-offs from one start (the module's docstring)."""
 
-    def __init__(
-        self, arm: Arm, ft: FT300, cfg: URConfig, opts: TouchOptions, say: Say
-    ) -> None:
+    def __init__(self, arm: Arm, ft: FT300, cfg: URConfig, opts: TouchOptions, say: Say) -> None:
         self.arm, self.ft, self.opts, self.say = arm, ft, opts, say
         self.tcp_in_flange = pose_to_matrix(cfg.tcp)
         self.start = [float(v) for v in arm.tcp_pose()]
@@ -227,7 +226,9 @@ class Toucher:
         k = (f1 - f2) / (lifted[2] - pressed[2])
         point = list(lifted)
         point[2] = lifted[2] - f2 / k
-        self.say(f"  contact at {point[2] * 1000:.3f} mm ({f1:.1f} N, {f2:.1f} N; {k / 1000:.0f} N/mm)")
+        self.say(
+            f"  contact at {point[2] * 1000:.3f} mm ({f1:.1f} N, {f2:.1f} N; {k / 1000:.0f} N/mm)"
+        )
         return point, f1
 
     async def _settle(self) -> None:

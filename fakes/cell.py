@@ -44,7 +44,7 @@ from sdi_hw.fakes.webcam.scene import camera_facing, flange_for_camera
 from sdi_hw.fakes.world.contact import load_contact_params
 from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 from sdi_hw.fakes.world.scene import CellLayout
-from sdi_hw.geometry import invert, matrix_to_pose, se3
+from sdi_hw.geometry import invert, matrix_to_pose, pose_to_matrix, se3
 
 DEVICES = ("ur", "gripper", "ft300", "webcam", "world")
 EVENTS = ("part_grasped", "part_released", "part_dropped", "part_inserted")
@@ -422,7 +422,18 @@ class SimCell:
             f"body_in_tag = {_toml_list(cam.part_tag.body_in_tag)} }}",
             f"hole_tag = {{ tag_id = {cam.hole_tag.tag_id}, size_m = {cam.hole_tag.size_m}, "
             f"body_in_tag = {_toml_list(cam.hole_tag.body_in_tag)} }}",
+            "",
+            "# The hand camera's view poses (on a real cell: `sdi teach view_part`, ...): here",
+            "# computed from the tags' places, so no joints.",
+            "[poses]",
         ]
+        tcp = [*self.nominal.tcp_m, 0.0, 0.0, 0.0]
+        t_flange_tcp = pose_to_matrix(tcp)
+        for body, flange in self.view_poses().items():
+            pose = matrix_to_pose(flange @ t_flange_tcp)
+            lines.append(
+                f"view_{body} = {{ tcp_pose = {_toml_list(pose)}, tcp_offset = {_toml_list(tcp)} }}"
+            )
         return "\n".join(lines) + "\n"
 
     # --- faults --------------------------------------------------------------------------

@@ -24,9 +24,10 @@ from sdi_hw.fakes.cell_process import SimChild
 
 SEED = 3
 #: Where the operator leaves the fingertips: 30 mm above a clear patch of the simulated
-#: cell's table (its plane is 50 mm below the working surface), between the part's holder
-#: and the hole.
-TABLE_SPOT = (0.45, -0.02, -0.05 + 0.03)
+#: cell's table (its plane is 50 mm below the working surface), 90 mm and more from the
+#: hole's fixture and the part's holder, which stand 50 mm proud of it (the tilted tool's
+#: palm sweeps out to the side).
+TABLE_SPOT = (0.30, -0.05, -0.05 + 0.03)
 CLI_TIMEOUT_S = 240.0
 
 
@@ -44,6 +45,14 @@ async def _cli(*args: str) -> tuple[int, dict[str, Any] | None, str]:
             await proc.wait()
     lines = out.decode().splitlines()
     return proc.returncode or 0, json.loads(lines[-1]) if lines else None, err.decode()
+
+
+def _json(path: Path) -> dict[str, Any]:
+    return dict(json.loads(path.read_text()))
+
+
+def _size(path: Path) -> int:
+    return path.stat().st_size
 
 
 async def jog_to_table(cfg_path: Path) -> None:
@@ -66,16 +75,18 @@ async def test_tcp_then_gripper_on_a_perturbed_cell_meet_the_figures(tmp_path: P
         # Without a calibrated TCP the gripper's procedure refuses, before anything moves.
         code, _, err = await _cli("gripper", "--config", str(cfg_path), "--yes")
         assert code == 1 and "calibrate tcp --write` first" in err
-        code, result, err = await _cli("tcp", "--config", str(cfg_path), "--yes", "--json", "--write")
+        code, result, err = await _cli(
+            "tcp", "--config", str(cfg_path), "--yes", "--json", "--write"
+        )
         assert code == 0, err[-3000:]
         assert "will touch the table with the fingertips" in err
-        truth = json.loads(truth_path.read_text())
+        truth = _json(truth_path)
         assert result is not None and result["written"]
         err_tcp = np.linalg.norm(np.subtract(result["tcp_m"], truth["tcp_m"]))
         assert err_tcp <= 0.0003, (result["tcp_m"], truth["tcp_m"])
-        record = json.loads(Path(result["record"]).read_text())
+        record = _json(Path(result["record"]))
         assert record["id"] == result["id"] and len(record["touches"]) == 6
-        assert Path(result["png"]).stat().st_size > 0
+        assert _size(Path(result["png"])) > 0
         cfg = load_cell_config(cfg_path)
         assert cfg.calibration.tcp == result["id"]
         assert cfg.ur.tcp[:3] == pytest.approx(result["tcp_m"], abs=1e-8)

@@ -12,7 +12,6 @@ from sdi_hw.calibration.stroke_fit import fit_stroke
 from sdi_hw.calibration.tcp import TCPOptions
 from sdi_hw.calibration.touch import Tilt
 from sdi_hw.calibration.touch_fit import Touch, fit_touches
-from sdi_hw.geometry import rotation_about_axis
 
 TCP = np.array([0.0014, -0.0009, 0.2131])
 B = 0.011

@@ -22,6 +22,7 @@ from prompt_toolkit.input import Input
 
 from sdi_hw.cli.run_signals import RunSignals
 from sdi_hw.config.cell import load_cell_config
+from sdi_hw.config.commissioning import flange_views
 from sdi_hw.config.task import Scenario
 from sdi_hw.executive.cell import connect_cell
 from sdi_hw.executive.health import SHARED_HOST
@@ -83,21 +84,20 @@ async def insert_once(
             on_executive = signals.hook(on_executive)
         run = await prepare(sc, plan=plan, options=options)
         sim: SimChild | None = None
-        views: dict[str, Any] = {}
         if cfg is None:
             sim = SimChild(sc.name, faults=faults, extra_args=list(sim_args or []))
             stack.push_async_callback(sim.stop)
             progress(f"starting the simulated cell ({sc.name}) ...")
-            endpoints = await sim.start()
+            await sim.start()
             progress(f"simulated cell running (pid {sim.pid}; its log: {sim.log_path})")
             if on_sim is not None:
                 on_sim(sim)
             cfg = load_cell_config(sim.config_path)
-            views = endpoints.get("views", {})
         progress("connecting the drivers ...")
         # The simulated cell shares this host's cores: its streams pause for scheduling.
         limits = SHARED_HOST if sim is not None else None
-        cell = await connect_cell(cfg, views, stack, limits=limits)
+        # The view poses: the cell file's [poses] (taught, or the simulated cell's own).
+        cell = await connect_cell(cfg, flange_views(cfg.poses), stack, limits=limits)
         if signals is not None:
             signals.arm = cell.arm
         done = await run_checked(

@@ -26,7 +26,7 @@ def run(args: argparse.Namespace) -> int:
     pose = asyncio.run(teach(args.config, args.name))
     progress(
         f"taught {args.name}: TCP {[round(v, 4) for v in pose.tcp_pose]}, "
-        f"joints {[round(v, 4) for v in pose.joints]} -> {args.config}"
+        f"joints {[round(v, 4) for v in pose.joints or ()]} -> {args.config}"
     )
     if args.json:
         emit_json({"name": args.name, "pose": msgspec.to_builtins(pose), "config": args.config})

@@ -21,6 +21,7 @@ import math
 from collections.abc import AsyncIterator
 
 from sdi_hw.config.cell import load_cell_config
+from sdi_hw.config.commissioning import flange_views
 from sdi_hw.config.task import load_scenario
 from sdi_hw.drivers.ur.errors import CommandPreempted, URError
 from sdi_hw.drivers.ur.program_client import ACK_TIMEOUT_S
@@ -87,7 +88,7 @@ class CellServiceRunner:
         assert self.options.config is not None
         cfg = load_cell_config(self.options.config)
         self.scenario, self.cell_options = cfg.scenario, run_options(cfg.executive)
-        self.links = CellLinks(cfg, {})
+        self.links = CellLinks(cfg, flange_views(cfg.poses))
         await self.links.open()
 
     async def _build(self, scenario: str) -> None:

@@ -20,6 +20,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from sdi_hw.config.cell import CellConfig, load_cell_config
+from sdi_hw.config.commissioning import flange_views
 from sdi_hw.fakes.cell_process import SimChild
 from sdi_hw.logs import event
 
@@ -63,9 +64,10 @@ class SimHost:
         stem = self.folder / f"{time.strftime('%Y%m%d-%H%M%S')}-{scenario}"
         child = SimChild(scenario, log_path=stem.with_suffix(".log"))
         self.child, self._stem, self.used = child, stem, False
-        endpoints = await child.start()
+        await child.start()
         event(log, "simulated cell started", scenario=scenario, pid=child.pid, log=child.log_path)
-        return load_cell_config(child.config_path), endpoints.get("views", {})
+        cfg = load_cell_config(child.config_path)
+        return cfg, flange_views(cfg.poses)
 
     async def stop(self) -> None:
         """Stop the child (idempotent) and keep its ground truth beside its log."""
