@@ -115,7 +115,7 @@ async def main_async(args: argparse.Namespace) -> dict[str, Any]:
 
 TOUCH_GOALS = {"tcp_m": 0.0003, "stroke_mm": 0.2, "tcp_s": 180.0, "gripper_s": 180.0}
 #: Where the operator leaves the fingertips for the touch-offs (as the test does).
-TABLE_SPOT = (0.30, -0.05, -0.05 + 0.03)
+TABLE_SPOT = (0.60, -0.10, -0.05 + 0.03)
 
 
 async def one_seed_touch(seed: int, scenario: str) -> dict[str, Any]:
@@ -171,28 +171,20 @@ async def one_seed_touch(seed: int, scenario: str) -> dict[str, Any]:
 
 
 async def main_touch(args: argparse.Namespace) -> dict[str, Any]:
-    rows = []
-    for seed in args.seeds:
-        row = await one_seed_touch(seed, args.scenario)
-        e = row["errors"]
-        print(
-            f"seed {seed}: TCP {1000 * e['tcp_m']:.3f} mm, stroke {e['stroke_mm']:.3f} mm, "
-            f"{e['tcp_s']:.0f} s + {e['gripper_s']:.0f} s",
-            file=sys.stderr,
-            flush=True,
-        )
-        rows.append(row)
+    rows = [await _touch_row(seed, args.scenario) for seed in args.seeds]
     worst = {k: max(r["errors"][k] for r in rows) for k in TOUCH_GOALS}
-    return {
-        "benchmark": "calibration",
-        "procedure": "tcp+gripper",
-        "machine": machine(),
-        "scenario": args.scenario,
-        "goals": TOUCH_GOALS,
-        "worst": worst,
-        "met": {k: worst[k] <= TOUCH_GOALS[k] for k in TOUCH_GOALS},
-        "seeds": rows,
-    }
+    met = {k: worst[k] <= TOUCH_GOALS[k] for k in TOUCH_GOALS}
+    head = {"benchmark": "calibration", "procedure": "tcp+gripper", "machine": machine()}
+    return {**head, "scenario": args.scenario, "goals": TOUCH_GOALS, "worst": worst,
+            "met": met, "seeds": rows}  # fmt: skip
+
+
+async def _touch_row(seed: int, scenario: str) -> dict[str, Any]:
+    row = await one_seed_touch(seed, scenario)
+    e = row["errors"]
+    line = f"seed {seed}: TCP {1000 * e['tcp_m']:.3f} mm, stroke {e['stroke_mm']:.3f} mm"
+    print(f"{line}, {e['tcp_s']:.0f} s + {e['gripper_s']:.0f} s", file=sys.stderr, flush=True)
+    return row
 
 
 def main() -> int:

@@ -2,13 +2,16 @@
 ``sdi calibrate tcp`` and ``sdi calibrate gripper``.
 
 The operator leaves the fingertips 10 to 50 mm above a clear, flat, level patch of the table,
-the tool pointing down. The first touch finds the surface straight below (``find_surface``).
-Every touch after it (``Toucher.touch``) tilts the tool about one of its axes with the TCP on
-the vertical line through its start and high enough that the lowest fingertip corner clears
-the surface by ``clearance_mm``, then moves straight down: fast until the force rises past
-``fast_threshold_n``, back up ``backoff_mm``, tare, and slowly until ``probe_threshold_n``;
-the flange pose at that trip is the touch (``touch_fit.Touch``). Then back up. Every TCP
-target is checked against the bounds stated before anything moved (``bounds_text``).
+the tool pointing down. The first touch finds the surface straight below (``find_surface``,
+at ``approach_mm_s`` until ``fast_threshold_n``). Every touch after it (``Toucher.touch``)
+turns the tool about one of its axes up at the stated top height, comes down to where the
+lowest fingertip corner is ``clearance_mm`` (and the nominal TCP's uncertainty) above the
+surface, and approaches at ``probe_mm_s`` until ``probe_threshold_n`` holds on
+``TRIP_SAMPLES`` readings running. The contact is then measured statically (``_contact_point``:
+two poses at rest pressed in, the force line through them to zero), so the stream's and the
+stop's latency never enter; the flange pose there is the touch (``touch_fit.Touch``). A trip
+with nothing pressing at rest (the tool's swing, a stall of a busy host) is tried again.
+Every TCP target is checked against the bounds stated before anything moved (``bounds_text``).
 """
 
 from __future__ import annotations
@@ -37,6 +40,10 @@ Say = Callable[[str], None]
 LINE_SLACK_M = 0.001
 #: The nominal TCP may be this far off the true one (m): the clearances allow for it.
 TCP_UNCERTAINTY_M = 0.003
+#: The longest single stroke of an approach (m): at the arm's 45 to 70 N/mm, a press of at
+#: most about 60 N past the contact whatever the host's latency (the controller stops at
+#: 150 N).
+STROKE_M = 0.001
 #: Consecutive readings past a threshold that make a contact (one noisy reading does not).
 TRIP_SAMPLES = 4
 #: Readings averaged at rest in contact, the stiffness the first lift is sized by (N/m: the
@@ -45,6 +52,8 @@ FORCE_SAMPLES = 20
 NOMINAL_STIFFNESS_N_M = 50_000.0
 MIN_STEP_M = 2e-5
 MIN_FORCE_N = 0.5
+#: The press the contact point is measured from (N), and half of it a little higher.
+PRESS_N = 6.0
 #: The tool has settled when two successive means differ by less than this (N); the wait
 #: for it is bounded (s).
 SETTLED_N = 0.1
@@ -61,14 +70,19 @@ PROBE_ACCEL_M_S2 = 0.05
 
 @dataclass(frozen=True)
 class TouchOptions:
-    """Speeds (mm/s), force thresholds (N), distances (mm) and the turn rate (rad/s)."""
+    """How each touch moves and when it has touched."""
 
-    approach_mm_s: float = 3.0
-    probe_mm_s: float = 1.5
+    #: Finding the surface: down at this speed (mm/s) until this force (N).
+    approach_mm_s: float = 2.0
     fast_threshold_n: float = 5.0
+    #: Every other touch: the last mm at this speed until this force.
+    probe_mm_s: float = 1.5
     probe_threshold_n: float = 3.0
+    #: Gap left above the expected contact (mm); the deepest the TCP may go below its start.
     clearance_mm: float = 3.0
     max_descent_mm: float = 60.0
+    #: Turning and moving between touches (rad/s or m/s; m/s² or rad/s²), and the wait after
+    #: a stop before the tool's swing is checked (s).
     turn_rad_s: float = 0.25
     accel: float = 0.5
     settle_s: float = 0.2
@@ -213,7 +227,14 @@ class Toucher:
         a little higher, each with its mean force; the line through the two goes to zero
         force at the contact. Static readings only, so the time the stream and the stop took
         (which moves the trip point by speed × latency) does not enter."""
-        step = max(f1 / (3 * NOMINAL_STIFFNESS_N_M), MIN_STEP_M)
+        if f1 > 1.5 * PRESS_N:
+            # Come back to the same press every touch: the surface's give is not quite linear,
+            # and alike presses make alike errors, which the fit takes into the height.
+            eased = list(pressed)
+            eased[2] += (f1 - PRESS_N) / NOMINAL_STIFFNESS_N_M
+            await self._move(eased)
+            pressed, f1 = await self._at_rest_force()
+        step = max(f1 / (2 * NOMINAL_STIFFNESS_N_M), MIN_STEP_M)
         higher = list(pressed)
         higher[2] += step
         await self._move(higher)
@@ -273,22 +294,32 @@ class Toucher:
             count[0] = count[0] + 1 if over else 0
             return count[0] >= TRIP_SAMPLES
 
-        with self.ft.subscribe() as sub:
-            try:
-                result = await self.arm.move_until(
-                    (0.0, 0.0, -1.0),
-                    speed_mm_s / 1000,
-                    sub,
-                    contact,
-                    max_distance_m=distance_m,
-                    accel_m_s2=FAST_ACCEL_M_S2 if fast else PROBE_ACCEL_M_S2,
-                )
-            except GuardNotTripped:
-                raise CalibrationError(
-                    f"no contact within {distance_m * 1000:.0f} mm below "
-                    f"({here:.3f} m): is the surface there, and clear?"
-                ) from None
-        return [float(v) for v in result.pose_at_trip]
+        # In strokes of at most ``STROKE_M``: the controller ends each by itself, so however
+        # long a busy host takes to report the contact the press stays bounded.
+        left = distance_m
+        while left > 1e-6:
+            stroke = min(STROKE_M, left)
+            with self.ft.subscribe() as sub:
+                try:
+                    result = await self.arm.move_until(
+                        (0.0, 0.0, -1.0),
+                        speed_mm_s / 1000,
+                        sub,
+                        contact,
+                        max_distance_m=stroke,
+                        accel_m_s2=FAST_ACCEL_M_S2 if fast else PROBE_ACCEL_M_S2,
+                    )
+                    return [float(v) for v in result.pose_at_trip]
+                except GuardNotTripped:
+                    left -= stroke
+            await motion.wait_at_rest(self.arm)
+            latest = self.ft.latest
+            if latest is not None and math.hypot(*latest.force) > threshold:
+                return [float(v) for v in self.arm.tcp_pose()]  # it came in late
+        raise CalibrationError(
+            f"no contact within {distance_m * 1000:.0f} mm below ({here:.3f} m): is the "
+            "surface there, and clear?"
+        )
 
     async def _up_to(self, z: float) -> None:
         pose = [float(v) for v in self.arm.tcp_pose()]

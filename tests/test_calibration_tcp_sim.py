@@ -24,10 +24,10 @@ from sdi_hw.fakes.cell_process import SimChild
 
 SEED = 3
 #: Where the operator leaves the fingertips: 30 mm above a clear patch of the simulated
-#: cell's table (its plane is 50 mm below the working surface), 90 mm and more from the
+#: cell's table (its plane is 50 mm below the working surface), 150 mm and more from the
 #: hole's fixture and the part's holder, which stand 50 mm proud of it (the tilted tool's
 #: palm sweeps out to the side).
-TABLE_SPOT = (0.30, -0.05, -0.05 + 0.03)
+TABLE_SPOT = (0.60, -0.10, -0.05 + 0.03)
 CLI_TIMEOUT_S = 240.0
 
 
