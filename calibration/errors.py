@@ -14,6 +14,11 @@ class CalibrationRefused(CalibrationError):
     sensor not at rest): nothing is written."""
 
 
+class ContactLost(CalibrationError):
+    """A touch's contact did not hold at rest (the force fell away, or did not fall as the
+    tool rose): that touch is redone."""
+
+
 class OperatorDeclined(CalibrationError):
     """The operator did not say yes to the stated motion: nothing moved."""
 

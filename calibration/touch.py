@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from sdi_hw.calibration import motion
-from sdi_hw.calibration.errors import CalibrationError
+from sdi_hw.calibration.errors import CalibrationError, ContactLost
 from sdi_hw.calibration.touch_fit import Touch
 from sdi_hw.config.ur import URConfig
 from sdi_hw.drivers.robotiq.errors import FTStaleData
@@ -54,12 +54,13 @@ MIN_STEP_M = 2e-5
 MIN_FORCE_N = 0.5
 #: The press the contact point is measured from (N), and half of it a little higher.
 PRESS_N = 6.0
+PRESS_ATTEMPTS = 3
 #: The tool has settled when two successive means differ by less than this (N); the wait
 #: for it is bounded (s).
 SETTLED_N = 0.1
 SETTLE_TIMEOUT_S = 10.0
-#: Tries of one touch when the FT 300's stream pauses.
-STREAM_ATTEMPTS = 2
+#: Tries of one touch when the FT 300's stream pauses or the contact does not hold.
+STREAM_ATTEMPTS = 3
 #: Probes tried before giving up when the guard trips but nothing presses at rest.
 PROBE_ATTEMPTS = 3
 #: Accelerations of the approaches (m/s²): gentle, so the start does not shake the tool
@@ -166,10 +167,10 @@ class Toucher:
         for attempt in range(STREAM_ATTEMPTS):
             try:
                 return await self._touch(tilt, reach_x_m, half_width_m)
-            except FTStaleData as exc:
+            except (FTStaleData, ContactLost) as exc:
                 if attempt == STREAM_ATTEMPTS - 1:
                     raise
-                self.say(f"  the FT 300's stream paused ({exc}): this touch again")
+                self.say(f"  {exc}: this touch again")
                 await self._up_to(self.top_z)
         raise AssertionError("unreachable")
 
@@ -227,9 +228,11 @@ class Toucher:
         a little higher, each with its mean force; the line through the two goes to zero
         force at the contact. Static readings only, so the time the stream and the stop took
         (which moves the trip point by speed × latency) does not enter."""
-        if f1 > 1.5 * PRESS_N:
-            # Come back to the same press every touch: the surface's give is not quite linear,
-            # and alike presses make alike errors, which the fit takes into the height.
+        for _ in range(PRESS_ATTEMPTS):
+            # Come to the same press every touch: the surface's give is not quite linear, and
+            # alike presses make alike errors, which the fit takes into the height.
+            if abs(f1 - PRESS_N) <= PRESS_N / 3:
+                break
             eased = list(pressed)
             eased[2] += (f1 - PRESS_N) / NOMINAL_STIFFNESS_N_M
             await self._move(eased)
@@ -240,7 +243,7 @@ class Toucher:
         await self._move(higher)
         lifted, f2 = await self._at_rest_force()
         if not (MIN_FORCE_N <= f2 < f1 - MIN_FORCE_N):
-            raise CalibrationError(
+            raise ContactLost(
                 f"the contact's force did not fall as the tool rose ({f1:.2f} N, then "
                 f"{f2:.2f} N {step * 1000:.2f} mm higher): is the surface rigid and level?"
             )
