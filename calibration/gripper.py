@@ -45,6 +45,9 @@ CHECK_STROKE_MM = 0.2
 #: The fingers move slowly and gently (the model's least speed and force).
 FINGER_SPEED_MM_S = 20.0
 FINGER_FORCE_N = 20.0
+#: Tries of each finger move: a 2F that stops short with nothing between its fingers (a late
+#: status on a busy host reads as a contact) is asked again before the run is refused.
+MOVE_ATTEMPTS = 3
 
 
 @dataclass(frozen=True)
@@ -181,7 +184,11 @@ async def _measure(
             touches.append(await toucher.touch(tilt, reach, b))
             done.append(tilt)
         for w in opts.widths_mm:
-            moved = await gripper.move(w, speed_mm_s=FINGER_SPEED_MM_S, force_n=FINGER_FORCE_N)
+            for _ in range(MOVE_ATTEMPTS):
+                moved = await gripper.move(w, speed_mm_s=FINGER_SPEED_MM_S, force_n=FINGER_FORCE_N)
+                if moved.outcome == "reached":
+                    break
+                say(f"  the fingers stopped short of {w:g} mm ({moved.outcome}): again")
             if moved.outcome != "reached":
                 raise CalibrationRefused(
                     f"the fingers did not reach {w} mm ({moved.outcome} at count "

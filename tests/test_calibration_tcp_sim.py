@@ -28,7 +28,7 @@ SEED = 3
 #: hole's fixture and the part's holder, which stand 50 mm proud of it (the tilted tool's
 #: palm sweeps out to the side).
 TABLE_SPOT = (0.60, -0.10, -0.05 + 0.03)
-CLI_TIMEOUT_S = 240.0
+CLI_TIMEOUT_S = 420.0
 
 
 async def _cli(*args: str) -> tuple[int, dict[str, Any] | None, str]:
@@ -65,7 +65,7 @@ async def jog_to_table(cfg_path: Path) -> None:
         await motion.move_to(arm, pose, 0.2, 0.5)
 
 
-@pytest.mark.timeout(600)
+@pytest.mark.timeout(1000)
 async def test_tcp_then_gripper_on_a_perturbed_cell_meet_the_figures(tmp_path: Path) -> None:
     truth_path = tmp_path / "truth.json"
     extra = ["--perturb", str(SEED), "--truth-out", str(truth_path)]
