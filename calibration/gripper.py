@@ -36,7 +36,8 @@ from sdi_hw.calibration.touch_fit import Touch, TouchFit, fit_touches
 from sdi_hw.calibration.touch_plot import draw_touch_residuals
 from sdi_hw.config import load_scenario
 from sdi_hw.config.cell import CellConfig
-from sdi_hw.drivers.robotiq.gripper import Gripper
+from sdi_hw.drivers.robotiq.errors import RobotiqNoResponse
+from sdi_hw.drivers.robotiq.gripper import Gripper, MoveResult
 from sdi_hw.drivers.robotiq.gripper_codec import StrokeMap
 from sdi_hw.executive.cell import connect_arm, connect_ft, connect_gripper
 
@@ -184,11 +185,7 @@ async def _measure(
             touches.append(await toucher.touch(tilt, reach, b))
             done.append(tilt)
         for w in opts.widths_mm:
-            for _ in range(MOVE_ATTEMPTS):
-                moved = await gripper.move(w, speed_mm_s=FINGER_SPEED_MM_S, force_n=FINGER_FORCE_N)
-                if moved.outcome == "reached":
-                    break
-                say(f"  the fingers stopped short of {w:g} mm ({moved.outcome}): again")
+            moved = await _move_fingers(gripper, w, say)
             if moved.outcome != "reached":
                 raise CalibrationRefused(
                     f"the fingers did not reach {w} mm ({moved.outcome} at count "
@@ -205,6 +202,23 @@ async def _measure(
             say("back to the start")
             await toucher.back_to_start()
     return touches, done
+
+
+async def _move_fingers(gripper: Gripper, w: float, say: Say) -> MoveResult:
+    """Open to ``w`` mm, asked again (``MOVE_ATTEMPTS``) when the 2F stops short or does not
+    answer in time (both happen on a busy host)."""
+    for attempt in range(MOVE_ATTEMPTS):
+        try:
+            moved = await gripper.move(w, speed_mm_s=FINGER_SPEED_MM_S, force_n=FINGER_FORCE_N)
+        except RobotiqNoResponse as exc:
+            if attempt == MOVE_ATTEMPTS - 1:
+                raise
+            say(f"  {exc}: again")
+            continue
+        if moved.outcome == "reached":
+            break
+        say(f"  the fingers stopped short of {w:g} mm ({moved.outcome}): again")
+    return moved
 
 
 def opening_error_mm(

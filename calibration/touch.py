@@ -154,9 +154,18 @@ class Toucher:
         return max(self.start[2], need)
 
     async def find_surface(self) -> float:
-        """The first, untilted touch straight down from the start: the TCP's height then."""
+        """The first, untilted touch straight down from the start: the TCP's height then
+        (again from the start if the FT 300's stream paused meanwhile)."""
         self.say("finding the surface straight below")
-        trip = await self._approach(self.opts.max_descent_mm / 1000)
+        for attempt in range(STREAM_ATTEMPTS):
+            try:
+                trip = await self._approach(self.opts.max_descent_mm / 1000)
+                break
+            except FTStaleData as exc:
+                if attempt == STREAM_ATTEMPTS - 1:
+                    raise
+                self.say(f"  {exc}: again from the start")
+                await self._up_to(self.start[2])
         self.surface_tcp_z = float(trip[2])
         await self._up_to(self.start[2])
         return self.surface_tcp_z
