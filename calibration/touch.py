@@ -59,6 +59,11 @@ PRESS_ATTEMPTS = 3
 #: for it is bounded (s).
 SETTLED_N = 0.1
 SETTLE_TIMEOUT_S = 10.0
+#: Turning and moving between touches (rad/s or m/s; m/s² or rad/s²; at most the arm's
+#: configured TCP limits), and the wait after a stop before the tool's swing is checked (s).
+TURN_RAD_S = 0.25
+TURN_ACCEL = 0.5
+SETTLE_S = 0.2
 #: Tries of one touch when the FT 300's stream pauses or the contact does not hold.
 STREAM_ATTEMPTS = 3
 #: Probes tried before giving up when the guard trips but nothing presses at rest.
@@ -82,11 +87,6 @@ class TouchOptions:
     #: Gap left above the expected contact (mm); the deepest the TCP may go below its start.
     clearance_mm: float = 3.0
     max_descent_mm: float = 60.0
-    #: Turning and moving between touches (rad/s or m/s; m/s² or rad/s²), and the wait after
-    #: a stop before the tool's swing is checked (s).
-    turn_rad_s: float = 0.25
-    accel: float = 0.5
-    settle_s: float = 0.2
 
 
 @dataclass(frozen=True)
@@ -124,7 +124,7 @@ def bounds_text(start: list[float], top_z_m: float, tilts: list[Tilt], opts: Tou
             f"  - each touch moves down at {opts.approach_mm_s:.0f} mm/s until "
             f"{opts.fast_threshold_n:.1f} N, then at {opts.probe_mm_s:.0f} mm/s until "
             f"{opts.probe_threshold_n:.1f} N (the arm stops in the same step); turning at most "
-            f"{opts.turn_rad_s:.2f} rad/s;",
+            f"{TURN_RAD_S:.2f} rad/s;",
             "The fingertips must be 10 to 50 mm above a clear, flat, level patch of the table, "
             "nothing standing on it within 100 mm (the tilted tool sweeps out to the side), "
             "the gripper empty.",
@@ -269,7 +269,7 @@ class Toucher:
         of ``FORCE_SAMPLES`` readings within ``SETTLED_N`` (the simulated cell may run slower
         than the wall clock, so no fixed wait would do)."""
         await motion.wait_at_rest(self.arm)
-        await asyncio.sleep(self.opts.settle_s)
+        await asyncio.sleep(SETTLE_S)
         async with asyncio.timeout(SETTLE_TIMEOUT_S):
             with self.ft.subscribe(depth=4 * FORCE_SAMPLES) as sub:
                 before = None
@@ -346,6 +346,6 @@ class Toucher:
                 f"a planned TCP target leaves the stated bounds ({off * 1000:.1f} mm off the "
                 f"line, z {pose[2]:.3f} m): not sent"
             )
-        speed = min(self.opts.turn_rad_s, self.limits.max_tcp_speed_m_s)
-        accel = min(self.opts.accel, self.limits.max_tcp_accel_m_s2)
+        speed = min(TURN_RAD_S, self.limits.max_tcp_speed_m_s)
+        accel = min(TURN_ACCEL, self.limits.max_tcp_accel_m_s2)
         await motion.move_to(self.arm, pose, speed, accel)
