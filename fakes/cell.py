@@ -41,7 +41,7 @@ from sdi_hw.fakes.webcam.scene import camera_facing, flange_for_camera
 from sdi_hw.fakes.world.contact import load_contact_params
 from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 from sdi_hw.fakes.world.scene import CellLayout
-from sdi_hw.geometry import invert, matrix_to_pose, se3
+from sdi_hw.geometry import invert, matrix_to_pose, pose_to_matrix, se3
 
 WEBCAM_FPS = 15.0
 #: Where the hand's camera looks from for each tag (distance m, tilt and azimuth deg about the
@@ -264,7 +264,7 @@ class SimCell:
         stays above the rim (m).
 
         The camera looks along the tool axis, so the held part points at the tag: its lower
-        tip is up to ``flange_to_fingertip - camera z + part length`` ahead of the camera (held
+        tip is up to ``TCP z - camera z + part length`` ahead of the camera (held
         anywhere along its length), and off the optical axis by the camera's offset from the
         tool axis. At 0.4 m the 385 mm container lid went 0.1 m into the cell (a protective
         stop in locate_hole); the shorter parts keep the 0.4 m of ``VIEWS``.
@@ -385,7 +385,18 @@ class SimCell:
             "# The ChArUco board on the table (sdi calibrate camera, hand-eye): as printed.",
             f"board = {{ squares_x = {b.squares_x}, squares_y = {b.squares_y}, square_m = "
             f'{b.square_m}, marker_m = {b.marker_m}, dictionary = "{b.dictionary}" }}',
+            "",
+            "# The hand camera's view poses (on a real cell: `sdi teach view_part`, ...): here",
+            "# computed from the tags' places, so no joints.",
+            "[poses]",
         ]
+        tcp = [*self.nominal.tcp_m, 0.0, 0.0, 0.0]
+        t_flange_tcp = pose_to_matrix(tcp)
+        for body, flange in self.view_poses().items():
+            pose = matrix_to_pose(flange @ t_flange_tcp)
+            lines.append(
+                f"view_{body} = {{ tcp_pose = {_toml_list(pose)}, tcp_offset = {_toml_list(tcp)} }}"
+            )
         return "\n".join(lines) + "\n"
 
     # --- faults --------------------------------------------------------------------------
