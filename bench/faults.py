@@ -219,10 +219,13 @@ async def until_ended(ex: Executive, timeout_s: float = WAIT_S) -> str:
 async def until_healthy(ex: Executive, timeout_s: float = WAIT_S) -> None:
     """Until every device monitor of the run's health watcher reads well (a link back, a port
     replugged): what an operator waits for before a retry."""
-    async with asyncio.timeout(timeout_s):
-        # The monitors are synchronous checks, no events: look every 10 ms.
-        while unhealthy(ex):  # noqa: ASYNC110
-            await asyncio.sleep(0.01)
+    try:
+        async with asyncio.timeout(timeout_s):
+            # The monitors are synchronous checks, no events: look every 10 ms.
+            while unhealthy(ex):  # noqa: ASYNC110
+                await asyncio.sleep(0.01)
+    except TimeoutError:
+        raise TimeoutError(f"still unhealthy after {timeout_s} s: {unhealthy(ex)}") from None
 
 
 def unhealthy(ex: Executive) -> list[str]:

@@ -140,7 +140,9 @@ async def connect_cell(
     ``limits``: the health watcher's (``sdi_hw.executive.health``; default the real cell's)."""
     arm = await connect_arm(cfg.ur, stack)
     gripper = await connect_gripper(cfg.gripper, stack)
-    ft = await connect_ft(cfg.ft300, stack)
+    # A replugged FT 300 comes back by itself, so an operator's retry can follow (the health
+    # watcher faults the run on the loss meanwhile); the 2F's driver asks again by itself.
+    ft = await connect_ft(cfg.ft300, stack, auto_reconnect=True)
     if ft.payload is not None:  # calibrated (sdi calibrate ft): weigh it out in any tilt
         ft.follow_orientation(sensor_orientation_from_tcp(arm.tcp_pose, cfg.ur.tcp))
     camera = await start_camera(cfg.camera, stack)

@@ -40,6 +40,7 @@ from sdi_hw.fakes.cell import SimCell  # noqa: E402
 from sdi_hw.fakes.cell_process import SimChild  # noqa: E402
 from sdi_hw.record import RunRecorder  # noqa: E402
 from sdi_hw.record.reader import read_record  # noqa: E402
+from sdi_hw.run_states import PHASES  # noqa: E402
 
 #: Generous: a run to each state on a loaded 2-core host.
 WAIT_S = 150.0
@@ -183,6 +184,7 @@ def _injected(fired: list[dict[str, Any]], steps: tuple[Step, ...]) -> list[dict
 
 
 async def _abort_in(ex: Executive, state: str) -> None:
+    await _until(ex, (*PHASES, "retry"))  # the retry has begun: the run left its end
     await _until(ex, (state, *ENDS))
     await ex.request_abort("operator")
 
