@@ -37,5 +37,6 @@ async def test_the_simulated_cell_writes_its_views_as_poses(tmp_path: Path) -> N
         expected = cell.view_poses()
     assert set(views) == {"part", "hole"}
     for body, flange in expected.items():
-        assert np.allclose(pose_to_matrix(views[body]), flange, atol=1e-6), body
+        # The part settles in its holder under gravity between the two readings (~20 µm).
+        assert np.allclose(pose_to_matrix(views[body]), flange, atol=1e-4), body
     assert cfg.poses["view_part"].joints is None
