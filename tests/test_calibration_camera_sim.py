@@ -5,13 +5,12 @@ truth, and the cell file keeps its comments and gains the values and the ids."""
 
 from __future__ import annotations
 
-import asyncio
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
+from calibration_cli import calibrate_cli, record_and_png
 from doubles.operator import (
     CAMERA_GOALS,
     HAND_EYE_GOALS,
@@ -29,25 +28,12 @@ CLI_TIMEOUT_S = 180.0
 
 
 async def _calibrate(procedure: str, cfg_path: Path, *extra: str) -> tuple[dict[str, Any], str]:
-    cmd = [sys.executable, "-m", "sdi_hw.cli.main", "calibrate", procedure]
-    cmd += ["--config", str(cfg_path), "--yes", "--json", "--write", *extra]
-    proc = await asyncio.create_subprocess_exec(
-        *cmd, stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE
+    code, result, err = await calibrate_cli(
+        *(procedure, "--config", str(cfg_path), "--yes", "--json", "--write", *extra),
+        timeout_s=CLI_TIMEOUT_S,
     )
-    try:
-        async with asyncio.timeout(CLI_TIMEOUT_S):
-            out, err = await proc.communicate()
-    finally:
-        if proc.returncode is None:
-            proc.kill()
-            await proc.wait()
-    assert proc.returncode == 0, err.decode()[-2000:]
-    return json.loads(out.decode().splitlines()[-1]), err.decode()
-
-
-def _record_and_png(result: dict[str, Any]) -> tuple[dict[str, Any], int]:
-    """The calibration record written and the size of its PNG."""
-    return json.loads(Path(result["record"]).read_text()), Path(result["png"]).stat().st_size
+    assert code == 0 and result is not None, err[-2000:]
+    return result, err
 
 
 @pytest.mark.timeout(420)
@@ -64,7 +50,7 @@ async def test_camera_then_hand_eye_on_a_perturbed_cell_meet_the_figures(tmp_pat
         cam = got["camera"]
         err = camera_errors(cam, truth["camera"])
         assert all(err[k] <= CAMERA_GOALS[k] for k in CAMERA_GOALS), (err, cam, truth["camera"])
-        record, png_bytes = _record_and_png(got)
+        record, png_bytes = record_and_png(got)
         assert got["written"] and png_bytes > 0
         assert record["id"] == got["id"] and len(record["views"]) >= 15
         cfg = load_cell_config(cfg_path)

@@ -5,16 +5,14 @@ a tilted tool as zero at rest without a tare."""
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import json
 import math
-import sys
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
+from calibration_cli import calibrate_cli, record_and_png
 
 from sdi_hw.calibration import motion
 from sdi_hw.calibration.ft import FTOptions, plan_orientations
@@ -40,33 +38,19 @@ async def _mean_at_rest(ft: FT300, arm: Arm, n: int = 100) -> np.ndarray:
     return np.mean(values[n // 2 :], axis=0)
 
 
-def _record_and_png(result: dict[str, Any]) -> tuple[dict[str, Any], int]:
-    """The calibration record written and the size of its PNG."""
-    return json.loads(Path(result["record"]).read_text()), Path(result["png"]).stat().st_size
-
-
 @pytest.mark.timeout(240)
 async def test_calibrate_ft_on_a_perturbed_cell_meets_the_figures(tmp_path: Path) -> None:
     truth_path = tmp_path / "truth.json"
     extra = ["--perturb", str(SEED), "--truth-out", str(truth_path)]
     async with SimChild("card", workdir=tmp_path, extra_args=extra) as sim:
         cfg_path = sim.config_path
-        cmd = [sys.executable, "-m", "sdi_hw.cli.main", "calibrate", "ft"]
-        cmd += ["--config", str(cfg_path), "--yes", "--json", "--write"]
-        cmd += ["--poses", "6", "--samples", "50"]
-        proc = await asyncio.create_subprocess_exec(
-            *cmd, stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE
+        code, result, err = await calibrate_cli(
+            *("ft", "--config", str(cfg_path), "--yes", "--json", "--write"),
+            *("--poses", "6", "--samples", "50"),
+            timeout_s=CLI_TIMEOUT_S,
         )
-        try:
-            async with asyncio.timeout(CLI_TIMEOUT_S):
-                out, err = await proc.communicate()
-        finally:
-            if proc.returncode is None:
-                proc.kill()
-                await proc.wait()
-        assert proc.returncode == 0, err.decode()[-2000:]
-        assert "will turn the tool through 6 orientations" in err.decode()
-        result = json.loads(out.decode().splitlines()[-1])
+        assert code == 0 and result is not None, err[-2000:]
+        assert "will turn the tool through 6 orientations" in err
         truth = json.loads(truth_path.read_text())["ft300"]
         got = result["ft300"]
         db = np.subtract(got["bias"], truth["bias"])
@@ -75,7 +59,7 @@ async def test_calibrate_ft_on_a_perturbed_cell_meets_the_figures(tmp_path: Path
         assert abs(got["payload_kg"] / truth["payload_kg"] - 1) <= 0.03
         assert np.linalg.norm(np.subtract(got["cog_m"], truth["cog_m"])) <= 0.003
         assert result["written"]
-        record, png_bytes = _record_and_png(result)
+        record, png_bytes = record_and_png(result)
         assert record["id"] == result["id"] and len(record["poses"]) == 6 and png_bytes > 0
         # The file: comments kept, the values and the id written.
         text = cfg_path.read_text()

@@ -6,15 +6,14 @@ driver then maps counts to openings by the calibrated line."""
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from calibration_cli import calibrate_cli
 
 from sdi_hw.calibration import motion
 from sdi_hw.config.cell import load_cell_config
@@ -32,19 +31,7 @@ CLI_TIMEOUT_S = 420.0
 
 
 async def _cli(*args: str) -> tuple[int, dict[str, Any] | None, str]:
-    cmd = [sys.executable, "-m", "sdi_hw.cli.main", "calibrate", *args]
-    proc = await asyncio.create_subprocess_exec(
-        *cmd, stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE
-    )
-    try:
-        async with asyncio.timeout(CLI_TIMEOUT_S):
-            out, err = await proc.communicate()
-    finally:
-        if proc.returncode is None:
-            proc.kill()
-            await proc.wait()
-    lines = out.decode().splitlines()
-    return proc.returncode or 0, json.loads(lines[-1]) if lines else None, err.decode()
+    return await calibrate_cli(*args, timeout_s=CLI_TIMEOUT_S)
 
 
 def _json(path: Path) -> dict[str, Any]:
