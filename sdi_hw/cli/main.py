@@ -32,6 +32,7 @@ COMMANDS: dict[str, str] = {
     "recover": "sdi_hw.cli.control",
     "calibrate": "sdi_hw.cli.calibrate",
     "teach": "sdi_hw.cli.teach",
+    "selftest": "sdi_hw.cli.selftest",
 }
 
 HELPS: dict[str, str] = {
@@ -50,6 +51,7 @@ HELPS: dict[str, str] = {
     "recover": "ask the service to recover the arm after a protective stop",
     "calibrate": "calibrate the cell (ft, tcp, gripper) and update its file",
     "teach": "store the arm's current pose in the cell file's [poses] (nothing moves)",
+    "selftest": "commission the cell: each device's link, rates, noise and a guarded move",
 }
 
 
