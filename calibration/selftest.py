@@ -29,7 +29,7 @@ from sdi_hw.drivers.ur.arm import Arm
 from sdi_hw.errors import SdiError
 from sdi_hw.executive.cell import connect_arm, connect_ft, connect_gripper, start_camera
 
-STEPS = ("ur", "rtde", "ft300", "view", "gripper", "camera", "move")
+STEPS = ("ur", "rtde", "ft300", "ft300_stream", "view", "gripper", "gripper_move", "camera", "move")
 #: Speed of the trip to the taught view pose (m/s or rad/s).
 VIEW_SPEED = 0.1
 #: What a device's connect or check may raise besides the project's own errors.
@@ -109,12 +109,12 @@ async def run_selftest(
             out.rows += await checks.rtde_stream(arm, lim)
         await hook("ft300")
         say(f"ft300: identity, rate and noise over {lim.measure_s:.0f} s")
-        ft = await _ft(cfg, stack, out, lim)
+        ft = await _ft(cfg, stack, out, lim, hook)
         await hook("view")
         await _view(cfg, out, arm, say)
         await hook("gripper")
         say("2f: activation, open, close, open")
-        await _gripper(cfg, stack, out, lim)
+        await _gripper(cfg, stack, out, lim, hook)
         await hook("camera")
         await _camera(cfg, stack, out, lim)
         await hook("move")
@@ -137,7 +137,7 @@ async def _arm(cfg: CellConfig, stack: contextlib.AsyncExitStack, out: Selftest)
 
 
 async def _ft(
-    cfg: CellConfig, stack: contextlib.AsyncExitStack, out: Selftest, lim: Limits
+    cfg: CellConfig, stack: contextlib.AsyncExitStack, out: Selftest, lim: Limits, hook: Before
 ) -> FT300 | None:
     try:
         ft = await connect_ft(cfg.ft300, stack)
@@ -146,12 +146,13 @@ async def _ft(
         out.rows += [Row(n, "not connected", "-", False) for n in ("ft300 rate", "ft300 noise")]
         return None
     out.rows.append(checks.ft_version(ft))
+    await hook("ft300_stream")
     out.rows += await checks.ft_stream(ft, lim)
     return ft
 
 
 async def _gripper(
-    cfg: CellConfig, stack: contextlib.AsyncExitStack, out: Selftest, lim: Limits
+    cfg: CellConfig, stack: contextlib.AsyncExitStack, out: Selftest, lim: Limits, hook: Before
 ) -> None:
     t0 = time.monotonic()
     try:
@@ -160,7 +161,9 @@ async def _gripper(
         out.rows.append(checks.failed("2f activation", "activated, no major fault", exc))
         out.rows.append(Row("2f open/close", "not activated", "-", False))
         return
-    out.rows += await checks.gripper_rows(gripper, time.monotonic() - t0, lim)
+    out.rows.append(await checks.gripper_activation(gripper, time.monotonic() - t0))
+    await hook("gripper_move")
+    out.rows.append(await checks.gripper_open_close(gripper, lim))
 
 
 async def _view(cfg: CellConfig, out: Selftest, arm: Arm | None, say: Say) -> None:

@@ -28,7 +28,7 @@ from sdi_hw.drivers.robotiq.ft300 import FT300
 from sdi_hw.drivers.robotiq.gripper import Gripper
 from sdi_hw.drivers.ur import probe as ur_probe
 from sdi_hw.drivers.ur.arm import Arm
-from sdi_hw.errors import GuardNotTripped
+from sdi_hw.errors import GuardNotTripped, SdiError
 
 
 @dataclass(frozen=True)
@@ -112,7 +112,8 @@ async def ur_link(cfg: URConfig) -> Row:
 
 async def rtde_stream(arm: Arm, lim: Limits) -> list[Row]:
     """The RTDE stream's rate and inter-arrival times (host clock) over ``measure_s``."""
-    times: list[float] = []
+    # The window's start counts as an arrival: a stream silent when it opens shows as a gap.
+    times: list[float] = [time.monotonic()]
     arm.rtde.listeners.append(lambda s: times.append(s.received_at))
     try:
         await asyncio.sleep(lim.measure_s)
@@ -121,13 +122,13 @@ async def rtde_stream(arm: Arm, lim: Limits) -> list[Row]:
     f = arm.config.frequency_hz
     rate_th = f"{f:.0f} Hz ± {lim.rtde_rate_tol:.0%}"
     jit_th = f"p99 ≤ {lim.rtde_p99_s * 1e3:.0f} ms, max ≤ {lim.rtde_max_gap_s * 1e3:.0f} ms"
-    if len(times) < 3:
-        reading = f"{len(times)} states in {lim.measure_s:.1f} s"
+    if len(times) < 4:
+        reading = f"{len(times) - 1} states in {lim.measure_s:.1f} s"
         return [Row("rtde rate", reading, rate_th, False), Row("rtde jitter", "-", jit_th, False)]
     gaps = np.diff(times)
-    rate = (len(times) - 1) / (times[-1] - times[0])
-    # The stream's own time base is the measurement window: a stall inside it lowers the rate.
-    rate = min(rate, len(times) / lim.measure_s)
+    rate = (len(times) - 2) / (times[-1] - times[1])
+    # Over the whole window too: a stall inside it lowers the rate.
+    rate = min(rate, (len(times) - 1) / lim.measure_s)
     p99, longest = float(np.percentile(gaps, 99)), float(gaps.max())
     return [
         Row("rtde rate", f"{rate:.1f} Hz", rate_th, abs(rate - f) <= lim.rtde_rate_tol * f),
@@ -172,17 +173,19 @@ async def ft_stream(ft: FT300, lim: Limits) -> list[Row]:
     return [*rows, Row("ft300 noise", reading, noise_th, float(std.max()) <= lim.ft_noise_n)]
 
 
-async def gripper_rows(gripper: Gripper, activation_s: float, lim: Limits) -> list[Row]:
-    """Activation (done by ``connect_gripper``) and one open, close, open, each end reached."""
+async def gripper_activation(gripper: Gripper, activation_s: float) -> Row:
+    """Activation (done by ``connect_gripper``): active, no major fault."""
     st = gripper.last_status or await gripper.read_status()
-    rows = [
-        Row(
-            "2f activation",
-            f"activated in {activation_s:.2f} s, gFLT 0x{st.gFLT:02X}",
-            "activated, no major fault",
-            st.activated and not isinstance(st.fault(), GripperMajorFault),
-        )
-    ]
+    return Row(
+        "2f activation",
+        f"activated in {activation_s:.2f} s, gFLT 0x{st.gFLT:02X}",
+        "activated, no major fault",
+        st.activated and not isinstance(st.fault(), GripperMajorFault),
+    )
+
+
+async def gripper_open_close(gripper: Gripper, lim: Limits) -> Row:
+    """One open, close, open, each end reached within ``gripper_timeout_s``."""
     spec = gripper.model
     th = f"open and closed ends reached, each within {lim.gripper_timeout_s:.0f} s"
     ends = []
@@ -193,10 +196,10 @@ async def gripper_rows(gripper: Gripper, activation_s: float, lim: Limits) -> li
                 res = await gripper.move(width, speed_mm_s=lim.gripper_speed_mm_s)
             ends.append(f"{res.outcome} {res.width_mm:.1f} mm {time.monotonic() - t0:.1f} s")
             if res.outcome != "reached":
-                return [*rows, Row("2f open/close", "; ".join(ends), th, False)]
-    except (OSError, TimeoutError) as exc:  # the Robotiq errors are OSErrors
-        return [*rows, failed("2f open/close", th, exc)]
-    return [*rows, Row("2f open/close", "; ".join(ends), th, True)]
+                return Row("2f open/close", "; ".join(ends), th, False)
+    except (SdiError, OSError) as exc:  # a gripper fault, a lost link, a timeout
+        return failed("2f open/close", th, exc)
+    return Row("2f open/close", "; ".join(ends), th, True)
 
 
 async def camera_rows(

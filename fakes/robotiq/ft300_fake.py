@@ -277,6 +277,13 @@ class FakeFT300:
         assert self._loop is not None
         self._stall_until = self._loop.time() + seconds
 
+    def noisy(self, scale: float = 10.0) -> None:
+        """Multiply the sensor noise by ``scale`` from now on (a loose cable, a bad ground;
+        ``noisy(1.0)`` after ``noisy(s)`` does not undo it: ``noisy(1 / s)`` does)."""
+        if not scale > 0:
+            raise ValueError(f"noise scale {scale!r}: above 0")
+        self.noise = self.noise * float(scale)
+
     def unplug(self) -> None:
         self.streaming = False
         self.port_io.unplug()

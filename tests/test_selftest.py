@@ -1,0 +1,120 @@
+"""``sdi selftest`` on one ``sdi sim`` for the whole file: every row passes on the healthy cell
+(through the command line, ``--json``), and each fault injected through the fakes' hooks (the
+cell's control channel, fired just before the step that reads it) fails its own row while
+the rows of the other devices still pass."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import sys
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+from doubles.sim_thread import fire, sim_in_thread
+
+from sdi_hw.calibration import motion
+from sdi_hw.calibration.errors import OperatorDeclined
+from sdi_hw.calibration.selftest import Selftest, run_selftest
+from sdi_hw.calibration.selftest_checks import Limits
+from sdi_hw.cli.selftest import table
+from sdi_hw.config.cell import load_cell_config
+from sdi_hw.fakes.cell_process import SimChild
+
+pytestmark = pytest.mark.timeout(120)
+#: Shorter windows than a real cell's 2 s: the bounds are the same.
+FAST = Limits(measure_s=1.0)
+RUN_TIMEOUT_S = 90.0
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SimChild]:
+    with sim_in_thread(tmp_path_factory.mktemp("selftest")) as child:
+        yield child
+
+
+async def _run(sim: SimChild, faults: dict[str, list[tuple[str, str, dict[str, Any]]]]) -> Selftest:
+    async def before(step: str) -> None:
+        for device, hook, args in faults.get(step, []):
+            await fire(sim.endpoints, device, hook, **args)
+
+    async with asyncio.timeout(RUN_TIMEOUT_S):
+        return await run_selftest(
+            load_cell_config(sim.config_path), motion.always_yes, lambda _: None, FAST, before
+        )
+
+
+def _verdicts(result: Selftest) -> dict[str, bool]:
+    return {r.name: r.passed for r in result.rows}
+
+
+async def test_the_healthy_cell_passes_every_row_on_the_command_line(sim: SimChild) -> None:
+    proc = await asyncio.create_subprocess_exec(
+        sys.executable, "-m", "sdi_hw.cli.main", "selftest", "--config", str(sim.config_path),
+        "--yes", "--json", stdout=asyncio.subprocess.PIPE, stderr=asyncio.subprocess.PIPE,
+    )  # fmt: skip
+    async with asyncio.timeout(RUN_TIMEOUT_S):
+        out, err = await proc.communicate()
+    report = json.loads(out.decode().splitlines()[-1])
+    assert proc.returncode == 0, (report, err.decode()[-2000:])
+    assert report["pass"] and report["tag_view"] == "[poses].view_hole"
+    names = [r["name"] for r in report["rows"]]
+    assert names == [
+        "ur link", "rtde rate", "rtde jitter", "ft300 link", "ft300 rate", "ft300 noise",
+        "2f activation", "2f open/close", "camera rate", "camera tag", "guarded move",
+    ]  # fmt: skip
+    assert all(r["threshold"] and r["reading"] for r in report["rows"])
+    assert "will move" in err.decode()  # the statement, even with --yes
+
+
+async def test_a_declined_statement_moves_nothing(sim: SimChild) -> None:
+    async def no(statement: str) -> bool:
+        assert "10 mm straight down" in statement and "view_hole" in statement
+        return False
+
+    with pytest.raises(OperatorDeclined):
+        await run_selftest(load_cell_config(sim.config_path), no, lambda _: None, FAST)
+
+
+async def test_rtde_stall_gripper_fault_and_black_camera_fail_their_rows(sim: SimChild) -> None:
+    result = await _run(
+        sim,
+        {
+            "rtde": [("ur", "stall", {"interface": "rtde", "seconds": 0.3})],
+            "gripper_move": [("gripper", "inject_fault", {"code": 0x0A})],
+            "camera": [("webcam", "black", {"on": True})],
+            "move": [("webcam", "black", {"on": False})],
+        },
+    )
+    v = _verdicts(result)
+    assert not v["rtde jitter"] and not v["2f open/close"] and not v["camera tag"], table(result)
+    assert v["ft300 rate"] and v["ft300 noise"] and v["guarded move"], table(result)
+    assert "FAIL" in table(result) and not result.passed
+
+
+async def test_ft300_noise_fails_its_row(sim: SimChild) -> None:
+    result = await _run(
+        sim,
+        {
+            "ft300": [("ft300", "noisy", {"scale": 30.0})],
+            "view": [("ft300", "noisy", {"scale": 1 / 30.0})],
+        },
+    )
+    v = _verdicts(result)
+    assert not v["ft300 noise"] and v["ft300 rate"], table(result)
+    assert v["rtde jitter"] and v["camera tag"] and v["2f open/close"], table(result)
+
+
+async def test_ft300_stall_and_a_protective_stop_fail_their_rows(sim: SimChild) -> None:
+    # Last in the file: the arm stays protectively stopped.
+    result = await _run(
+        sim,
+        {
+            "ft300_stream": [("ft300", "stall", {"seconds": 0.5})],
+            "move": [("ur", "protective_stop", {})],
+        },
+    )
+    v = _verdicts(result)
+    assert not v["ft300 rate"] and not v["guarded move"], table(result)
+    assert v["camera tag"] and v["2f open/close"] and v["rtde rate"], table(result)
