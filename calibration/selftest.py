@@ -30,6 +30,20 @@ from sdi_hw.errors import SdiError
 from sdi_hw.executive.cell import connect_arm, connect_ft, connect_gripper, start_camera
 
 STEPS = ("ur", "rtde", "ft300", "ft300_stream", "view", "gripper", "gripper_move", "camera", "move")
+#: The table's rows, in order (each a test of the ``hil`` suite).
+ROWS = (
+    "ur link",
+    "rtde rate",
+    "rtde jitter",
+    "ft300 link",
+    "ft300 rate",
+    "ft300 noise",
+    "2f activation",
+    "2f open/close",
+    "camera rate",
+    "camera tag",
+    "guarded move",
+)
 #: Speed of the trip to the taught view pose (m/s or rad/s).
 VIEW_SPEED = 0.1
 #: What a device's connect or check may raise besides the project's own errors.

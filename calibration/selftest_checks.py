@@ -67,7 +67,7 @@ class Limits:
     ft_noise_n: float = 0.5
     #: Each end of the 2F's open/close reached within this (s), moving at this speed (mm/s).
     gripper_timeout_s: float = 5.0
-    gripper_speed_mm_s: float = 50.0
+    gripper_speed_mm_s: float = 30.0
     #: The camera's frame rate may be this fraction below its configured one.
     camera_rate_tol: float = 0.2
     #: The guarded move: its depth (m), speed (m/s, ≤ 20 mm/s) and force guard (N).

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 
 import pytest
 
@@ -20,3 +21,12 @@ async def _no_lingering_tasks():
     if left:
         await asyncio.gather(*left, return_exceptions=True)
     assert not left, f"test left tasks running: {[t.get_coro() for t in left]}"
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    """``--cell`` where the installed plugin (``sdi_hw.pytest_cell_option``) is missing: an
+    environment installed before it (reinstall: ``pip install -e .``)."""
+    from sdi_hw.pytest_cell_option import HELP
+
+    with contextlib.suppress(ValueError):  # the plugin registered it already
+        parser.addoption("--cell", metavar="FILE", default=None, help=HELP)

@@ -16,7 +16,7 @@ from doubles.sim_thread import fire, sim_in_thread
 
 from sdi_hw.calibration import motion
 from sdi_hw.calibration.errors import OperatorDeclined
-from sdi_hw.calibration.selftest import Selftest, run_selftest
+from sdi_hw.calibration.selftest import ROWS, Selftest, run_selftest
 from sdi_hw.calibration.selftest_checks import Limits
 from sdi_hw.cli.selftest import table
 from sdi_hw.config.cell import load_cell_config
@@ -59,11 +59,7 @@ async def test_the_healthy_cell_passes_every_row_on_the_command_line(sim: SimChi
     report = json.loads(out.decode().splitlines()[-1])
     assert proc.returncode == 0, (report, err.decode()[-2000:])
     assert report["pass"] and report["tag_view"] == "[poses].view_hole"
-    names = [r["name"] for r in report["rows"]]
-    assert names == [
-        "ur link", "rtde rate", "rtde jitter", "ft300 link", "ft300 rate", "ft300 noise",
-        "2f activation", "2f open/close", "camera rate", "camera tag", "guarded move",
-    ]  # fmt: skip
+    assert [r["name"] for r in report["rows"]] == list(ROWS)
     assert all(r["threshold"] and r["reading"] for r in report["rows"])
     assert "will move" in err.decode()  # the statement, even with --yes
 
