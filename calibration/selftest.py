@@ -59,6 +59,8 @@ class Selftest:
 
     rows: list[Row] = field(default_factory=list)
     tag_view: str = "current pose"
+    #: Whose bounds: ``"real cell"`` or ``"simulated cell"`` (``selftest_checks.SHARED_HOST``).
+    limits: str = "real cell"
 
     @property
     def passed(self) -> bool:
@@ -68,6 +70,7 @@ class Selftest:
         return {
             "pass": self.passed,
             "tag_view": self.tag_view,
+            "limits": self.limits,
             "rows": [r.to_json() for r in self.rows],
         }
 
@@ -108,10 +111,13 @@ async def run_selftest(
     lim: Limits | None = None,
     before: Before | None = None,
 ) -> Selftest:
-    """Every row; ``OperatorDeclined`` (before anything moves) without the operator's yes."""
-    lim = lim or Limits()
+    """Every row; ``OperatorDeclined`` (before anything moves) without the operator's yes.
+    ``lim``: the bounds (default: the real cell's, or ``SHARED_HOST`` on a simulated cell,
+    which is one with a ``sim_control`` endpoint)."""
+    sim = cfg.sim_control is not None
+    lim = lim or (checks.SHARED_HOST if sim else Limits())
     hook = before or _nothing
-    out = Selftest(tag_view=tag_view(cfg))
+    out = Selftest(tag_view=tag_view(cfg), limits="simulated cell" if sim else "real cell")
     await motion.confirm_or_stop(confirm, statement(cfg, lim))
     async with contextlib.AsyncExitStack() as stack:
         await hook("ur")

@@ -78,6 +78,18 @@ class Limits:
     move_return_m: float = 0.0005
 
 
+#: The simulated cell's bounds (its fakes share the host's cores with the selftest, as the
+#: health watcher's ``SHARED_HOST``): looser on timing only; the noise, the gripper, the tag
+#: and the move are held to the real cell's.
+SHARED_HOST = Limits(
+    rtde_rate_tol=0.10,
+    rtde_p99_s=0.030,
+    rtde_max_gap_s=0.250,
+    ft_rate_tol=0.15,
+    camera_rate_tol=0.5,
+)
+
+
 def failed(name: str, threshold: str, exc: BaseException) -> Row:
     """A row whose measurement could not be made (the device down, a fault raised)."""
     return Row(name, f"error: {type(exc).__name__}: {exc}", threshold, False)

@@ -9,6 +9,7 @@ import asyncio
 import json
 import sys
 from collections.abc import Iterator
+from dataclasses import replace
 from typing import Any
 
 import pytest
@@ -17,14 +18,14 @@ from doubles.sim_thread import fire, sim_in_thread
 from sdi_hw.calibration import motion
 from sdi_hw.calibration.errors import OperatorDeclined
 from sdi_hw.calibration.selftest import ROWS, Selftest, run_selftest
-from sdi_hw.calibration.selftest_checks import Limits
+from sdi_hw.calibration.selftest_checks import SHARED_HOST
 from sdi_hw.cli.selftest import table
 from sdi_hw.config.cell import load_cell_config
 from sdi_hw.fakes.cell_process import SimChild
 
 pytestmark = pytest.mark.timeout(120)
-#: Shorter windows than a real cell's 2 s: the bounds are the same.
-FAST = Limits(measure_s=1.0)
+#: Shorter windows than the 2 s of a real cell's: the bounds are the simulated cell's.
+FAST = replace(SHARED_HOST, measure_s=1.0)
 RUN_TIMEOUT_S = 90.0
 
 
@@ -59,6 +60,7 @@ async def test_the_healthy_cell_passes_every_row_on_the_command_line(sim: SimChi
     report = json.loads(out.decode().splitlines()[-1])
     assert proc.returncode == 0, (report, err.decode()[-2000:])
     assert report["pass"] and report["tag_view"] == "[poses].view_hole"
+    assert report["limits"] == "simulated cell"
     assert [r["name"] for r in report["rows"]] == list(ROWS)
     assert all(r["threshold"] and r["reading"] for r in report["rows"])
     assert "will move" in err.decode()  # the statement, even with --yes
@@ -77,7 +79,7 @@ async def test_rtde_stall_gripper_fault_and_black_camera_fail_their_rows(sim: Si
     result = await _run(
         sim,
         {
-            "rtde": [("ur", "stall", {"interface": "rtde", "seconds": 0.3})],
+            "rtde": [("ur", "stall", {"interface": "rtde", "seconds": 0.6})],
             "gripper_move": [("gripper", "inject_fault", {"code": 0x0A})],
             "camera": [("webcam", "black", {"on": True})],
             "move": [("webcam", "black", {"on": False})],
@@ -85,7 +87,7 @@ async def test_rtde_stall_gripper_fault_and_black_camera_fail_their_rows(sim: Si
     )
     v = _verdicts(result)
     assert not v["rtde jitter"] and not v["2f open/close"] and not v["camera tag"], table(result)
-    assert v["ft300 rate"] and v["ft300 noise"] and v["guarded move"], table(result)
+    assert v["ft300 link"] and v["ft300 noise"] and v["guarded move"], table(result)
     assert "FAIL" in table(result) and not result.passed
 
 
@@ -99,7 +101,7 @@ async def test_ft300_noise_fails_its_row(sim: SimChild) -> None:
     )
     v = _verdicts(result)
     assert not v["ft300 noise"] and v["ft300 rate"], table(result)
-    assert v["rtde jitter"] and v["camera tag"] and v["2f open/close"], table(result)
+    assert v["ft300 link"] and v["camera tag"] and v["guarded move"], table(result)
 
 
 async def test_ft300_stall_and_a_protective_stop_fail_their_rows(sim: SimChild) -> None:
@@ -113,4 +115,4 @@ async def test_ft300_stall_and_a_protective_stop_fail_their_rows(sim: SimChild) 
     )
     v = _verdicts(result)
     assert not v["ft300 rate"] and not v["guarded move"], table(result)
-    assert v["camera tag"] and v["2f open/close"] and v["rtde rate"], table(result)
+    assert v["ft300 link"] and v["ft300 noise"] and v["camera tag"], table(result)

@@ -2,7 +2,7 @@
 (``sdi_hw.calibration.selftest``) and print a PASS/FAIL table, each row's reading beside its
 threshold; exit 0 when every row passes, 1 otherwise. It states its motion first and waits
 for a yes (``--yes`` for scripts), holding the cell meanwhile. ``--json`` prints one object:
-``{"pass", "tag_view", "rows": [{"name", "reading", "threshold", "pass"}, ...]}``."""
+``{"pass", "tag_view", "limits", "rows": [{"name", "reading", "threshold", "pass"}, ...]}``."""
 
 from __future__ import annotations
 
@@ -32,7 +32,8 @@ def table(result: Selftest) -> str:
     w = [max(len(row[i]) for row in rows) for i in range(3)]
     lines = [f"{a:<{w[0]}}  {b:<{w[1]}}  {c:<{w[2]}}  {d}" for a, b, c, d in rows]
     verdict = "PASS" if result.passed else "FAIL"
-    return "\n".join([*lines, f"selftest: {verdict} (the tag from {result.tag_view})"])
+    tail = f"selftest: {verdict} ({result.limits}'s bounds; the tag from {result.tag_view})"
+    return "\n".join([*lines, tail])
 
 
 def run(args: argparse.Namespace) -> int:
