@@ -7,9 +7,11 @@ from __future__ import annotations
 
 import asyncio
 import json
+import socket
 import sys
 from collections.abc import Iterator
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -116,3 +118,25 @@ async def test_ft300_stall_and_a_protective_stop_fail_their_rows(sim: SimChild) 
     v = _verdicts(result)
     assert not v["ft300 rate"] and not v["guarded move"], table(result)
     assert v["ft300 link"] and v["ft300 noise"] and v["camera tag"], table(result)
+
+
+async def test_a_cell_with_every_device_down_fails_every_row_and_moves_nothing(
+    tmp_path: Path,
+) -> None:
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    cell = tmp_path / "cell.toml"
+    cell.write_text(
+        f'[ur]\nhost = "127.0.0.1"\nrtde_port = {port}\nsecondary_port = {port}\n'
+        f"dashboard_port = {port}\nconnect_timeout_s = 0.5\n"
+        f'[gripper]\nport = "{tmp_path}/no-2f"\n[ft300]\nport = "{tmp_path}/no-ft300"\n'
+        f'[camera]\nsource = "http://127.0.0.1:{port}/stream"\nopen_timeout_s = 1.0\n'
+        "stall_timeout_s = 1.0\n"
+    )
+    async with asyncio.timeout(RUN_TIMEOUT_S):
+        result = await run_selftest(load_cell_config(cell), motion.always_yes, lambda _: None, FAST)
+    assert not any(r.passed for r in result.rows), table(result)
+    assert {r.name for r in result.rows} >= set(ROWS) and not result.passed
+    assert result.limits == "real cell" and result.tag_view == "current pose"
+    assert all(r.reading for r in result.rows)
