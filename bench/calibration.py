@@ -117,30 +117,22 @@ async def main_async(args: argparse.Namespace) -> dict[str, Any]:
 
 
 TOUCH_GOALS = {"tcp_m": 0.0003, "stroke_mm": 0.2, "tcp_s": 180.0, "gripper_s": 180.0}
-#: Where the operator leaves the fingertips for the touch-offs (as the test does).
-TABLE_SPOT = (0.60, -0.10, -0.05 + 0.03)
 
 
 async def one_seed_touch(seed: int, scenario: str) -> dict[str, Any]:
     """``tcp`` then ``gripper`` on one perturbed cell, against its truth."""
-    import contextlib
+    from doubles.operator import jog_to_table
 
-    from sdi_hw.calibration import motion
     from sdi_hw.calibration.cell_file import update_cell_file
     from sdi_hw.calibration.gripper import GripperOptions, calibrate_gripper, opening_error_mm
     from sdi_hw.calibration.tcp import TCPOptions, calibrate_tcp
-    from sdi_hw.executive.cell import connect_arm
 
     with tempfile.TemporaryDirectory(prefix="sdi-bench-cal-") as tmp:
         truth_path = Path(tmp) / "truth.json"
         extra = ["--perturb", str(seed), "--truth-out", str(truth_path)]
         async with SimChild(scenario, workdir=tmp, extra_args=extra) as sim:
+            await jog_to_table(sim.config_path)
             cfg = load_cell_config(sim.config_path)
-            async with contextlib.AsyncExitStack() as stack:
-                arm = await connect_arm(cfg.ur, stack)
-                pose = [float(v) for v in arm.tcp_pose()]
-                pose[:3] = TABLE_SPOT
-                await motion.move_to(arm, pose, 0.2, 0.5)
             out = Path(tmp) / "calibrations"
             t0 = time.monotonic()
             tcp = await calibrate_tcp(cfg, TCPOptions(), always_yes, out, lambda m: None)

@@ -6,7 +6,6 @@ driver then maps counts to openings by the calibrated line."""
 
 from __future__ import annotations
 
-import contextlib
 import json
 from pathlib import Path
 from typing import Any
@@ -14,19 +13,13 @@ from typing import Any
 import numpy as np
 import pytest
 from calibration_cli import calibrate_cli
+from doubles.operator import jog_to_table
 
-from sdi_hw.calibration import motion
 from sdi_hw.config.cell import load_cell_config
 from sdi_hw.drivers.robotiq.gripper_codec import StrokeMap
-from sdi_hw.executive.cell import connect_arm
 from sdi_hw.fakes.cell_process import SimChild
 
 SEED = 3
-#: Where the operator leaves the fingertips: 30 mm above a clear patch of the simulated
-#: cell's table (its plane is 50 mm below the working surface), 150 mm and more from the
-#: hole's fixture and the part's holder, which stand 50 mm proud of it (the tilted tool's
-#: palm sweeps out to the side).
-TABLE_SPOT = (0.60, -0.10, -0.05 + 0.03)
 CLI_TIMEOUT_S = 420.0
 
 
@@ -40,16 +33,6 @@ def _json(path: Path) -> dict[str, Any]:
 
 def _size(path: Path) -> int:
     return path.stat().st_size
-
-
-async def jog_to_table(cfg_path: Path) -> None:
-    """What the operator does with the pendant before the touch-offs."""
-    cfg = load_cell_config(cfg_path)
-    async with contextlib.AsyncExitStack() as stack:
-        arm = await connect_arm(cfg.ur, stack)
-        pose = [float(v) for v in arm.tcp_pose()]
-        pose[:3] = TABLE_SPOT
-        await motion.move_to(arm, pose, 0.2, 0.5)
 
 
 @pytest.mark.timeout(1000)

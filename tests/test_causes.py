@@ -103,3 +103,12 @@ def test_the_earliest_event_is_the_cause() -> None:
     tr = trace(steps)
     assert tr.cause(inserted=False) == "jammed"
     assert list(tr.report(False)["events"]) == ["jammed", "part left the plane"]  # type: ignore[arg-type]
+
+
+def test_the_report_gives_where_the_part_first_touched_the_hole() -> None:
+    tr = CauseTracker()
+    tr.update(Sample(0.0, pose(), False, 0.0, True, False))  # held, in the air
+    assert tr.report(False)["first_touch_mm"] is None
+    tr.update(Sample(0.01, pose(x_mm=1.25, y_mm=-0.5), True, 3.0, True, False))
+    tr.update(Sample(0.02, pose(x_mm=2.0, y_mm=0.5), True, 3.0, True, False))  # later: not it
+    assert tr.report(True)["first_touch_mm"] == [1.25, -0.5]

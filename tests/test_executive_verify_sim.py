@@ -1,8 +1,9 @@
 """The verified end on the simulated cell (a child ``sdi sim``, the real drivers over the wire):
-a good insertion ends ``done`` with the last look's confirmation, and a part knocked out of its
-pocket in the world just after the release (``world.knock_part_out`` on ``part_released``)
-ends ``unverified`` -- by what the camera sees of the two tags, not by the world's truth -- so
-the check cannot pass by calling every run one or the other."""
+a part knocked out of its pocket in the world just after the release (``world.knock_part_out``
+on ``part_released``) ends ``unverified`` -- by what the camera sees of the two tags, not by
+the world's truth. The good case, an insertion that ends ``done`` with the last look's
+confirmation, is ``tests/test_run_cli.py``'s ``sdi run`` on the card (one full insertion
+fewer in the suite), so the check cannot pass by calling every run one or the other."""
 
 from __future__ import annotations
 
@@ -17,22 +18,14 @@ from sdi_hw.record import read_record
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(400)]
 
 
-async def test_a_good_insertion_ends_done_and_the_world_agrees(tmp_path: Path) -> None:
-    out = await insert_once(load_scenario("card"), out_dir=tmp_path / "runs", report=False)
-    s = out.summary
-    assert s.state == "done", (s.state, s.fault, s.verdict)
-    assert s.verdict is not None and s.verdict["confirmed"], s.verdict
-    assert out.sim is not None and out.sim["world"]["part_inserted"]
-    assert abs(s.verdict["measured"]["tilt_deg"]) < 5.0
-
-
 async def test_a_part_knocked_out_after_the_release_ends_unverified(tmp_path: Path) -> None:
     faults = tmp_path / "faults.toml"
     faults.write_text(
         '[[fault]]\non = "part_released"\ndevice = "world"\nhook = "knock_part_out"\n'
     )
+    # The expedited card: the same phases to the release and the same last look, sooner.
     out = await insert_once(
-        load_scenario("card"), out_dir=tmp_path / "runs", faults=str(faults), report=False
+        load_scenario("expedited"), out_dir=tmp_path / "runs", faults=str(faults), report=False
     )
     s = out.summary
     assert s.state == "unverified" and not s.success, (s.state, s.fault, s.verdict)

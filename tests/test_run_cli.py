@@ -53,6 +53,11 @@ def test_sdi_run_inserts_the_card_on_the_simulated_cell(tmp_path: Path) -> None:
     summary = json.loads(lines[0])
     assert summary["success"] is True and summary["state"] == "done", summary
     assert summary["inserted"] is True and summary["dropped"] is False, summary
+    # The last look confirmed the part in its pocket, and the world agrees (the negative case,
+    # a part knocked out after the release: tests/test_executive_verify_sim.py).
+    verdict = summary["verdict"]
+    assert verdict is not None and verdict["confirmed"], verdict
+    assert abs(verdict["measured"]["tilt_deg"]) < 5.0, verdict
     phases = summary["phases_s"]
     assert list(phases)[:3] == ["locate_part", "grasp", "locate_hole"]
     assert summary["regrasp_s"] == pytest.approx(phases["regrasp"])

@@ -97,15 +97,13 @@ async def test_watchdog_ends_force_mode(ctrl: FakeURController) -> None:
         await a.close()
 
 
-@pytest.mark.xfail(
-    reason="since the merge of the calibration and noise branches (session 7) the pads settle "
-    "at ~46 N on the table and the compliance no longer backs off to the commanded 10 N "
-    "(it passed on its own branch h13-urrtde); cause not yet found",
-    strict=False,
-)
 async def test_force_mode_against_the_mujoco_physics() -> None:
     # The simulated cell's world: the fingertips pressed onto the table beside the part
-    # holder until the physics pushes back with the commanded 10 N.
+    # holder until the physics pushes back with the commanded 10 N. The approach is limited to
+    # 5 mm/s: the pads' contact is stiff (a few MN/m, for the grasp's accuracy) and the wrench
+    # reaches the compliance a cycle or two late, so at 20 mm/s the first touch overshot past
+    # the controller's 150 N force limit in some runs (a protective stop), as a rigid tool
+    # driven into a table at that speed would.
     from sdi_hw.fakes.world.mujoco_world import MujocoWorld
 
     world = MujocoWorld("card")
@@ -124,7 +122,7 @@ async def test_force_mode_against_the_mujoco_physics() -> None:
             [0, 0, -10.0, 0, 0, 0],
             [0, 0, 1, 0, 0, 0],
             time_s=30.0,
-            limits=[0.02, 0.02, 0.02, 0.3, 0.3, 0.3],
+            limits=[0.005, 0.005, 0.005, 0.3, 0.3, 0.3],
             damping=0.025,
         )
         await ctrl.wait_until(

@@ -115,7 +115,12 @@ class CauseTracker:
         return min(self.events, key=lambda k: self.events[k])
 
     def report(self, inserted: bool, dropped: bool = False) -> dict[str, object]:
+        """The cause, the events, and where the part first touched the hole while held: its
+        lower tip's x along the floor from G and its centre's y across the plane (mm; None
+        when it never did), contact G's position error."""
+        touch = None if self._ref is None else [round(1e3 * v, 3) for v in self._ref]
         return {
             "cause": self.cause(inserted, dropped),
             "events": {k: round(v, 3) for k, v in sorted(self.events.items(), key=lambda x: x[1])},
+            "first_touch_mm": touch,
         }

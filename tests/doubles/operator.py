@@ -1,9 +1,10 @@
-"""The operator's part in the camera and hand-eye calibrations on the simulated cell, and
-their results against its hidden truth (shared by the tests and ``bench/calibration.py``).
+"""The operator's part in the calibrations on the simulated cell, and their results against
+its hidden truth (shared by the tests and ``bench/calibration*.py``).
 
-The operator jogs the arm until the camera sees the whole board; here the arm's TCP is moved
-to the flange pose ``sdi sim --json`` prints as ``board_view`` (only tests and benches use
-it; the procedures find the board themselves).
+Before the camera and hand-eye calibrations the operator jogs the arm until the camera sees
+the whole board; here the arm's TCP is moved to the flange pose ``sdi sim --json`` prints as
+``board_view`` (only tests and benches use it; the procedures find the board themselves).
+Before the touch-offs (``tcp``, ``gripper``) the fingertips are left over a clear patch of table.
 """
 
 from __future__ import annotations
@@ -23,6 +24,11 @@ from sdi_hw.geometry import invert, matrix_to_pose, pose_to_matrix
 #: The figures (issue 15).
 CAMERA_GOALS = {"focal_rel": 0.005, "principal_px": 2.0}
 HAND_EYE_GOALS = {"position_mm": 1.0, "rotation_deg": 0.2}
+#: Where the operator leaves the fingertips for the touch-offs: 30 mm above a clear patch of
+#: the simulated cell's table (its plane is 50 mm below the working surface), 150 mm and more
+#: from the hole's fixture and the part's holder, which stand 50 mm proud of it (the tilted
+#: tool's palm sweeps out to the side).
+TABLE_SPOT = (0.60, -0.10, -0.05 + 0.03)
 
 
 async def jog_over_board(cfg_path: Path, board_view: list[float]) -> None:
@@ -32,6 +38,16 @@ async def jog_over_board(cfg_path: Path, board_view: list[float]) -> None:
     async with contextlib.AsyncExitStack() as stack:
         arm = await connect_arm(cfg.ur, stack)
         await motion.move_to(arm, [float(v) for v in tcp], 0.25, 0.8)
+
+
+async def jog_to_table(cfg_path: Path) -> None:
+    """What the operator does with the pendant before the touch-offs."""
+    cfg = load_cell_config(cfg_path)
+    async with contextlib.AsyncExitStack() as stack:
+        arm = await connect_arm(cfg.ur, stack)
+        pose = [float(v) for v in arm.tcp_pose()]
+        pose[:3] = TABLE_SPOT
+        await motion.move_to(arm, pose, 0.2, 0.5)
 
 
 def camera_errors(got: dict[str, Any], truth: dict[str, Any]) -> dict[str, float]:
