@@ -5,11 +5,12 @@ Each seed, two fresh ``sdi sim --perturb SEED`` cells with the same hidden truth
 ``sdi run --config`` with the nominal file that ``sdi sim`` writes. On the second, every
 procedure in the order of docs/calibration.md (``sdi calibrate ft``, ``camera``,
 ``hand-eye``, ``tcp``, ``gripper``, each as a script runs it: ``--yes --write --json``, the
-arm jogged first where an operator would leave it), then ``sdi run --config`` with the file
-they wrote. For each run: success, the ending, and contact G's position error from the
-world (where the part's lower tip first touched the hole: along the floor from G and across
-the plane, mm). ``--nominal-only`` runs the first half alone, to pick seeds where the nominal
-file fails. JSON to ``bench/results/calibrated_run.json``. Real time: run it alone.
+arm jogged first where an operator would leave it), then, the arm jogged back up to where the
+cell started it, ``sdi run --config`` with the file they wrote. For each run: success, the
+ending, and contact G's position error from the world (where the part's lower tip first
+touched the hole: along the floor from G and across the plane, mm). ``--nominal-only`` runs
+the first half alone, to pick seeds where the nominal file fails. JSON to
+``bench/results/calibrated_run.json``. Real time: run it alone.
 
 Run: ``.venv/bin/python bench/calibrated_run.py --seeds 1 2 [--nominal-only]``
 """
@@ -30,7 +31,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
 from calibration_cli import calibrate_cli  # noqa: E402
-from doubles.operator import jog_over_board, jog_to_table  # noqa: E402
+from doubles.operator import jog_home, jog_over_board, jog_to_table, tcp_pose_now  # noqa: E402
 
 from bench._machine import machine  # noqa: E402
 from sdi_hw.fakes.cell_process import SimChild  # noqa: E402
@@ -96,6 +97,7 @@ async def calibrated(seed: int, scenario: str) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="sdi-bench-calrun-") as tmp:
         async with SimChild(scenario, workdir=tmp, extra_args=["--perturb", str(seed)]) as sim:
             cfg = sim.config_path
+            home = await tcp_pose_now(cfg)  # where the simulated cell starts the arm
             for name in PROCEDURES:
                 if name == "camera":
                     await jog_over_board(cfg, sim.endpoints["board_view"])
@@ -108,6 +110,7 @@ async def calibrated(seed: int, scenario: str) -> dict[str, Any]:
                 if code != 0 or result is None or not result.get("written"):
                     raise RuntimeError(f"sdi calibrate {name} failed ({code}): {err[-1500:]}")
                 progress(f"  seed {seed}: calibrate {name} written ({durations[name]:.0f} s)")
+            await jog_home(cfg, home)
             run = await sdi_run(cfg, Path(tmp) / "runs")
         return {**outcome(run, sim.final), "calibrate_s": durations}
 

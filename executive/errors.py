@@ -37,6 +37,10 @@ class NotSeen(ExecutiveError):
     """The camera did not find the part or the hole."""
 
 
+class NotAtHome(ExecutiveError):
+    """A run was asked for with the arm away from the cell's safe start, ``[poses].home``."""
+
+
 class ArmSafetyStop(ExecutiveError):
     """The arm reported a protective stop or an emergency stop."""
 

@@ -111,6 +111,8 @@ class SimCell:
             if host is None
             else FakeURController(self.world, model=model, host=host, ports=dict(STANDARD))
         )
+        #: The joints the arm starts at (written to the cell file as ``[poses].home``).
+        self.start_q = [float(v) for v in self.ur.q]
         # Stable paths for the serial devices (as udev's symlinks on a real cell): a replugged
         # fake's new pty keeps the path the drivers were given (the fault campaign's retries).
         self._link_dir = Path(tempfile.mkdtemp(prefix="sdi-sim-")) if stable_serial_paths else None
@@ -397,6 +399,12 @@ class SimCell:
             lines.append(
                 f"view_{body} = {{ tcp_pose = {_toml_list(pose)}, tcp_offset = {_toml_list(tcp)} }}"
             )
+        # Where the arm starts, clear of the fixtures: every run starts there.
+        home = matrix_to_pose(self.ur.kinematics.forward(self.start_q) @ t_flange_tcp)
+        lines.append(
+            f"home = {{ tcp_pose = {_toml_list(home)}, joints = {_toml_list(self.start_q)}, "
+            f"tcp_offset = {_toml_list(tcp)} }}"
+        )
         return "\n".join(lines) + "\n"
 
     # --- faults --------------------------------------------------------------------------

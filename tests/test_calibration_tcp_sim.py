@@ -2,11 +2,15 @@
 as a script runs them (``--yes --json --write``), each result is held to issue 15's figures
 against the hidden truth (TCP within 0.3 mm, stroke line within 0.2 mm over the whole
 stroke), the cell file keeps its comments and gains the values and the ids, and the gripper
-driver then maps counts to openings by the calibrated line."""
+driver then maps counts to openings by the calibrated line; a run started from where the
+touch-offs leave the arm (over the table, away from `[poses].home`) is refused before anything
+moves."""
 
 from __future__ import annotations
 
+import asyncio
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -62,9 +66,12 @@ async def test_tcp_then_gripper_on_a_perturbed_cell_meet_the_figures(tmp_path: P
         assert cfg.ur.tcp[:3] == pytest.approx(result["tcp_m"], abs=1e-8)
         assert cfg_path.read_text().startswith("# Written by `sdi sim`")
 
+        # Three openings (the default is four): the fewest the line checks itself with, and
+        # two touches fewer in CI; bench/calibration.py --procedure touch runs the default.
         code, result, err = await _cli(
-            "gripper", "--config", str(cfg_path), "--yes", "--json", "--write"
-        )
+            "gripper", "--config", str(cfg_path), "--yes", "--json", "--write",
+            "--widths", "80", "30", "8",
+        )  # fmt: skip
         assert code == 0, err[-3000:]
         assert result is not None and result["written"]
         got, true = result["gripper"], truth["gripper"]
@@ -83,3 +90,16 @@ async def test_tcp_then_gripper_on_a_perturbed_cell_meet_the_figures(tmp_path: P
             assert stroke.to_mm(c) == pytest.approx(
                 true["open_mm"] - true["mm_per_count"] * c, abs=0.2
             )
+
+        # The touch-offs left the fingertips over the table: a run from there is refused
+        # before anything moves (its first move would sweep the holder), naming home.
+        cmd = [sys.executable, "-m", "sdi_hw.cli.main", "run", "--config", str(cfg_path)]
+        proc = await asyncio.create_subprocess_exec(
+            *cmd, "--out", str(tmp_path / "runs"), stderr=asyncio.subprocess.PIPE,
+            stdout=asyncio.subprocess.DEVNULL, stdin=asyncio.subprocess.DEVNULL,
+        )  # fmt: skip
+        async with asyncio.timeout(CLI_TIMEOUT_S):
+            _, run_err = await proc.communicate()
+        assert proc.returncode == 1, run_err.decode()[-2000:]
+        assert "from [poses].home" in run_err.decode() and "jog it home" in run_err.decode()
+        assert not (tmp_path / "runs").exists()

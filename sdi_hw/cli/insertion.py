@@ -30,6 +30,7 @@ from sdi_hw.executive.health import SHARED_HOST
 from sdi_hw.executive.options import CellOptions, run_options
 from sdi_hw.executive.ports import PlanLike
 from sdi_hw.executive.session import ExecutiveHook, RecordedRun, prepare, run_checked
+from sdi_hw.executive.start_pose import check_at_home
 from sdi_hw.fakes.cell_process import SimChild
 from sdi_hw.output import progress
 from sdi_hw.record.calibrations import calibration_metadata
@@ -106,6 +107,7 @@ async def insert_once(
         limits = SHARED_HOST if sim is not None else None
         # The view poses: the cell file's [poses] (taught, or the simulated cell's own).
         cell = await connect_cell(cfg, flange_views(cfg.poses), stack, limits=limits)
+        check_at_home(cell.arm.tcp_pose(), cfg.ur.tcp, cfg.poses)  # before anything moves
         if signals is not None:
             signals.arm = cell.arm
         done = await run_checked(

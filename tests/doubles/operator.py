@@ -24,11 +24,12 @@ from sdi_hw.geometry import invert, matrix_to_pose, pose_to_matrix
 #: The figures (issue 15).
 CAMERA_GOALS = {"focal_rel": 0.005, "principal_px": 2.0}
 HAND_EYE_GOALS = {"position_mm": 1.0, "rotation_deg": 0.2}
-#: Where the operator leaves the fingertips for the touch-offs: 30 mm above a clear patch of
-#: the simulated cell's table (its plane is 50 mm below the working surface), 150 mm and more
+#: Where the operator leaves the fingertips for the touch-offs: 12 mm above a clear patch of
+#: the simulated cell's table (its plane is 50 mm below the working surface; the procedures
+#: ask for 10 to 50 mm, and the first touch comes down that far at 2 mm/s), 150 mm and more
 #: from the hole's fixture and the part's holder, which stand 50 mm proud of it (the tilted
 #: tool's palm sweeps out to the side).
-TABLE_SPOT = (0.60, -0.10, -0.05 + 0.03)
+TABLE_SPOT = (0.60, -0.10, -0.05 + 0.012)
 
 
 async def jog_over_board(cfg_path: Path, board_view: list[float]) -> None:
@@ -48,6 +49,27 @@ async def jog_to_table(cfg_path: Path) -> None:
         pose = [float(v) for v in arm.tcp_pose()]
         pose[:3] = TABLE_SPOT
         await motion.move_to(arm, pose, 0.2, 0.5)
+
+
+async def tcp_pose_now(cfg_path: Path) -> list[float]:
+    """The arm's TCP pose as the controller reports it (the pendant's readout)."""
+    cfg = load_cell_config(cfg_path)
+    async with contextlib.AsyncExitStack() as stack:
+        arm = await connect_arm(cfg.ur, stack)
+        return [float(v) for v in arm.tcp_pose()]
+
+
+async def jog_home(cfg_path: Path, home: list[float]) -> None:
+    """What the operator does after the calibrations, before the first run: straight up from
+    wherever they left the arm, then over to the start pose (a run's first move goes from
+    where the arm is to the part's view, and from low over the table it sweeps the holder)."""
+    cfg = load_cell_config(cfg_path)
+    async with contextlib.AsyncExitStack() as stack:
+        arm = await connect_arm(cfg.ur, stack)
+        up = [float(v) for v in arm.tcp_pose()]
+        up[2] = max(up[2], home[2])
+        await motion.move_to(arm, up, 0.2, 0.5)
+        await motion.move_to(arm, home, 0.2, 0.5)
 
 
 def camera_errors(got: dict[str, Any], truth: dict[str, Any]) -> dict[str, float]:
