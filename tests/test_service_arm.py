@@ -1,7 +1,8 @@
 """The service's side of the arm, against the fake controller in this process: the idle state
 rate (``RTDEClient.set_frequency``: 10 Hz between runs, kept over a reconnect, the full rate
 back before a move), the checks before a run (``ready_arm``: refusals that say what to do, a
-stopped control program restarted) and ``sdi recover`` (``recover_arm``)."""
+stopped control program restarted; a start away from ``[poses].home``) and ``sdi recover``
+(``recover_arm``)."""
 
 from __future__ import annotations
 
@@ -11,10 +12,17 @@ import time
 import pytest
 import test_ur_arm_fake as fake_ur
 
+from sdi_hw.config.commissioning import TaughtPose
 from sdi_hw.drivers.ur.arm import Arm
 from sdi_hw.fakes.ur.controller import FakeURController
 from sdi_hw.service.errors import Refused
-from sdi_hw.service.recovery import ESTOP_HELP, PSTOP_HELP, ready_arm, recover_arm
+from sdi_hw.service.recovery import (
+    ESTOP_HELP,
+    PSTOP_HELP,
+    ready_arm,
+    recover_arm,
+    refuse_away_from_home,
+)
 
 WAIT = fake_ur.WAIT
 #: The fake controller and an arm connected to it: test_ur_arm_fake's fixtures.
@@ -85,3 +93,18 @@ async def test_recover_after_a_protective_stop_and_refused_while_estopped(
     with pytest.raises(Refused) as refused:
         await ready_arm(arm, "start")
     assert str(refused.value) == f"start refused: {ESTOP_HELP}"
+
+
+async def test_a_start_away_from_home_is_refused_saying_how_far(
+    ctrl: FakeURController, arm: Arm
+) -> None:
+    tcp = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # the fixture's arm: no TCP offset set
+    here = [float(v) for v in arm.tcp_pose()]
+    poses = {"home": TaughtPose(tcp_pose=tuple(here), tcp_offset=tcp)}  # type: ignore[arg-type]
+    refuse_away_from_home(arm, tcp, poses)  # at home: nothing
+    refuse_away_from_home(arm, tcp, {})  # no home taught: not checked
+    away = list(here)
+    away[2] += 0.05
+    await arm.move_l(away, speed_m_s=0.2, accel_m_s2=1.0)
+    with pytest.raises(Refused, match=r"start refused: the arm is 50 mm and 0 deg from \[poses"):
+        refuse_away_from_home(arm, tcp, poses)

@@ -26,18 +26,16 @@ from sdi_hw.config.task import load_scenario
 from sdi_hw.drivers.ur.errors import CommandPreempted, URError
 from sdi_hw.drivers.ur.program_client import ACK_TIMEOUT_S
 from sdi_hw.errors import SdiError
-from sdi_hw.executive.errors import NotAtHome
 from sdi_hw.executive.health import SHARED_HOST
 from sdi_hw.executive.options import CellOptions, run_options
 from sdi_hw.executive.report_job import draw_report_apart
 from sdi_hw.executive.session import prepare, run_checked, run_paths
-from sdi_hw.executive.start_pose import check_at_home
 from sdi_hw.logs import event
 from sdi_hw.record.calibrations import calibration_metadata
 from sdi_hw.service.errors import Refused, ServiceError
 from sdi_hw.service.links import DEVICES, RETRY_S, CellLinks
 from sdi_hw.service.protocol import Start
-from sdi_hw.service.recovery import ready_arm, recover_arm
+from sdi_hw.service.recovery import ready_arm, recover_arm, refuse_away_from_home
 from sdi_hw.service.runner import ServiceOptions
 from sdi_hw.service.scenario import scenario_for
 from sdi_hw.service.service_run import ServiceRun
@@ -226,7 +224,8 @@ class CellServiceRunner:
                     await self._build(sc.name)
                     self._check_cancel()
                 links = await self._ready("start")
-                self._refuse_away_from_home(links)
+                assert links.arm is not None
+                refuse_away_from_home(links.arm, links.cfg.ur.tcp, links.cfg.poses)
                 try:
                     await links.full_rate()
                     self._check_cancel()
@@ -255,16 +254,6 @@ class CellServiceRunner:
             event(log, "run accepted", run=new.id, scenario=sc.name, record=record)
             self._publish()
             return new.id
-
-    @staticmethod
-    def _refuse_away_from_home(links: CellLinks) -> None:
-        arm = links.arm
-        if arm is None:
-            return
-        try:
-            check_at_home(arm.tcp_pose(), links.cfg.ur.tcp, links.cfg.poses)
-        except NotAtHome as exc:
-            raise Refused(f"start refused: {exc}") from None
 
     async def _drive(self, run: ServiceRun, links: CellLinks) -> None:
         """The run from its acceptance to its end (all its attempts), then its report."""

@@ -2,7 +2,8 @@
 
 ``ready_arm`` refuses a ``start`` or ``retry`` while a safety stop holds the arm (saying what
 to do) and restarts the control program when it is merely not running (after a controller
-restart, or a stop cleared on the pendant: nothing moves by that). ``recover_arm`` is
+restart, or a stop cleared on the pendant: nothing moves by that); ``refuse_away_from_home``
+refuses a ``start`` with the arm away from ``[poses].home``. ``recover_arm`` is
 ``sdi recover``: refused while e-stopped; after a protective stop it unlocks through the
 dashboard and restarts the control program (``Arm.recover``), then sets the tool again and
 checks that the arm is idle (a mailbox round trip, at rest).
@@ -11,11 +12,15 @@ checks that the arm is idle (a mailbox round trip, at rest).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 
+from sdi_hw.config.commissioning import TaughtPose
 from sdi_hw.drivers.ur.arm import Arm
 from sdi_hw.drivers.ur.errors import ProgramStopped, URError
 from sdi_hw.drivers.ur.safety import fault_in
 from sdi_hw.executive.cell import set_tool
+from sdi_hw.executive.errors import NotAtHome
+from sdi_hw.executive.start_pose import check_at_home
 from sdi_hw.service.errors import Refused, ServiceError
 
 #: At rest means slower than this (m/s).
@@ -56,6 +61,16 @@ async def ready_arm(arm: Arm, op: str) -> None:
             ) from None
     elif fault is not None:
         raise Refused(f"{op} refused: {fault}; clear it on the pendant, then `sdi recover`")
+
+
+def refuse_away_from_home(
+    arm: Arm, tcp_in_flange: Sequence[float], poses: Mapping[str, TaughtPose]
+) -> None:
+    """A ``start`` from ``[poses].home`` only (``executive.start_pose``), or ``Refused``."""
+    try:
+        check_at_home(arm.tcp_pose(), tcp_in_flange, poses)
+    except NotAtHome as exc:
+        raise Refused(f"start refused: {exc}") from None
 
 
 async def recover_arm(arm: Arm) -> None:
