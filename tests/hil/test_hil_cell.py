@@ -8,7 +8,6 @@ the suite runs in CI and cannot rot. The selftest runs once; each row is then it
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -29,21 +28,17 @@ async def _selftest(path: Path) -> Selftest:
         return await run_selftest(load_cell_config(path), motion.always_yes, progress)
 
 
-@pytest.fixture(scope="session")
-def cell_file(
-    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
-) -> Iterator[Path]:
+@pytest.fixture(scope="module")
+def selftest(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Selftest:
+    """The selftest, once for the module: on the cell file given (``--cell``), else on a
+    simulated cell started for it and stopped as soon as it has run (a cell left running
+    would take a third of a core from every later test)."""
     given = request.config.getoption("--cell")
     if given:
-        yield Path(given)
-        return
-    with sim_in_thread(tmp_path_factory.mktemp("hil")) as sim:
-        yield sim.config_path
-
-
-@pytest.fixture(scope="session")
-def selftest(cell_file: Path) -> Selftest:
-    result = asyncio.run(_selftest(cell_file))
+        result = asyncio.run(_selftest(Path(given)))
+    else:
+        with sim_in_thread(tmp_path_factory.mktemp("hil")) as sim:
+            result = asyncio.run(_selftest(sim.config_path))
     print(table(result))  # shown with -s or -rA
     return result
 
