@@ -47,6 +47,12 @@ def main(host: str, what: str) -> dict:
         time.sleep(0.5)
         out["speedl_speed"] = r.getActualTCPSpeed()
         out["speedstop_ok"] = c.speedStop(1.0)
+        # speedStop returns on its program's answer, not at rest (20 ms of deceleration from
+        # 0.02 m/s at 1 m/s², and the receive stream a cycle or two behind): the speed read
+        # once the stream shows rest, or after 0.5 s whatever it shows.
+        end = time.monotonic() + 0.5
+        while abs(r.getActualTCPSpeed()[2]) >= 1e-4 and time.monotonic() < end:
+            time.sleep(0.002)
         out["after_speedstop_speed"] = r.getActualTCPSpeed()
         out["servo"] = _servo_stream(c, r)
         out["stopl_ok"] = c.stopL(1.0) is None
