@@ -68,6 +68,18 @@ async def sdi_run(cfg_path: Path, out_dir: Path) -> dict[str, Any]:
     return {"exit_code": proc.returncode, "summary": summary, "stderr_tail": err.decode()[-800:]}
 
 
+async def world_flags(control: dict[str, Any]) -> dict[str, Any]:
+    """The simulated cell's ground truth now, through its control channel (bench only)."""
+    reader, writer = await asyncio.open_connection(control["host"], control["port"])
+    try:
+        writer.write(b'{"cmd": "world"}\n')
+        await writer.drain()
+        reply = json.loads(await asyncio.wait_for(reader.readline(), 10.0))
+    finally:
+        writer.close()
+    return dict(reply["world"])
+
+
 def outcome(run: dict[str, Any], final: dict[str, Any] | None) -> dict[str, Any]:
     """The figures of one run: the executive's ending and the world's view of it."""
     s = run["summary"] or {}
@@ -94,6 +106,7 @@ async def nominal(seed: int, scenario: str) -> dict[str, Any]:
 
 async def calibrated(seed: int, scenario: str) -> dict[str, Any]:
     durations: dict[str, float] = {}
+    after: dict[str, dict[str, Any]] = {}
     with tempfile.TemporaryDirectory(prefix="sdi-bench-calrun-") as tmp:
         async with SimChild(scenario, workdir=tmp, extra_args=["--perturb", str(seed)]) as sim:
             cfg = sim.config_path
@@ -109,10 +122,16 @@ async def calibrated(seed: int, scenario: str) -> dict[str, Any]:
                 durations[name] = round(time.monotonic() - t0, 1)
                 if code != 0 or result is None or not result.get("written"):
                     raise RuntimeError(f"sdi calibrate {name} failed ({code}): {err[-1500:]}")
-                progress(f"  seed {seed}: calibrate {name} written ({durations[name]:.0f} s)")
+                after[name] = await world_flags(sim.endpoints["control"])
+                progress(
+                    f"  seed {seed}: calibrate {name} written ({durations[name]:.0f} s), "
+                    f"part {'moved' if after[name]['part_dropped'] else 'in its holder'}"
+                )
             await jog_home(cfg, home)
+            after["jog_home"] = await world_flags(sim.endpoints["control"])
             run = await sdi_run(cfg, Path(tmp) / "runs")
-        return {**outcome(run, sim.final), "calibrate_s": durations}
+        # The world after each procedure: the part still in its holder ("part_dropped" false).
+        return {**outcome(run, sim.final), "calibrate_s": durations, "world_after": after}
 
 
 def line(label: str, r: dict[str, Any]) -> str:

@@ -41,13 +41,23 @@ async def jog_over_board(cfg_path: Path, board_view: list[float]) -> None:
         await motion.move_to(arm, [float(v) for v in tcp], 0.25, 0.8)
 
 
+#: The height (base z, m) an operator lifts the fingertips to before crossing the cell: above
+#: the part's holder and the hole's fixture with the tool pointing down.
+CROSSING_Z_M = 0.25
+
+
 async def jog_to_table(cfg_path: Path) -> None:
-    """What the operator does with the pendant before the touch-offs."""
+    """What the operator does with the pendant before the touch-offs: up, over the clear
+    patch, down (a straight line from the board's view passes low beside the part)."""
     cfg = load_cell_config(cfg_path)
     async with contextlib.AsyncExitStack() as stack:
         arm = await connect_arm(cfg.ur, stack)
         pose = [float(v) for v in arm.tcp_pose()]
-        pose[:3] = TABLE_SPOT
+        pose[2] = max(pose[2], CROSSING_Z_M)
+        await motion.move_to(arm, pose, 0.2, 0.5)
+        pose[:2] = TABLE_SPOT[:2]
+        await motion.move_to(arm, pose, 0.2, 0.5)
+        pose[2] = TABLE_SPOT[2]
         await motion.move_to(arm, pose, 0.2, 0.5)
 
 
