@@ -30,7 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
-from calibration_cli import calibrate_cli  # noqa: E402
+from calibration_cli import calibrate_cli, sdi_cli  # noqa: E402
 from doubles.operator import jog_home, jog_over_board, jog_to_table, tcp_pose_now  # noqa: E402
 
 from bench._machine import machine  # noqa: E402
@@ -50,22 +50,11 @@ def progress(msg: str) -> None:
 
 async def sdi_run(cfg_path: Path, out_dir: Path) -> dict[str, Any]:
     """``sdi run --config FILE --json`` as a child: its summary (or the failure to get one)."""
-    cmd = [sys.executable, "-m", "sdi_hw.cli.main", "run", "--config", str(cfg_path)]
-    cmd += ["--json", "--out", str(out_dir)]
-    proc = await asyncio.create_subprocess_exec(
-        *cmd, stdin=asyncio.subprocess.DEVNULL, stdout=asyncio.subprocess.PIPE,
-        stderr=asyncio.subprocess.PIPE,
-    )  # fmt: skip
-    try:
-        async with asyncio.timeout(RUN_TIMEOUT_S):
-            out, err = await proc.communicate()
-    finally:
-        if proc.returncode is None:
-            proc.kill()
-            await proc.wait()
-    lines = out.decode().splitlines()
+    args = ("run", "--config", str(cfg_path), "--json", "--out", str(out_dir))
+    code, out, err = await sdi_cli(*args, timeout_s=RUN_TIMEOUT_S)
+    lines = out.splitlines()
     summary = json.loads(lines[-1]) if lines else None
-    return {"exit_code": proc.returncode, "summary": summary, "stderr_tail": err.decode()[-800:]}
+    return {"exit_code": code, "summary": summary, "stderr_tail": err[-800:]}
 
 
 async def world_flags(control: dict[str, Any]) -> dict[str, Any]:

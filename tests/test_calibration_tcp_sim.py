@@ -8,15 +8,13 @@ moves."""
 
 from __future__ import annotations
 
-import asyncio
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from calibration_cli import calibrate_cli
+from calibration_cli import calibrate_cli, sdi_cli
 from doubles.operator import jog_to_table
 
 from sdi_hw.config.cell import load_cell_config
@@ -93,13 +91,10 @@ async def test_tcp_then_gripper_on_a_perturbed_cell_meet_the_figures(tmp_path: P
 
         # The touch-offs left the fingertips over the table: a run from there is refused
         # before anything moves (its first move would sweep the holder), naming home.
-        cmd = [sys.executable, "-m", "sdi_hw.cli.main", "run", "--config", str(cfg_path)]
-        proc = await asyncio.create_subprocess_exec(
-            *cmd, "--out", str(tmp_path / "runs"), stderr=asyncio.subprocess.PIPE,
-            stdout=asyncio.subprocess.DEVNULL, stdin=asyncio.subprocess.DEVNULL,
+        code, _, run_err = await sdi_cli(
+            "run", "--config", str(cfg_path), "--out", str(tmp_path / "runs"),
+            timeout_s=CLI_TIMEOUT_S,
         )  # fmt: skip
-        async with asyncio.timeout(CLI_TIMEOUT_S):
-            _, run_err = await proc.communicate()
-        assert proc.returncode == 1, run_err.decode()[-2000:]
-        assert "from [poses].home" in run_err.decode() and "jog it home" in run_err.decode()
+        assert code == 1, run_err[-2000:]
+        assert "from [poses].home" in run_err and "jog it home" in run_err
         assert not (tmp_path / "runs").exists()
