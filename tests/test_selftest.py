@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import socket
 import sys
 from collections.abc import Iterator
 from dataclasses import replace
@@ -15,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from doubles.dead_cell import dead_cell_file
 from doubles.sim_thread import fire, sim_in_thread
 
 from sdi_hw.calibration import motion
@@ -123,17 +123,7 @@ async def test_ft300_stall_and_a_protective_stop_fail_their_rows(sim: SimChild) 
 async def test_a_cell_with_every_device_down_fails_every_row_and_moves_nothing(
     tmp_path: Path,
 ) -> None:
-    with socket.socket() as s:  # a port nobody listens on
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    cell = tmp_path / "cell.toml"
-    cell.write_text(
-        f'[ur]\nhost = "127.0.0.1"\nrtde_port = {port}\nsecondary_port = {port}\n'
-        f"dashboard_port = {port}\nconnect_timeout_s = 0.5\n"
-        f'[gripper]\nport = "{tmp_path}/no-2f"\n[ft300]\nport = "{tmp_path}/no-ft300"\n'
-        f'[camera]\nsource = "http://127.0.0.1:{port}/stream"\nopen_timeout_s = 1.0\n'
-        "stall_timeout_s = 1.0\n"
-    )
+    cell = dead_cell_file(tmp_path)
     async with asyncio.timeout(RUN_TIMEOUT_S):
         result = await run_selftest(load_cell_config(cell), motion.always_yes, lambda _: None, FAST)
     assert not any(r.passed for r in result.rows), table(result)

@@ -20,7 +20,6 @@ import asyncio
 import json
 import os
 import signal
-import socket
 import sys
 import time
 from collections.abc import AsyncIterator, Callable
@@ -28,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from doubles.dead_cell import dead_cell_file
 from doubles.systemd import Service, launch, stop_all
 
 from sdi_hw.record.reader import read_record
@@ -261,15 +261,7 @@ async def test_a_second_sigterm_exits_at_once_after_the_stop_was_sent(
 async def test_devices_down_at_start_show_as_down_and_do_not_hold_ready(
     tmp_path: Path, services: list[Service]
 ) -> None:
-    with socket.socket() as s:  # a port nobody listens on
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    cell = tmp_path / "cell.toml"
-    cell.write_text(
-        f'[ur]\nhost = "127.0.0.1"\nrtde_port = {port}\nconnect_timeout_s = 1.0\n'
-        f'[gripper]\nport = "{tmp_path}/no-2f"\n[ft300]\nport = "{tmp_path}/no-ft300"\n'
-        f'[camera]\nsource = "{tmp_path}/no-video"\nopen_timeout_s = 0.5\n'
-    )
+    cell = dead_cell_file(tmp_path)
     svc = await launch(
         services, tmp_path, ["-m", "sdi_hw.cli.main", "service", "--config", str(cell)]
     )
