@@ -39,8 +39,23 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(TEST_TIMEOUT_S)]
 
 
 async def _until(ex: Executive, cond: Any, timeout_s: float = STEP_TIMEOUT_S) -> None:
-    """Until ``cond()`` holds, checked as each 500 Hz RTDE state arrives (event-driven)."""
-    await ex.raw_devices.arm.arm.rtde.wait_for(lambda _s: bool(cond()), timeout_s)
+    """Until ``cond()`` holds, checked as each 500 Hz RTDE state arrives (event-driven); on
+    a timeout, what the run was doing (its state and when it entered it, the age of the
+    newest RTDE state, how late this loop's own timer came), so that a stall is told from
+    a run that went elsewhere."""
+    rtde = ex.raw_devices.arm.arm.rtde
+    loop = asyncio.get_running_loop()
+    due = loop.time() + timeout_s
+    try:
+        await rtde.wait_for(lambda _s: bool(cond()), timeout_s)
+    except TimeoutError:
+        entered = ex._entered[-1] if ex._entered else None
+        since = None if entered is None else round(time.monotonic() - entered[1], 2)
+        raise AssertionError(
+            f"condition not met within {timeout_s:.0f} s: run in {ex.state!r} (entered "
+            f"{since} s ago), newest RTDE state {rtde.age_s():.3f} s old, this loop's timer "
+            f"{loop.time() - due:.2f} s late"
+        ) from None
 
 
 def _moving(ex: Executive) -> bool:
