@@ -9,6 +9,7 @@ import struct
 import pytest
 from test_fake_ur_helpers import WAIT, RawRTDE, running
 
+from sdi_hw.drivers.ur.rtde.client import RTDEClient
 from sdi_hw.fakes.ur import rtde_server
 
 
@@ -41,6 +42,35 @@ async def test_half_open_silences_the_open_connection_and_new_ones_work(
         assert conn not in ctrl.rtde.conns
         await new.close()
         await old.close()
+
+
+async def test_our_rtde_client_comes_back_after_a_half_open_link(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # The client notices the silence, reconnects, and meets IN_USE while the controller holds
+    # its inputs for the vanished connection (here ~2 s, a real one's send buffer takes
+    # longer); it keeps trying until the controller drops the dead client, then streams.
+    monkeypatch.setattr(rtde_server, "MAX_SEND_BUFFER", 60_000)
+    async with (
+        running() as ctrl,
+        RTDEClient(
+            "127.0.0.1",
+            ctrl.ports["rtde"],
+            outputs=["timestamp", "actual_TCP_pose"],
+            inputs={"cmd": ["input_int_register_24"]},
+            silence_timeout_s=0.3,
+        ) as c,
+    ):
+        await c.wait_for(lambda s: True, WAIT)
+        c.handshaken.clear()
+        ctrl.faults.half_open()
+        async with asyncio.timeout(4 * WAIT):
+            await c.handshaken.wait()
+        dropped = await ctrl.log.wait_for("rtde_client_dropped", 0.0, WAIT)
+        assert dropped.detail["reason"] == "gone"
+        assert c.fatal_error is None
+        c.latest = None  # a state from now on: the stream is back
+        await c.wait_for(lambda s: True, WAIT)
 
 
 async def test_the_speed_slider_shows_in_rtde_speed_scaling() -> None:

@@ -16,6 +16,7 @@ from sdi_hw.drivers.ur.errors import (
     ProtocolError,
     VariableNotFound,
 )
+from sdi_hw.drivers.ur.rtde import link as rtde_link
 from sdi_hw.drivers.ur.rtde.client import RTDEClient
 
 WAIT = 5.0  # generous: the other core may be busy
@@ -210,6 +211,28 @@ async def test_in_use_retried_after_reconnect() -> None:
             await c.handshaken.wait()
         assert srv.connections == 4
         assert sum(isinstance(e, InputInUse) for e in c.stats.errors) == 0  # retried silently
+        await c.wait_for(lambda s: True, WAIT)
+
+
+async def test_in_use_for_seconds_is_retried_until_it_clears(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    # A half-open link: the controller holds the inputs for the vanished connection until it
+    # drops it, seconds later. The client keeps trying (with a warning), never gives up.
+    monkeypatch.setattr(rtde_link, "IN_USE_QUIET_S", 0.05)
+    monkeypatch.setattr(rtde_link, "RECONNECT_MAX_S", 0.02)
+    script = RTDEScript()
+    async with ScriptedRTDE(script) as srv, client(srv.port) as c:
+        await c.wait_for(lambda s: True, WAIT)
+        script.in_use = {"input_int_register_24"}
+        script.in_use_for_connections = 40  # 39 reconnections see IN_USE
+        c.handshaken.clear()
+        srv.drop_all()
+        async with asyncio.timeout(3 * WAIT):
+            await c.handshaken.wait()
+        assert srv.connections == 41
+        assert c.fatal_error is None
+        assert any("still trying" in r.getMessage() for r in caplog.records)
         await c.wait_for(lambda s: True, WAIT)
 
 

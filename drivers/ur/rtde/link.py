@@ -3,9 +3,10 @@
 ``Link`` is an ``asyncio.Protocol``: every chunk the socket delivers is cut into packages in
 ``data_received`` and handed on at once (no coroutine wake-up per read, which is most of the
 client's CPU at 500 Hz). ``watch`` waits until a link fails or goes silent; ``reconnect``
-retries the whole connection with backoff, retrying ``IN_USE`` a bounded number of times (a
-just-closed connection of ours may still hold the inputs) and giving up on errors that another
-attempt cannot fix (``NOT_FOUND``, versions).
+retries the whole connection with backoff, ``IN_USE`` included for as long as it lasts (our own
+previous connection holds the inputs until the controller drops it: a half-open one, gone
+without a FIN, for seconds), and gives up only on errors that another attempt cannot fix
+(``NOT_FOUND``, versions).
 """
 
 from __future__ import annotations
@@ -34,9 +35,15 @@ SILENCE_TIMEOUT_S = 1.0
 #: Pause between reconnection attempts (grows to RECONNECT_MAX_S).
 RECONNECT_BASE_S = 0.05
 RECONNECT_MAX_S = 1.0
-#: IN_USE after a reconnect: our previous connection may still own the inputs for a few
-#: hundred ms (spec §10), so retry the handshake this many times, RECONNECT_BASE_S apart.
-IN_USE_RETRIES = 20
+#: IN_USE after a reconnect: our previous connection may still own the inputs. A closed one
+#: for a few hundred ms (spec §10): retried RECONNECT_BASE_S apart for this long, silently. A
+#: half-open one (a pulled cable: no FIN reached the controller) until the controller drops
+#: it as a client not reading, seconds later (the fake: once its 1 MiB send buffer is lost,
+#: 4-7 s at 500 Hz): retried from then on RECONNECT_MAX_S apart, with a warning every
+#: IN_USE_WARN_EVERY_S, until it clears or the client closes. (A first connection that meets
+#: IN_USE fails at once: there another program or a fieldbus owns the inputs.)
+IN_USE_QUIET_S = 1.0
+IN_USE_WARN_EVERY_S = 10.0
 
 #: Called for every complete package: (link, package type, payload, arrival time).
 PackageHandler = Callable[["Link", int, bytes, float], None]
@@ -128,18 +135,30 @@ async def reconnect(
     connect_once: Callable[[], Awaitable[None]], closing: Callable[[], bool]
 ) -> URError | None:
     """Call ``connect_once`` until it succeeds or ``closing()``; returns the fatal error that
-    stopped the attempts (``IN_USE`` past its retries, ``NOT_FOUND``, a version), else None."""
+    stopped the attempts (``NOT_FOUND``, a version), else None."""
     delay = RECONNECT_BASE_S
-    in_use = 0
+    in_use_since: float | None = None
+    warned_at = 0.0
     while not closing():
         try:
             await connect_once()
             return None
         except InputInUse as exc:
-            in_use += 1
-            if in_use > IN_USE_RETRIES:
-                return exc
-            await asyncio.sleep(RECONNECT_BASE_S)
+            now = time.monotonic()
+            in_use_since = now if in_use_since is None else in_use_since
+            held = now - in_use_since
+            if held <= IN_USE_QUIET_S:
+                await asyncio.sleep(RECONNECT_BASE_S)
+                continue
+            if now - warned_at >= IN_USE_WARN_EVERY_S:
+                warned_at = now
+                log.warning(
+                    "RTDE reconnect: %s, for %.0f s now (our vanished connection until the "
+                    "controller drops it, or another client); still trying",
+                    exc,
+                    held,
+                )
+            await asyncio.sleep(RECONNECT_MAX_S)
         except (VariableNotFound, VersionMismatch) as exc:
             return exc
         except URError as exc:
