@@ -20,6 +20,9 @@ Monitors (``DeviceMonitor``, one per device, built from the drivers by :func:`dr
 - the part, while held: fingers closed through the part's thickness, or — while they hold
   still as the grasp left them — the 2F's object status no longer "object detected"
   → ``PartLost`` "part lost: ...".
+- the run record (``RecordMonitor``, added by ``sdi_hw.executive.session`` for every recorded
+  run): its writer failed (a full disk) → ``RecordWriteFailed`` "the run record ... cannot be
+  written: ...": a run goes on only while it is recorded.
 
 A violation is confirmed once after ``CONFIRM_S``, in which the event loop reads whatever has
 arrived meanwhile: a stall of this process (every stream looks old at once) is not a device's.
@@ -45,6 +48,7 @@ if TYPE_CHECKING:
     from sdi_hw.drivers.robotiq.ft300 import FT300
     from sdi_hw.drivers.robotiq.gripper import Gripper
     from sdi_hw.drivers.ur.arm import Arm
+    from sdi_hw.record import RunRecorder
 
 #: How often the watcher looks at every monitor (s).
 TICK_S = 0.01
@@ -295,6 +299,21 @@ class PartMonitor:
                 f"with the fingers at {width:.1f} mm"
             )
         return None
+
+    async def keep_alive(self) -> None:
+        return None
+
+
+class RecordMonitor:
+    """The run record's writer (``sdi_hw.record.RunRecorder``): failed, or writing."""
+
+    device = "record"
+
+    def __init__(self, recorder: RunRecorder) -> None:
+        self.recorder = recorder
+
+    def check(self, now: float, run: RunView) -> Exception | None:
+        return self.recorder.failure
 
     async def keep_alive(self) -> None:
         return None

@@ -11,6 +11,7 @@ free). ``run_recorded`` is both at once, for devices that are connected already.
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import os
 import time
 from collections.abc import Callable, Coroutine, Mapping
@@ -23,12 +24,13 @@ from prompt_toolkit.input import Input
 from sdi_hw.config.task import Scenario
 from sdi_hw.executive.checks import CheckedRun, checked_run
 from sdi_hw.executive.console import operate, straight_through
+from sdi_hw.executive.health import RecordMonitor
 from sdi_hw.executive.machine import Executive, RunSummary
 from sdi_hw.executive.options import CellOptions
 from sdi_hw.executive.ports import Devices, PlanLike
 from sdi_hw.executive.report_job import scenario_grasp_map
 from sdi_hw.executive.telemetry import RecordSink, TeeSink
-from sdi_hw.record import RunRecorder
+from sdi_hw.record import RecordWriteFailed, RunRecorder
 from sdi_hw.report import render_report
 
 #: A coroutine run beside the executive (``on_executive``): e.g. a test aborting in a chosen
@@ -104,19 +106,35 @@ async def run_checked(
     sc = run.scenario
     record_path, png_path = paths or run_paths(Path(out_dir), sc)
     rec = RunRecorder(record_path, metadata={"scenario": sc.name, **(metadata or {})})
+    # The record's writer is watched like a device: a run stops once it is no longer recorded.
+    watched = dataclasses.replace(devices, health=(*devices.health, RecordMonitor(rec)))
+    summary: RunSummary | None = None
     try:
         sink: RecordSink = rec if also is None else TeeSink(rec, also)
-        ex = Executive.for_run(devices, run, sink=sink)
+        ex = Executive.for_run(watched, run, sink=sink)
         try:
             summary = await _drive(ex, interactive, inp, on_executive, quiet, stop)
         finally:
             await ex.close()
     finally:
-        await asyncio.to_thread(rec.close)
+        try:
+            await asyncio.to_thread(rec.close)
+        except RecordWriteFailed:
+            # Reported by the run's own fault (the summary names it), else raised here: the
+            # record lost its end after the run was over.
+            if not _faulted_on_record(summary):
+                raise
+    assert summary is not None  # _drive returned
+    if rec.failure is not None:
+        return RecordedRun(summary, record_path, None)  # no room for a report either
     if not report:
         return RecordedRun(summary, record_path, None)
     await draw_report(sc, record_path, png_path, grasp_map)
     return RecordedRun(summary, record_path, png_path)
+
+
+def _faulted_on_record(summary: RunSummary | None) -> bool:
+    return summary is not None and (summary.fault or {}).get("kind") == "RecordWriteFailed"
 
 
 async def draw_report(

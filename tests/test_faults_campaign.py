@@ -38,7 +38,7 @@ from sdi_hw.config import load_scenario  # noqa: E402
 from sdi_hw.executive.machine import Executive  # noqa: E402
 from sdi_hw.fakes.cell import SimCell  # noqa: E402
 from sdi_hw.fakes.cell_process import SimChild  # noqa: E402
-from sdi_hw.record import RunRecorder  # noqa: E402
+from sdi_hw.record import RecordWriteFailed, RunRecorder  # noqa: E402
 from sdi_hw.record.reader import read_record  # noqa: E402
 from sdi_hw.run_states import PHASES  # noqa: E402
 
@@ -229,8 +229,9 @@ def test_a_full_disk_keeps_the_record_up_to_then_readable(
     rec = RunRecorder(path, metadata={"scenario": "card"})
     for i in range(20_000):
         rec.write("/executive/state", {"from": "a", "to": "b", "trigger": "next", "t_s": i})
-    with pytest.raises(RuntimeError, match="No space left on device"):
+    with pytest.raises(RecordWriteFailed, match=r"run record .* cannot be written: .*No space"):
         rec.close()
+    assert isinstance(rec.failure, RecordWriteFailed)
     monkeypatch.undo()
     got = read_record(path)
     assert not got.complete and 0 < got.count < 20_000

@@ -1,6 +1,6 @@
 """Run records: one MCAP file per run (``writer``), read back even after a crash (``reader``)."""
 
 from sdi_hw.record.reader import RunRecord, read_record
-from sdi_hw.record.writer import RunRecorder
+from sdi_hw.record.writer import RecordWriteFailed, RunRecorder
 
-__all__ = ["RunRecord", "RunRecorder", "read_record"]
+__all__ = ["RecordWriteFailed", "RunRecord", "RunRecorder", "read_record"]

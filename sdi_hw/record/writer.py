@@ -4,6 +4,11 @@
 the file. The thread encodes with msgspec, writes 64 KiB zstd chunks, and also closes the open
 chunk every ``FLUSH_PERIOD_S`` so a crash (power loss, ``kill -9``) loses less than a second:
 ``sdi_hw.record.reader`` recovers every completed chunk of a file that was never finished.
+
+A write that fails (a full disk, an I/O error) ends the thread: ``failure`` says so from then
+on (the executive's health watcher faults the run on it: a run goes on only while it is
+recorded), later messages are dropped, and ``close`` raises it. What was written up to the
+last finished chunk reads back.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from typing import Any
 import msgspec
 from mcap.writer import CompressionType, Writer
 
+from sdi_hw.errors import SdiError
 from sdi_hw.record.schemas import CHANNELS, GENERIC
 
 #: Chunk size: small enough that a chunk fills in about a second at the executive's rates.
@@ -27,6 +33,10 @@ FLUSH_PERIOD_S = 0.5
 CLOSE_TIMEOUT_S = 10.0
 
 _STOP = object()
+
+
+class RecordWriteFailed(SdiError):
+    """The run record could not be written on (a full disk, an I/O error)."""
 
 
 def _enc_hook(obj: Any) -> Any:
@@ -53,8 +63,8 @@ class RunRecorder:
         self._thread.start()
 
     def write(self, topic: str, payload: dict[str, Any], log_time_ns: int | None = None) -> None:
-        """Queue one message (never blocks; after ``close`` it is dropped)."""
-        if self._closed:
+        """Queue one message (never blocks; after ``close`` or a failure it is dropped)."""
+        if self._closed or self._error is not None:
             return
         self._q.put((topic, payload, time.time_ns() if log_time_ns is None else log_time_ns))
 
@@ -65,8 +75,17 @@ class RunRecorder:
         self._closed = True
         self._q.put(_STOP)
         self._thread.join(CLOSE_TIMEOUT_S)
-        if self._error is not None:
-            raise RuntimeError(f"run recorder failed: {self._error!r}") from self._error
+        failure = self.failure
+        if failure is not None:
+            raise failure from self._error
+
+    @property
+    def failure(self) -> RecordWriteFailed | None:
+        """Why the record cannot be written on, once a write failed (else None)."""
+        err = self._error
+        if err is None:
+            return None
+        return RecordWriteFailed(f"the run record {self.path} cannot be written: {err}")
 
     def __enter__(self) -> RunRecorder:
         return self
