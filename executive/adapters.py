@@ -47,6 +47,9 @@ class UrArm:
         # Arm.servo_path sends one pose per RTDE state it receives.
         return 1.0 / self.arm.rtde.frequency_hz
 
+    def speed_fraction(self) -> float:
+        return float(self.arm.state().speed_scaling)
+
     async def move_l(self, pose: Pose, speed_m_s: float, accel_m_s2: float) -> Any:
         return await self.arm.move_l(pose, speed_m_s, accel_m_s2)
 

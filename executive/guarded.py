@@ -29,6 +29,7 @@ from sdi_hw.executive.ports import (
     GuardResultLike,
     SubscriptionLike,
     WrenchLike,
+    slowed_by,
 )
 from sdi_hw.executive.trajectory import to_matrix
 
@@ -144,7 +145,8 @@ async def guarded_move(
     async def stage(sub: SubscriptionLike, mm_s: float, travel_mm: float) -> GuardResultLike | None:
         """One stage of the search; None when the arm covered ``travel_mm`` untripped."""
         speed = mm_s / 1e3
-        budget = asyncio.timeout(travel_mm / mm_s + speed / accel_m_s2 + GUARD_SLACK_S)
+        motion_s = (travel_mm / mm_s + speed / accel_m_s2) * slowed_by(arm)
+        budget = asyncio.timeout(motion_s + GUARD_SLACK_S)
         try:
             async with budget:
                 return await arm.move_until(
@@ -220,7 +222,8 @@ async def relieve(
 
     t0 = time.monotonic()
     speed = speed_mm_s / 1e3
-    budget = asyncio.timeout(max_travel_mm / speed_mm_s + speed / accel_m_s2 + GUARD_SLACK_S)
+    motion_s = (max_travel_mm / speed_mm_s + speed / accel_m_s2) * slowed_by(arm)
+    budget = asyncio.timeout(motion_s + GUARD_SLACK_S)
     with subscription(ft) as sub:
         try:
             async with budget:

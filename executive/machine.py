@@ -16,7 +16,7 @@ import asyncio
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, cast
 
 from transitions.extensions.asyncio import AsyncMachine, AsyncTimeout
 from transitions.extensions.states import add_state_features
@@ -26,7 +26,7 @@ from sdi_hw.executive.checks import CheckedRun, checked_run
 from sdi_hw.executive.errors import ArmSafetyStop, ExecutiveError, Fault, StepTimeout
 from sdi_hw.executive.health import HealthWatcher, part_min_width_mm
 from sdi_hw.executive.options import CellOptions
-from sdi_hw.executive.ports import Devices, PlanLike, RunView, force_norm_n
+from sdi_hw.executive.ports import Devices, PlanLike, RunView, force_norm_n, slowed_by
 from sdi_hw.executive.procedure import PHASES, Procedure
 from sdi_hw.executive.states import default_deadlines, machine_definition
 from sdi_hw.executive.telemetry import NullSink, RecordSink, logged, tap_pose, tap_wrench
@@ -139,6 +139,8 @@ class Executive:
         self.scenario, self.plan, self.options = scenario, plan, opt
         self.proc = Procedure(self.devices, scenario, plan, opt, self.sink)
         deadlines = {**default_deadlines(scenario, opt), **(deadlines_s or {})}
+        #: Each phase's deadline at full speed; stretched by the speed slider on entry.
+        self._deadlines = deadlines
         states, trans = machine_definition(deadlines)
         self.machine = _Machine(
             model=self,
@@ -235,11 +237,13 @@ class Executive:
             self._record_plan()
         self.attempts += 1
         if self.state == "idle":
+            self._stretch_deadlines()
             await self.start()
         while True:
             st = self.state
             if st in PHASES:
                 if self._outcome == (st, "ok"):
+                    self._stretch_deadlines()
                     await self.next()
                 elif self._outcome == (st, "error"):
                     await self.fail()
@@ -251,6 +255,7 @@ class Executive:
                 else:
                     await self._wait_settled()
             elif st == "retry":
+                self._stretch_deadlines()
                 await self.resume()
             else:
                 if st in ("aborted", "fault"):
@@ -258,6 +263,14 @@ class Executive:
                 summary = self.summary()
                 self.sink.write("/executive/summary", asdict(summary))
                 return summary
+
+    def _stretch_deadlines(self) -> None:
+        """Before a phase is entered: every phase's deadline by the speed slider now (the
+        pendant's slider at 50 % doubles every motion's time, so the deadline too)."""
+        k = slowed_by(self.raw_devices.arm)
+        for name in PHASES:
+            state = cast(AsyncTimeout, self.machine.get_state(name))  # every phase is one
+            state.timeout = self._deadlines[name] * k
 
     async def _wait_settled(self) -> None:
         try:

@@ -32,7 +32,7 @@ from sdi_hw.executive.errors import (
 )
 from sdi_hw.executive.guarded import GuardTrip, guarded_move, relieve, subscription
 from sdi_hw.executive.options import CellOptions
-from sdi_hw.executive.ports import Devices, PlanLike, WaypointLike, force_norm_n
+from sdi_hw.executive.ports import Devices, PlanLike, WaypointLike, force_norm_n, slowed_by
 from sdi_hw.executive.telemetry import NullSink, RecordSink
 from sdi_hw.executive.trajectory import (
     join_poses,
@@ -164,7 +164,8 @@ class Motion:
         self._check_safety()
         here = np.asarray(self.dev.arm.tcp_pose()[:3], float)
         dist_mm = float(np.linalg.norm(t[:3, 3] - here)) * 1e3
-        budget = dist_mm / speed_mm_s + 2 * speed_mm_s / 1e3 / self.accel_m_s2 + MOTION_MARGIN_S
+        motion_s = dist_mm / speed_mm_s + 2 * speed_mm_s / 1e3 / self.accel_m_s2
+        budget = motion_s * slowed_by(self.dev.arm) + MOTION_MARGIN_S
         await self._within(
             self.dev.arm.move_l(to_ur(t), speed_mm_s / 1e3, self.accel_m_s2),
             budget,
@@ -321,11 +322,12 @@ class Motion:
         )
         poses = join + list(poses)
         planned = float(ts[-1]) + len(join) * period
+        slack = STREAM_TIME_SLACK * slowed_by(self.dev.arm)
         await self._within(
             self.watched(self.dev.arm.servo_path(poses), soft_n),
-            planned * STREAM_TIME_SLACK + MOTION_MARGIN_S,
+            planned * slack + MOTION_MARGIN_S,
             f"{primitive}: servo stream of {len(poses)} poses ({planned:.2f} s planned at "
-            f"{rate_deg_s:g} deg/s; budget x{STREAM_TIME_SLACK:g} + {MOTION_MARGIN_S:g} s)",
+            f"{rate_deg_s:g} deg/s; budget x{slack:g} + {MOTION_MARGIN_S:g} s)",
         )
         self.progress.theta_deg, self.progress.psi_deg = thetas[-1], psis[-1]
         self.progress.seg_t = ()

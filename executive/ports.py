@@ -16,6 +16,8 @@ from typing import Any, Literal, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from sdi_hw.drivers.ur.arm import MIN_SPEED_FRACTION
+from sdi_hw.errors import SdiError
 from sdi_hw.geometry import TaskFrame
 
 Pose = Sequence[float]
@@ -121,6 +123,11 @@ class ArmPort(Protocol):
         """``servo_path`` takes one pose per this period (the RTDE state period)."""
         ...
 
+    def speed_fraction(self) -> float:
+        """How fast the controller runs motions now, 0..1 (the pendant's speed slider, RTDE
+        ``speed_scaling``): the executive's motion budgets and state deadlines stretch by it."""
+        ...
+
     async def move_l(self, pose: Pose, speed_m_s: float, accel_m_s2: float) -> Any:
         """Linear move to ``pose``; returns when the arm has arrived (raises on a fault)."""
         ...
@@ -147,6 +154,17 @@ class ArmPort(Protocol):
     async def stop(self, decel_m_s2: float) -> Any:
         """Decelerate to rest now (returns when the controller has taken the stop)."""
         ...
+
+
+def slowed_by(arm: ArmPort) -> float:
+    """How much longer than planned a motion takes now (≥ 1): the controller's speed slider.
+    1 when the arm has no fresh state to tell (the motion itself then fails on the link)."""
+    try:
+        fraction = float(arm.speed_fraction())
+    except SdiError:
+        return 1.0
+    # The driver's floor (x20): below it (a paused program reads 0) budgets stay those of 5 %.
+    return 1.0 / min(1.0, max(fraction, MIN_SPEED_FRACTION))
 
 
 # --- gripper ----------------------------------------------------------------------------------

@@ -91,6 +91,9 @@ class LoggedArm:
     def servo_period_s(self) -> float:
         return self._inner.servo_period_s
 
+    def speed_fraction(self) -> float:
+        return self._inner.speed_fraction()
+
     async def move_l(self, pose: Pose, speed_m_s: float, accel_m_s2: float) -> Any:
         self._cmd("move_l", pose=_floats(pose), speed_m_s=speed_m_s, accel_m_s2=accel_m_s2)
         return await self._inner.move_l(pose, speed_m_s, accel_m_s2)

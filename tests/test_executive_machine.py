@@ -237,6 +237,17 @@ async def test_state_deadline_fires_a_fault():
     assert summary.fault["kind"] == "StepTimeout" and "0.1 s" in summary.fault["error"]
 
 
+async def test_state_deadlines_stretch_with_the_speed_slider():
+    # The pendant's slider at 25 %: every motion takes four times as long, so does the
+    # deadline (read on each phase's entry).
+    _sc, cell, _sink, ex = setup("card", deadlines_s={"approach": 0.05})
+    ex.raw_devices.arm.speed_slider = 0.25
+    cell.block_from = "approach"
+    summary = await run(ex)
+    assert summary.stopped_in == "approach" and summary.fault["kind"] == "StepTimeout"
+    assert "deadline of 0.2 s" in summary.fault["error"], summary.fault["error"]
+
+
 async def test_protective_stop_faults_and_blocks_retry():
     _sc, cell, _sink, ex = setup("card")
     orig = cell.on_state

@@ -31,3 +31,22 @@ async def test_a_servo_stream_past_its_budget_is_a_motion_timeout_naming_it(monk
     err = summary.fault["error"]
     assert err.startswith("tilt: servo stream of ") and "not done after" in err
     assert "planned at" in err and "TCP at (" in err
+
+
+async def test_the_speed_slider_stretches_a_motion_budget(monkeypatch):
+    # The same budget as above (1/100 of the plan, the double 10x faster than planned) with
+    # the pendant's slider at 5 %: stretched x20, the stream is within it and the run ends.
+    sc = load_scenario("card")
+    cell = default_cell(sc)
+    monkeypatch.setattr(motion, "STREAM_TIME_SLACK", 0.01)
+    monkeypatch.setattr(motion, "MOTION_MARGIN_S", 0.0)
+    devices = devices_for(cell)
+    devices.arm.speed_slider = 0.05
+    ex = Executive(devices, sc, plan_for(sc), sink=ListSink(cell))
+    try:
+        async with asyncio.timeout(60.0):
+            summary = await ex.run()
+    finally:
+        await ex.close()
+    assert summary.fault is None or summary.fault["kind"] != "MotionTimeout", summary.fault
+    assert summary.stopped_in != "tilt"

@@ -198,6 +198,25 @@ async def test_move_until_not_tripped(arm: Arm) -> None:
     assert arm.tcp_pose()[2] < z0 - 0.005
 
 
+@pytest.mark.parametrize("slider", [1.0, 0.5])
+async def test_move_until_not_tripped_covers_its_distance_whatever_the_slider(
+    ctrl: FakeURController, arm: Arm, slider: float
+) -> None:
+    # The pendant's slider at 50 % halves the speedl's speed: the guard still searches its
+    # whole distance (the speedl's time stretches), and no further.
+    async def never() -> AsyncIterator[float]:
+        while True:
+            await asyncio.sleep(0.01)
+            yield 0.0
+
+    ctrl.faults.speed_slider(slider)
+    await arm.rtde.wait_for(lambda s: s["speed_scaling"] == slider, WAIT)
+    z0 = arm.tcp_pose()[2]
+    with pytest.raises(GuardNotTripped):
+        await arm.move_until([0, 0, -1], 0.05, never(), lambda f: f > 1, max_distance_m=0.02)
+    assert z0 - arm.tcp_pose()[2] == pytest.approx(0.02, abs=0.002)
+
+
 async def test_watchdog_stops_the_arm_when_the_client_goes_quiet(
     ctrl: FakeURController, arm: Arm
 ) -> None:

@@ -52,6 +52,9 @@ from sdi_hw.errors import GuardNotTripped
 #: stop(): waiting for the arm to be at rest after the stop command (decelerating from 3 m/s at
 #: 3 m/s² takes 1 s; a guarded move stops from far less).
 STOP_TIMEOUT_S = 3.0
+#: The slowest speed slider a guarded move's time stretches for (x20); below it (a paused
+#: program reads 0) the speedl keeps the time of 5 % and the guard may end short.
+MIN_SPEED_FRACTION = 0.05
 #: Longest time a short, non-motion command (set_tcp, payload, idle) may take.
 QUICK_TIMEOUT_S = 1.0
 #: A state older than this is stale (reading it is refused). Well above a loaded machine's
@@ -228,6 +231,11 @@ class Arm:
     def tcp_speed(self) -> np.ndarray:
         return self.state().tcp_speed
 
+    def speed_fraction(self) -> float:
+        """How fast the controller runs motions now, 0..1: the pendant's speed slider (RTDE
+        ``speed_scaling``, which also dips while the controller limits a trajectory)."""
+        return float(self.state().speed_scaling)
+
     def joints(self) -> np.ndarray:
         return self.state().joints
 
@@ -354,18 +362,27 @@ class Arm:
         """
         twist, t = self.limits.guard(direction, speed_m_s, max_distance_m)
         xd, a, t = self._check_speedl(twist, accel_m_s2, t, guarded=True)
+        start = self.tcp_pose()[:3]
+        # The pendant's slider scales the speedl's speed, not its time: at 50 % the distance
+        # needs twice the time. The distance stays the bound: a slider raised mid-move is
+        # stopped there by the guard below, not by the speedl's end.
+        t *= 1.0 / min(1.0, max(self.speed_fraction(), MIN_SPEED_FRACTION))
         await self.program.ready()
         seq = self.program.send(mb.speedl(xd, a, t))
 
         async def guard() -> tuple[T, float, np.ndarray]:
             async for sample in samples:
+                latest = self.rtde.latest
+                pose = np.array(latest["actual_TCP_pose"]) if latest else np.full(6, np.nan)
                 if condition(sample):
                     self.stop_now(decel_m_s2)
-                    tripped_at = time.monotonic()
-                    latest = self.rtde.latest
-                    pose = np.array(latest["actual_TCP_pose"]) if latest else np.full(6, np.nan)
-                    return sample, tripped_at, pose
-            raise GuardNotTripped("the sample stream ended before the condition held")
+                    return sample, time.monotonic(), pose
+                if float(np.linalg.norm(pose[:3] - start)) >= max_distance_m:
+                    self.stop_now(decel_m_s2)
+                    break
+            else:
+                raise GuardNotTripped("the sample stream ended before the condition held")
+            raise GuardNotTripped(f"moved {max_distance_m} m without the condition holding")
 
         guard_task = asyncio.create_task(guard(), name="ur-guard")
         watch_task = asyncio.create_task(

@@ -170,6 +170,12 @@ class ArmDouble:
     def servo_period_s(self) -> float:
         return 0.008
 
+    #: The pendant's speed slider (a test sets it); the double's motions do not slow by it.
+    speed_slider = 1.0
+
+    def speed_fraction(self) -> float:
+        return self.speed_slider
+
     async def move_until(
         self, direction, speed_m_s, samples, condition, *, max_distance_m, accel_m_s2
     ) -> SimpleNamespace:
