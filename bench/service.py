@@ -81,9 +81,12 @@ def stats_ms(xs: list[float]) -> dict[str, Any]:
 
 
 class Bench:
-    def __init__(self, folder: Path, schedule: tuple[str, ...] = SCHEDULE) -> None:
+    def __init__(
+        self, folder: Path, schedule: tuple[str, ...] = SCHEDULE, rt_priority: int | None = None
+    ) -> None:
         self.folder = folder
         self.schedule = schedule
+        self.rt_priority = rt_priority
         self.sock = folder / "control.sock"
         self.proc: asyncio.subprocess.Process | None = None
         self.client: Client | None = None
@@ -101,6 +104,7 @@ class Bench:
             SCENARIO,
             "--socket",
             str(self.sock),
+            *([] if self.rt_priority is None else ["--rt-priority", str(self.rt_priority)]),
             cwd=self.folder,
             stdin=asyncio.subprocess.DEVNULL,
             stdout=asyncio.subprocess.DEVNULL,
@@ -304,11 +308,14 @@ def decels(folder: Path) -> list[float]:
 
 
 async def main(
-    quick: bool = False, runs: int | None = None, only: str | None = None
+    quick: bool = False,
+    runs: int | None = None,
+    only: str | None = None,
+    rt_priority: int | None = None,
 ) -> dict[str, Any]:
     runs = runs or (1 if quick else 3)
     with tempfile.TemporaryDirectory(prefix="bench-service-") as tmp:
-        b = Bench(Path(tmp), SCHEDULE[:2] if quick else SCHEDULE)
+        b = Bench(Path(tmp), SCHEDULE[:2] if quick else SCHEDULE, rt_priority)
         t_start, load_start = time.monotonic(), os.getloadavg()
         procs: list[asyncio.subprocess.Process] = []
         try:
@@ -344,6 +351,7 @@ async def main(
         "machine": machine(),
         "loadavg_at_start": [round(x, 2) for x in load_start],
         "scenario": SCENARIO,
+        "rt_priority": rt_priority,
         "goals": GOALS,
         **abort_sections(b.aborts, attached),
         "status": {
@@ -429,6 +437,45 @@ def table(r: dict[str, Any]) -> str:
     )
 
 
+def side_by_side(normal: dict[str, Any], rt: dict[str, Any], priority: int) -> str:
+    """The figures at normal priority and at SCHED_FIFO ``priority``, one row each."""
+
+    def row(what: str, goal: str, key: Any) -> str:
+        return f"| {what} | {goal} | {key(normal)} | {key(rt)} |"
+
+    def ms(sec: dict[str, Any]) -> str:
+        return f"median {sec['median']} ms, p99 {sec['p99']} ms (n = {sec['n']})"
+
+    return "\n".join(
+        [
+            f"| figure | goal | normal priority | SCHED_FIFO {priority} |",
+            "|---|---|---|---|",
+            row(
+                "abort from another process → decelerating",
+                "p99 ≤ 10 ms",
+                lambda r: ms(r["abort"]),
+            ),
+            row(
+                "… write → the service has read it",
+                "",
+                lambda r: ms(r["abort"]["split_ms"]["to_service_read"]),
+            ),
+            row(
+                "… read → decelerating",
+                "",
+                lambda r: ms(r["abort"]["split_ms"]["service_read_to_decel"]),
+            ),
+            row("`sdi status` round trip while a run streams", "≤ 5 ms", lambda r: ms(r["status"])),
+            row(
+                "the service idle, every device connected",
+                "≤ 3 % of a core",
+                lambda r: f"{r['idle']['cpu_pct_of_a_core']} %",
+            ),
+            row("runs that faulted on their own", "none", lambda r: len(r["runs_faulted"])),
+        ]
+    )
+
+
 def parse_args() -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="one short run per section, no file")
@@ -438,6 +485,13 @@ def parse_args() -> argparse.Namespace:
         "--only", choices=["abort"], default=None, help="only the abort section (and status)"
     )
     ap.add_argument("--out", type=Path, default=RESULTS, help="where the JSON goes")
+    ap.add_argument(
+        "--rt-priority",
+        type=int,
+        metavar="N",
+        help="also the same with `sdi service --rt-priority N` (the service's loop and the "
+        "simulated cell's at SCHED_FIFO N), after the normal run: both side by side",
+    )
     return ap.parse_args()
 
 
@@ -446,6 +500,17 @@ if __name__ == "__main__":
     if args.summarize:  # the figures again from the saved rows
         results = json.loads(args.out.read_text())
         results.update(abort_sections(results["aborts"], results["watchers"]["attached"]))
+    elif args.rt_priority is not None:  # both, one after the other, side by side
+        normal = asyncio.run(main(args.quick, args.runs, args.only))
+        rt = asyncio.run(main(args.quick, args.runs, args.only, args.rt_priority))
+        normal["table_md"], rt["table_md"] = table(normal), table(rt)
+        results = {"benchmark": "service", "normal": normal, "realtime": rt}
+        results["table_md"] = side_by_side(normal, rt, args.rt_priority)
+        if not args.quick:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(json.dumps(results, indent=2) + "\n")
+        print(results["table_md"])
+        raise SystemExit(0)
     else:
         results = asyncio.run(main(args.quick, args.runs, args.only))
     results["table_md"] = table(results)

@@ -19,6 +19,7 @@ from sdi_hw.fakes.variation import Variation
 from sdi_hw.gc_pauses import freeze_setup_heap
 from sdi_hw.geometry import matrix_to_pose
 from sdi_hw.output import emit_json, progress
+from sdi_hw.realtime import add_rt_priority, loop_thread_realtime
 from sdi_hw.threads import share_gil_for_realtime
 
 HELP = "start the simulated cell: every device fake around one MuJoCo world"
@@ -43,6 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser, name: str = "sim") -> None:
         "--config-out", help="write the drivers' cell configuration for these endpoints here"
     )
     parser.add_argument("--json", action="store_true", help="print the endpoints as one JSON line")
+    add_rt_priority(parser, "the simulated cell's event loop (the fake controller's cycle)")
     parser.add_argument(
         "--stable-serial-paths",
         action="store_true",
@@ -161,4 +163,6 @@ def run(args: argparse.Namespace) -> int:
     )
     share_gil_for_realtime()  # the stepper thread must not hold the controller's cycle back
     freeze_setup_heap()  # before the world's thread and the 500 Hz cycle start
+    if args.rt_priority is not None:  # the loop's thread: the fake controller's cycle
+        loop_thread_realtime(args.rt_priority)
     return asyncio.run(serve(cell, args.json, args.config_out, args.truth_out, args.final_out))

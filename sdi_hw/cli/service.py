@@ -2,7 +2,7 @@
 
 ```
 sdi service (--config cell.toml | --sim [--scenario NAME]) [--socket PATH] [--group G]
-            [--log-level L]
+            [--log-level L] [--rt-priority N]
 ```
 
 - ``--config cell.toml``: the real devices that file names; the cell is held (a second
@@ -12,6 +12,8 @@ sdi service (--config cell.toml | --sim [--scenario NAME]) [--socket PATH] [--gr
   ``$RUNTIME_DIRECTORY/control.sock``, ``/run/sdi-hw/control.sock``,
   ``$XDG_RUNTIME_DIR/sdi-hw/control.sock``); ``--group``: the socket's group (mode 0660).
 - ``--log-level``: DEBUG, INFO (default), WARNING, ERROR.
+- ``--rt-priority N``: the event loop's thread at ``SCHED_FIFO`` priority N (1-20; the unit's
+  ``LimitRTPRIO``); with ``--sim`` the simulated cell's loop too (``sdi_hw.realtime``).
 
 Run records go to ``$STATE_DIRECTORY`` under systemd, else the cell file's ``records_dir``
 (``runs`` with ``--sim``). Nothing moves until a ``start`` arrives. See ``docs/service.md``.
@@ -24,6 +26,7 @@ import sys
 from pathlib import Path
 
 from sdi_hw.logs import LEVELS, configure
+from sdi_hw.realtime import add_rt_priority
 from sdi_hw.service.paths import listen_path, records_dir
 from sdi_hw.service.runner import RunnerFactory, ServiceOptions
 
@@ -43,6 +46,7 @@ def add_arguments(p: argparse.ArgumentParser, name: str = "service") -> None:
         choices=LEVELS,
         help="log level (default: INFO)",
     )
+    add_rt_priority(p, "the service's event loop (with --sim: the simulated cell's too)")
 
 
 def options_from_args(args: argparse.Namespace) -> tuple[ServiceOptions, str | None]:
@@ -67,6 +71,7 @@ def options_from_args(args: argparse.Namespace) -> tuple[ServiceOptions, str | N
         sim=bool(args.sim),
         scenario=args.scenario,
         records_dir=records_dir(cell_records, config),
+        rt_priority=args.rt_priority,
     )
     return options, level
 

@@ -63,7 +63,7 @@ class CellServiceRunner:
 
     def __init__(self, options: ServiceOptions) -> None:
         self.options = options
-        self.sim = SimHost(options.records_dir) if options.sim else None
+        self.sim = SimHost(options.records_dir, options.rt_priority) if options.sim else None
         self.links: CellLinks | None = None
         self.cell_options: CellOptions = run_options()
         self.scenario = "card"

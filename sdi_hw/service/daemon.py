@@ -24,6 +24,7 @@ from typing import Any
 from sdi_hw.errors import SdiError
 from sdi_hw.gc_pauses import freeze_setup_heap
 from sdi_hw.logs import event
+from sdi_hw.realtime import loop_thread_realtime
 from sdi_hw.service.lock import hold_cell
 from sdi_hw.service.notify import Notifier
 from sdi_hw.service.runner import CellRunner, RunnerFactory, ServiceOptions, StartingRunner
@@ -80,6 +81,8 @@ class Daemon:
 
     async def run(self) -> int:
         loop = asyncio.get_running_loop()
+        if self.options.rt_priority is not None:
+            loop_thread_realtime(self.options.rt_priority)
         self._main = asyncio.current_task()
         for sig in (signal.SIGTERM, signal.SIGINT):
             loop.add_signal_handler(sig, self._on_signal, sig)

@@ -96,6 +96,9 @@ class ServiceOptions:
     scenario: str | None
     #: Where run records go (``paths.records_dir``).
     records_dir: Path
+    #: The event loop's thread at this ``SCHED_FIFO`` priority (``--rt-priority``; with
+    #: ``sim`` the simulated cell's loop too, as a real controller's); None: normal.
+    rt_priority: int | None = None
 
 
 #: Builds the runner for the options; entering it tries every device.

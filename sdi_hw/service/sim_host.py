@@ -32,8 +32,9 @@ Views = Mapping[str, Sequence[float]]
 class SimHost:
     """The simulated cell's child process, rebuilt per scenario; files in ``records_dir/sim``."""
 
-    def __init__(self, records_dir: Path) -> None:
+    def __init__(self, records_dir: Path, rt_priority: int | None = None) -> None:
         self.folder = Path(records_dir) / "sim"
+        self.rt_priority = rt_priority
         self.child: SimChild | None = None
         #: A run has used this child (its part is no longer in its holder).
         self.used = False
@@ -67,7 +68,11 @@ class SimHost:
             log_path=stem.with_suffix(".log"),
             # The ground truth also written by the child itself: it survives this process's
             # exit at once (a second signal), when no one reads the child's stdout.
-            extra_args=["--final-out", str(stem.with_suffix(".json"))],
+            extra_args=[
+                "--final-out",
+                str(stem.with_suffix(".json")),
+                *([] if self.rt_priority is None else ["--rt-priority", str(self.rt_priority)]),
+            ],
         )
         self.child, self._stem, self.used = child, stem, False
         await child.start()
