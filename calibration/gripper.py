@@ -11,6 +11,13 @@ the line ``opening = open_mm − mm_per_count · count`` (``stroke_fit``). Needs
 tcp`` first (refused otherwise): a TCP off by 1 mm along the tool would shift every opening by
 about 0.5 mm.
 
+The touches tilted about x are made with the fingers at the first width's count and fitted
+with that count's reach (``measure_touches``): from a start that does not point quite straight
+down the tool's x axis dips a little in them too. With their reach taken as nothing (they
+came first, the fingers wide open, in no count's group) the table's height came out R₂₀ · a
+off and every opening 4 R₂₀ · a (tilts of 30° about y), with no residual to show it: on issue
+15's seed 1, the camera's calibrations having left the tool ~0.8° off, the line was 3 mm short.
+
 What it writes (``file_updates``): ``[gripper] stroke_calibration``, the line at the model's
 open and closed end stops (the driver's ``StrokeMap``: every width the executive asks for, and
 every width the driver reports, goes through it), and its id in ``[calibration]``.
@@ -19,7 +26,7 @@ every width the driver reports, goes through it), and its id in ``[calibration]`
 from __future__ import annotations
 
 import contextlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -126,11 +133,8 @@ async def calibrate_gripper(
         y_tilts = [Tilt("y", d) for d in (opts.y_deg, -opts.y_deg)]
         toucher.top_z = toucher.top_for(x_tilts + y_tilts, max_reach_m(cfg), b)
         await motion.confirm_or_stop(confirm, statement(toucher, x_tilts, opts))
-        touches, tilts = await _measure(toucher, gripper, x_tilts, opts, b, pad, say)
-    fit = fit_touches(touches, b, known_tcp_z_m=cfg.ur.tcp[2])
-    groups = sorted(g for g in fit.reach_x_m if g is not None)
-    openings = [2 * (fit.reach_x_m[g] - pad) * 1000 for g in groups]
-    line = fit_stroke(groups, openings)
+        touches, tilts = await measure_touches(toucher, gripper, x_tilts, opts, b, pad, say)
+    fit, openings, line = fit_openings(touches, b, pad, cfg.ur.tcp[2])
     cal_id = new_id("gripper")
     record, png = record_paths(out_dir, cal_id)
     spec = cfg.gripper.model_spec
@@ -142,13 +146,24 @@ async def calibrate_gripper(
         fit, labels, png, f"sdi calibrate gripper: {cal_id}", (line.counts, line.residuals_mm)
     )
     body = record_body(fit, touches, labels, png)
-    body.update(line.to_json(), openings_mm=dict(zip(map(str, groups), openings, strict=True)))
+    body.update(line.to_json(), openings_mm={str(c): mm for c, mm in openings.items()})
     write_record(record, cal_id, "gripper", body)
     say(
         f"stroke: {line.open_mm:.3f} mm at count 0, {line.mm_per_count:.5f} mm per count; "
         f"record {record}"
     )
     return cal
+
+
+def fit_openings(
+    touches: list[Touch], b: float, pad: float, tcp_z_m: float
+) -> tuple[TouchFit, dict[int, float], StrokeFit]:
+    """The touch fit (t_z known), the opening at each count (mm: twice the reach less two
+    pads' thickness) and the line through them."""
+    fit = fit_touches(touches, b, known_tcp_z_m=tcp_z_m)
+    counts = sorted(g for g in fit.reach_x_m if g is not None)
+    openings = {c: 2 * (fit.reach_x_m[c] - pad) * 1000 for c in counts}
+    return fit, openings, fit_stroke(counts, list(openings.values()))
 
 
 def statement(toucher: Toucher, x_tilts: list[Tilt], opts: GripperOptions) -> str:
@@ -166,7 +181,7 @@ def statement(toucher: Toucher, x_tilts: list[Tilt], opts: GripperOptions) -> st
     )
 
 
-async def _measure(
+async def measure_touches(
     toucher: Toucher,
     gripper: Gripper,
     x_tilts: list[Tilt],
@@ -175,16 +190,15 @@ async def _measure(
     pad: float,
     say: Say,
 ) -> tuple[list[Touch], list[Tilt]]:
+    """The surface, then at each of ``opts.widths_mm`` (the fingers moved up at the top) the
+    touches tilted both ways about y, at the first also those of ``x_tilts``, each tagged with
+    the count the 2F reports (the module's docstring); the touches and their tilts."""
     touches: list[Touch] = []
     done: list[Tilt] = []
-    reach = max(opts.widths_mm) / 2000 + pad
     try:
         await toucher.find_surface()
-        for tilt in x_tilts:
-            say(f"touch: tilted {tilt.deg:+.0f} deg about x")
-            touches.append(await toucher.touch(tilt, reach, b))
-            done.append(tilt)
-        for w in opts.widths_mm:
+        await toucher.up_to_top()  # the fingers move only up there
+        for i, w in enumerate(opts.widths_mm):
             moved = await _move_fingers(gripper, w, say)
             if moved.outcome != "reached":
                 raise CalibrationRefused(
@@ -192,6 +206,12 @@ async def _measure(
                     f"{moved.position_count}): is something between them?"
                 )
             count = moved.position_count
+            # The x tilts at the first count, fitted with its reach (the module's docstring).
+            for x_tilt in x_tilts if i == 0 else []:
+                at = replace(x_tilt, group=count)
+                say(f"count {count} (about {w:g} mm): tilted {at.deg:+.0f} deg about x")
+                touches.append(await toucher.touch(at, w / 2000 + pad, b))
+                done.append(at)
             for d in (opts.y_deg, -opts.y_deg):
                 tilt = Tilt("y", d, count)
                 say(f"count {count} (about {w:g} mm): tilted {d:+.0f} deg about y")

@@ -211,6 +211,10 @@ class Toucher:
         await self._move(high)
         return touch
 
+    async def up_to_top(self) -> None:
+        """Straight up to the top height, the orientation kept (where the fingers may move)."""
+        await self._up_to(self.top_z)
+
     async def back_to_start(self) -> None:
         """Up to the top with the start orientation, then down to the start."""
         high = list(self.start)

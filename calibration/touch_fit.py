@@ -12,8 +12,12 @@ touches a level surface at height ``d`` first is its lowest corner, so at contac
 
 linear in (t, d, a). Tilts about the tool's x axis (R₂₀ = 0) give t_y (their sign) and,
 from two tilt sizes, t_z and d; tilts about its y axis give t_x (their sign) and ``a`` (one
-``a`` per gripper opening: ``group``). Every touch touches with an edge, so the surface's give
-at the contact force is alike for all and goes into ``d``. The checks (``CalibrationRefused``,
+``a`` per gripper opening: ``group``). Every touch is fitted with its group's ``a``, those
+tilted about x too: from a start not quite pointing down R₂₀ is small there but not zero,
+and an ``a`` taken as nothing would move d by R₂₀ a (0.7 mm at 0.8° and a = 50 mm) and every
+reach by twice that (tilts of 30°), with no residual to show it; so every group needs
+touches tilted about y both ways. Every touch touches with an edge, so the surface's give at
+the contact force is alike for all and goes into ``d``. The checks (``CalibrationRefused``,
 naming what is missing): each unknown seen by tilts of both signs, a well-conditioned design,
 and after dropping outlier touches still enough of them.
 """
@@ -148,7 +152,7 @@ def _solve(
     touches: Sequence[Touch], b_m: float, known_tz_m: float | None
 ) -> tuple[Array, Array, float, tuple[float, ...], list[int | None]]:
     _check_coverage(touches, known_tz_m is not None)
-    groups = sorted({t.group for t in touches if abs(t.tilt_xy[0]) > _min_tilt()}, key=str)
+    groups = sorted({t.group for t in touches}, key=str)
     rows, rhs = [], []
     for t in touches:
         r20, r21 = t.tilt_xy
@@ -208,7 +212,7 @@ def _check_coverage(touches: Sequence[Touch], tz_known: bool) -> None:
             "no touches tilted about the tool's y axis: t_x and the fingers' reach are not "
             "determined"
         )
-    for g in tilted_y:
+    for g in sorted({t.group for t in touches}, key=str):
         about_y = [t.tilt_xy[0] for t in touches if t.group == g and abs(t.tilt_xy[0]) > s]
         if not (any(v > 0 for v in about_y) and any(v < 0 for v in about_y)):
             where = "" if g is None else f" at count {g}"
