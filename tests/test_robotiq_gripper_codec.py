@@ -102,6 +102,24 @@ def test_calibrated_stroke_is_piecewise_linear():
         StrokeMap([(5, 10.0)])
 
 
+def test_a_width_the_calibrated_fingers_cannot_reach_goes_to_the_end_stop():
+    """A calibrated line whose fingertips stay 1.5 mm apart at the closed stop (issue 15's
+    seed 1): "closed" (0 mm, what the executive asks for) is the closed stop's count, and a
+    width of the datasheet's stroke past the line's open end is the open stop's; widths off
+    the datasheet's stroke are still refused."""
+    spec = GRIPPER_MODELS["2F-85"]
+    m = StrokeMap.for_model(spec, [(3, 84.7), (230, 1.49)])
+    assert m.to_count(0.0) == spec.closed_count
+    assert m.to_count(1.49) == spec.closed_count
+    assert m.to_count(85.0) == spec.open_count
+    assert m.to_count(20.0) == round(3 + (84.7 - 20.0) / (84.7 - 1.49) * 227)
+    wide = StrokeMap.for_model(spec, [(3, 85.4), (230, -1.4)])
+    assert wide.to_count(85.4) == spec.open_count  # the line's own range stays commandable
+    for bad in (-0.5, 85.5):
+        with pytest.raises(E.GripperCommandError):
+            m.to_count(bad)
+
+
 def test_speed_and_force_bytes_per_model():
     s85, s140 = GRIPPER_MODELS["2F-85"], GRIPPER_MODELS["2F-140"]
     assert speed_byte(s85, 20.0) == 0 and speed_byte(s85, 150.0) == 255

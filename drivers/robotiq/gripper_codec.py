@@ -121,9 +121,19 @@ class StrokeMap:
 
     The linkage makes the real curve only roughly linear (spec §2.8), so calibration may give
     several points; with none, the model's nominal two-point mapping is used.
+
+    ``commandable_mm``: the widths a caller may ask for (default: the points' own range). A
+    width in it that the fingers cannot reach goes to the nearer end stop: :meth:`for_model`
+    takes the model's datasheet stroke (0 mm to ``stroke_mm``), so "closed" (0 mm) on a 2F
+    whose calibrated line ends 1.6 mm apart at the closed stop is that stop's count, not a
+    refusal.
     """
 
-    def __init__(self, points: list[tuple[int, float]]) -> None:
+    def __init__(
+        self,
+        points: list[tuple[int, float]],
+        commandable_mm: tuple[float, float] | None = None,
+    ) -> None:
         if len(points) < 2:
             raise ValueError("a stroke map needs at least two (count, mm) points")
         pts = sorted((int(c), float(mm)) for c, mm in points)
@@ -135,10 +145,13 @@ class StrokeMap:
             )
         self._counts = counts
         self._mms = mms
+        lo, hi = commandable_mm if commandable_mm is not None else (mms[-1], mms[0])
+        self._commandable = (min(float(lo), float(mms[-1])), max(float(hi), float(mms[0])))
 
     @classmethod
     def for_model(cls, spec: GripperModelSpec, calibration: list[tuple[int, float]] | None = None):
-        return cls(list(calibration) if calibration else spec.nominal_stroke())
+        points = list(calibration) if calibration else spec.nominal_stroke()
+        return cls(points, commandable_mm=(0.0, spec.stroke_mm))
 
     @property
     def max_mm(self) -> float:
@@ -152,10 +165,12 @@ class StrokeMap:
         return float(np.interp(count, self._counts, self._mms))
 
     def to_count(self, mm: float) -> int:
-        """The count for an opening (reversed arrays because np.interp wants rising x)."""
-        if not self.min_mm - 1e-9 <= mm <= self.max_mm + 1e-9:
+        """The count for an opening, an unreachable but commandable one at the nearer end stop
+        (the class's docstring; reversed arrays because np.interp wants rising x)."""
+        lo, hi = self._commandable
+        if not lo - 1e-9 <= mm <= hi + 1e-9:
             raise GripperCommandError(
-                f"width {mm:.2f} mm is outside the stroke {self.min_mm:.1f}..{self.max_mm:.1f} mm"
+                f"width {mm:.2f} mm is outside the stroke {lo:.1f}..{hi:.1f} mm"
             )
         return round(float(np.interp(mm, self._mms[::-1], self._counts[::-1])))
 
