@@ -239,7 +239,12 @@ class Bench:
             if i < len(self.schedule) - 1:
                 await asyncio.sleep(0.5)
                 await self.until(lambda r: r.arm == "stopped", "at rest")
-                await self.client.request(p.Retry())
+                try:
+                    await self.client.request(p.Retry())
+                except ErrorReply as exc:  # a device down for a moment (its reconnect): once more
+                    self.faults.append(f"retry refused: {exc.reason}")
+                    await self.all_up()
+                    await self.client.request(p.Retry())
         run = (await self.status(timed=False)).cell.run
         if run is not None and not run.ended:  # the schedule is over, the run not: end it
             await self.abort_raw()
@@ -444,7 +449,8 @@ def side_by_side(normal: dict[str, Any], rt: dict[str, Any], priority: int) -> s
         return f"| {what} | {goal} | {key(normal)} | {key(rt)} |"
 
     def ms(sec: dict[str, Any]) -> str:
-        return f"median {sec['median']} ms, p99 {sec['p99']} ms (n = {sec['n']})"
+        med, p99 = (abs(v) if v == 0 else v for v in (sec["median"], sec["p99"]))  # no "-0.0"
+        return f"median {med} ms, p99 {p99} ms (n = {sec['n']})"
 
     return "\n".join(
         [
@@ -465,7 +471,18 @@ def side_by_side(normal: dict[str, Any], rt: dict[str, Any], priority: int) -> s
                 "",
                 lambda r: ms(r["abort"]["split_ms"]["service_read_to_decel"]),
             ),
+            row("`sdi abort` launched → decelerating", "—", lambda r: ms(r["cli"])),
             row("`sdi status` round trip while a run streams", "≤ 5 ms", lambda r: ms(r["status"])),
+            row(
+                f"{WATCHERS} `sdi status --watch` attached: change of the abort latency",
+                "< 1 ms",
+                lambda r: (
+                    "not run"
+                    if r["watchers"]["delta_ms"]["median"] is None
+                    else f"median {r['watchers']['delta_ms']['median']:+} ms, "
+                    f"p99 {r['watchers']['delta_ms']['p99']:+} ms"
+                ),
+            ),
             row(
                 "the service idle, every device connected",
                 "≤ 3 % of a core",
