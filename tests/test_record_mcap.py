@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from sdi_hw.record import RunRecorder, read_record
+from sdi_hw.record import RecordWriteFailed, RunRecorder, read_record
 from sdi_hw.record.schemas import CHANNELS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -77,7 +77,7 @@ def test_write_does_not_block_and_is_dropped_after_close(tmp_path):
 def test_writer_errors_surface_on_close(tmp_path):
     rec = RunRecorder(tmp_path / "bad.mcap")
     rec.write("/log", {"message": object()})
-    with pytest.raises(RuntimeError, match="run recorder failed"):
+    with pytest.raises(RecordWriteFailed, match="cannot be written"):
         rec.close()
 
 

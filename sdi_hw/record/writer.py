@@ -22,7 +22,7 @@ from typing import Any
 import msgspec
 from mcap.writer import CompressionType, Writer
 
-from sdi_hw.errors import SdiError
+from sdi_hw.record.errors import RecordWriteFailed
 from sdi_hw.record.schemas import CHANNELS, GENERIC
 
 #: Chunk size: small enough that a chunk fills in about a second at the executive's rates.
@@ -33,10 +33,6 @@ FLUSH_PERIOD_S = 0.5
 CLOSE_TIMEOUT_S = 10.0
 
 _STOP = object()
-
-
-class RecordWriteFailed(SdiError):
-    """The run record could not be written on (a full disk, an I/O error)."""
 
 
 def _enc_hook(obj: Any) -> Any:
