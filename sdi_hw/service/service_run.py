@@ -82,7 +82,13 @@ class ServiceRun:
             return self.summary.state
         if self.error is not None:
             return "fault"
-        return "idle" if self.ex is None else self.ex.state
+        if self.ex is None:
+            return "idle"
+        if self.ex.state in FINAL:
+            # Over, its record still closing: it has ended once the record is complete (a
+            # client of `--wait` reads it at once), so until then it is in its last phase.
+            return PHASES[-1]
+        return self.ex.state
 
     @property
     def going(self) -> bool:
