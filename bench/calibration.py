@@ -184,13 +184,12 @@ async def _touch_row(seed: int, scenario: str) -> dict[str, Any]:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--procedure", choices=("ft", "touch"), default="ft")
+    p.add_argument("--procedure", choices=("ft", "touch", "vision"), default="ft")
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     p.add_argument("--poses", type=int, default=8)
     p.add_argument("--samples", type=int, default=100)
     p.add_argument("--scenario", default="card")
     p.add_argument("--out", type=Path, default=RESULTS)
-    p.add_argument("--procedure", choices=("ft", "vision"), default="ft")
     calibration_vision.add_arguments(p)
     args = p.parse_args()
     if args.procedure == "vision":
