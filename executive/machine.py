@@ -28,7 +28,12 @@ from sdi_hw.executive.health import HealthWatcher, part_min_width_mm
 from sdi_hw.executive.options import CellOptions
 from sdi_hw.executive.ports import Devices, PlanLike, RunView, force_norm_n, slowed_by
 from sdi_hw.executive.procedure import PHASES, Procedure
-from sdi_hw.executive.states import default_deadlines, machine_definition
+from sdi_hw.executive.states import (
+    RESUME_FROM,
+    RETREAT_SAFE,
+    default_deadlines,
+    machine_definition,
+)
 from sdi_hw.executive.telemetry import NullSink, RecordSink, logged, tap_pose, tap_wrench
 
 #: Deadline for the arm to take a stop command during abort/fault handling. The arm must be
@@ -41,24 +46,6 @@ HOLD_DEADLINE_S = 1.0
 RETREAT_DEADLINE_S = 10.0
 #: How long the runner waits for abort/fault handling to finish before it reports anyway.
 SETTLE_DEADLINE_S = STOP_DEADLINE_S + HOLD_DEADLINE_S + RETREAT_DEADLINE_S + 1.0
-
-#: States after which moving straight up is safe: nothing of the part touches anything.
-RETREAT_SAFE = frozenset({"locate_part", "locate_hole", "approach"})
-#: Where a retry resumes after a failure in a state; anything else restarts from the start
-#: (the operator puts the part back in its holder first). Up to the end of the first tilt
-#: the grasp is the one made at δ0 (tilt keeps the contacts at A and B: Section IV), so the
-#: approach, which first lifts the part out of the hole along its normal, can start again;
-#: from the regrasp on, the part has slid in the fingers and only a new grasp is safe.
-RESUME_FROM = {
-    "locate_part": "locate_part",
-    "grasp": "locate_part",
-    "locate_hole": "locate_hole",
-    "approach": "approach",
-    "contact_g": "approach",
-    "tilt": "approach",
-    # The part was let go: a retry of the last look looks again.
-    "verify": "verify",
-}
 
 
 @add_state_features(AsyncTimeout)

@@ -16,7 +16,7 @@ from typing import Any, Literal, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
-from sdi_hw.drivers.ur.arm import MIN_SPEED_FRACTION
+from sdi_hw.drivers.ur.limits import MIN_SPEED_FRACTION
 from sdi_hw.errors import SdiError
 from sdi_hw.geometry import TaskFrame
 

@@ -22,6 +22,25 @@ from sdi_hw.run_states import OTHER_STATES, PHASES
 TERMINAL = ("done", "aborted", "fault", "unverified")
 
 
+#: States after which moving straight up is safe: nothing of the part touches anything.
+RETREAT_SAFE = frozenset({"locate_part", "locate_hole", "approach"})
+#: Where a retry resumes after a failure in a state; anything else restarts from the start
+#: (the operator puts the part back in its holder first). Up to the end of the first tilt
+#: the grasp is the one made at δ0 (tilt keeps the contacts at A and B: Section IV), so the
+#: approach, which first lifts the part out of the hole along its normal, can start again;
+#: from the regrasp on, the part has slid in the fingers and only a new grasp is safe.
+RESUME_FROM = {
+    "locate_part": "locate_part",
+    "grasp": "locate_part",
+    "locate_hole": "locate_hole",
+    "approach": "approach",
+    "contact_g": "approach",
+    "tilt": "approach",
+    # The part was let go: a retry of the last look looks again.
+    "verify": "verify",
+}
+
+
 def default_deadlines(sc: Scenario, opt: CellOptions) -> dict[str, float]:
     """Per-state deadlines (s): the planned motion time at the scenario's speeds, doubled,
     plus a fixed allowance for the linear moves and gripper commands around it."""

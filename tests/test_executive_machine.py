@@ -11,8 +11,9 @@ from doubles import ListSink, default_cell, devices_for, plan_for
 
 from sdi_hw.config import load_scenario, scenario_names
 from sdi_hw.executive.errors import ExecutiveError, ScenarioRefused
-from sdi_hw.executive.machine import RETREAT_SAFE, Executive
+from sdi_hw.executive.machine import Executive
 from sdi_hw.executive.procedure import PHASES
+from sdi_hw.executive.states import RETREAT_SAFE
 from sdi_hw.executive.trajectory import to_matrix
 
 FAST = {

@@ -12,6 +12,15 @@ from sdi_hw.config import load_scenario
 from sdi_hw.executive.machine import Executive
 
 
+async def _run(devices, sc, cell):
+    ex = Executive(devices, sc, plan_for(sc), sink=ListSink(cell))
+    try:
+        async with asyncio.timeout(60.0):
+            return await ex.run()
+    finally:
+        await ex.close()
+
+
 async def test_a_servo_stream_past_its_budget_is_a_motion_timeout_naming_it(monkeypatch):
     sc = load_scenario("card")
     cell = default_cell(sc)
@@ -19,12 +28,7 @@ async def test_a_servo_stream_past_its_budget_is_a_motion_timeout_naming_it(monk
     # (the linear moves keep their own budgets)
     monkeypatch.setattr(motion, "STREAM_TIME_SLACK", 0.01)
     monkeypatch.setattr(motion, "MOTION_MARGIN_S", 0.0)
-    ex = Executive(devices_for(cell), sc, plan_for(sc), sink=ListSink(cell))
-    try:
-        async with asyncio.timeout(60.0):
-            summary = await ex.run()
-    finally:
-        await ex.close()
+    summary = await _run(devices_for(cell), sc, cell)
     assert not summary.success
     assert summary.stopped_in == "tilt"
     assert summary.fault["kind"] == "MotionTimeout"
@@ -42,11 +46,6 @@ async def test_the_speed_slider_stretches_a_motion_budget(monkeypatch):
     monkeypatch.setattr(motion, "MOTION_MARGIN_S", 0.0)
     devices = devices_for(cell)
     devices.arm.speed_slider = 0.05
-    ex = Executive(devices, sc, plan_for(sc), sink=ListSink(cell))
-    try:
-        async with asyncio.timeout(60.0):
-            summary = await ex.run()
-    finally:
-        await ex.close()
+    summary = await _run(devices, sc, cell)
     assert summary.fault is None or summary.fault["kind"] != "MotionTimeout", summary.fault
     assert summary.stopped_in != "tilt"

@@ -47,8 +47,10 @@ def _back_to_normal() -> None:
 
 
 def test_the_loop_thread_runs_fifo_and_the_threads_and_children_it_starts_do_not() -> None:
-    if not _realtime_allowed():
-        pytest.skip("no right to SCHED_FIFO here (neither root nor RLIMIT_RTPRIO)")
+    if not _realtime_allowed():  # a host without the right: refused, and nothing changes
+        why, policy = _in_thread(lambda: (loop_thread_realtime(5), os.sched_getscheduler(0)))
+        assert why is not None and "refused" in why and policy == os.SCHED_OTHER
+        return
 
     def loop_thread() -> dict[str, Any]:
         why = loop_thread_realtime(5)

@@ -26,18 +26,16 @@ from sdi_hw.drivers.ur.dashboard import DashboardClient
 from sdi_hw.drivers.ur.errors import (
     CommandPreempted,
     CommandTimeout,
-    ControllerRefused,
     IllegalRequest,
     LinkLost,
-    ModelMismatch,
     ProgramStopped,
-    UnsupportedModel,
     URError,
 )
 from sdi_hw.drivers.ur.force import DEFAULT_DAMPING, DEFAULT_GAIN_SCALING, force_request
 from sdi_hw.drivers.ur.force import DEFAULT_LIMITS as DEFAULT_FORCE_LIMITS
-from sdi_hw.drivers.ur.kinematics import ArmModel, arm_model, reported_model
-from sdi_hw.drivers.ur.limits import MotionLimits, Vector, finite
+from sdi_hw.drivers.ur.identify import identify_model
+from sdi_hw.drivers.ur.kinematics import ArmModel
+from sdi_hw.drivers.ur.limits import MIN_SPEED_FRACTION, MotionLimits, Vector, finite
 from sdi_hw.drivers.ur.modes import RobotMode, RuntimeState, SafetyMode, name_of
 from sdi_hw.drivers.ur.primary import PrimaryClient
 from sdi_hw.drivers.ur.program_client import ACK_TIMEOUT_S, ProgramClient
@@ -52,9 +50,6 @@ from sdi_hw.errors import GuardNotTripped
 #: stop(): waiting for the arm to be at rest after the stop command (decelerating from 3 m/s at
 #: 3 m/s² takes 1 s; a guarded move stops from far less).
 STOP_TIMEOUT_S = 3.0
-#: The slowest speed slider a guarded move's time stretches for (x20); below it (a paused
-#: program reads 0) the speedl keeps the time of 5 % and the guard may end short.
-MIN_SPEED_FRACTION = 0.05
 #: Longest time a short, non-motion command (set_tcp, payload, idle) may take.
 QUICK_TIMEOUT_S = 1.0
 #: A state older than this is stale (reading it is refused). Well above a loaded machine's
@@ -105,7 +100,9 @@ class Arm:
             await self.secondary.connect()
             self.secondary.listeners.append(self.program.on_robot_message)
             await self.dashboard.connect()
-            self.limits.use_model(await self._identify_model())
+            version = self.rtde.controller_version
+            assert version is not None  # the RTDE handshake asked for it
+            self.limits.use_model(await identify_model(self.dashboard, version, self.config.model))
         except BaseException:
             await self.close()
             raise
@@ -117,29 +114,6 @@ class Arm:
             except BaseException:
                 await self.close()
                 raise
-
-    async def _identify_model(self) -> ArmModel:
-        """The arm the controller reports (``get robot model``, its series from the software
-        version); ``ModelMismatch`` when the cell file names another."""
-        v = self.rtde.controller_version
-        assert v is not None  # the RTDE handshake asked for it
-        configured = None if self.config.model is None else arm_model(self.config.model)
-        try:
-            said = await self.dashboard.robot_model()
-        except ControllerRefused as exc:  # software before 3.12 / 5.6 has no such command
-            if configured is None:
-                raise UnsupportedModel(
-                    f"the controller (software {v}) does not report its arm ({exc}): "
-                    "set [ur] model in the cell file"
-                ) from None
-            return configured
-        model = reported_model(said, v.major)
-        if configured is not None and configured != model:
-            raise ModelMismatch(
-                f"the controller reports a {model.name} ('get robot model': {said}, software "
-                f"{v}) but the cell file's [ur] model is {configured.name}"
-            )
-        return model
 
     @property
     def model(self) -> ArmModel | None:

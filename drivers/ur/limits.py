@@ -59,6 +59,12 @@ def default_workspace(model: ArmModel) -> tuple[tuple[float, float], ...]:
     return ((-r, r), (-r, r), (-WORKSPACE_BELOW_M, r + WORKSPACE_ABOVE_REACH_M))
 
 
+#: The slowest speed slider (RTDE ``speed_scaling``) a motion's time stretches for (x20): a
+#: guarded move's speedl here, the executive's budgets and deadlines. Below it (a paused
+#: program reads 0) times stay those of 5 % and a guarded move may end short.
+MIN_SPEED_FRACTION = 0.05
+
+
 class MotionLimits:
     """The checks of one arm's configuration (and, once known, its model)."""
 
