@@ -78,6 +78,23 @@ class UrArm:
     async def stop(self, decel_m_s2: float) -> Any:
         return await self.arm.stop(decel_m_s2)
 
+    async def force_mode(
+        self,
+        wrench: Sequence[float],
+        selection: Sequence[int],
+        *,
+        time_s: float,
+        frame: Sequence[float],
+        limits: Sequence[float],
+        damping: float,
+    ) -> Any:
+        return await self.arm.force_mode(
+            wrench, selection, time_s=time_s, frame=frame, limits=limits, damping=damping
+        )
+
+    async def end_force_mode(self) -> Any:
+        return await self.arm.end_force_mode()
+
 
 def devices_from_drivers(
     arm: Arm,

@@ -91,6 +91,17 @@ def check_run(sc: Scenario, plan: PlanLike, opt: CellOptions) -> None:
             f"scenario {name}: variants.spring_push_mm = {sc.variants.spring_push_mm}: must be "
             f"below half the part's length"
         )
+    push_n = sc.variants.spring_push_force_n
+    if push_n > 0 and sc.variants.spring_push_mm <= 0:
+        raise ScenarioRefused(
+            f"scenario {name}: variants.spring_push_force_n = {push_n} needs a push "
+            f"(variants.spring_push_mm > 0)"
+        )
+    if push_n >= sc.thresholds.max_force_n:
+        raise ScenarioRefused(
+            f"scenario {name}: variants.spring_push_force_n = {push_n}: must be below "
+            f"thresholds.max_force_n = {sc.thresholds.max_force_n}"
+        )
     if room <= 0:
         raise ScenarioRefused(
             f"scenario {name}: hole.floor_mm = {sc.hole.floor_mm}: must exceed part.length_mm"

@@ -49,6 +49,8 @@ from sdi_hw.geometry import TaskFrame
 #: Time a motion command may take beyond its planned duration before it counts as stuck:
 #: covers the controller's blend and settle at the end of a stream or a linear move.
 MOTION_MARGIN_S = 2.0
+#: A force push's stiff axes: how far along (m) and about (rad) them the arm may deviate.
+FORCE_HOLD_LIMITS = (0.05, 0.05, 0.3, 0.3, 0.3)
 #: A servo stream may take this much longer than planned before it counts as stuck: the arm
 #: sends one pose per RTDE state it receives, so late states (a loaded host) stretch it (a
 #: 6 s tilt overran the fixed 2 s margin on the simulated cell with other work running).
@@ -193,6 +195,58 @@ class Motion:
             return "TCP at (" + ", ".join(f"{v:.1f}" for v in tcp) + ") mm"
         except Exception as exc:  # a dead link must not hide the timeout itself
             return f"TCP unknown ({type(exc).__name__})"
+
+    async def force_push(
+        self, direction: ArrayLike, normal: ArrayLike, push_mm: float, force_n: float
+    ) -> float:
+        """Push along ``direction`` (base, a unit vector) in force mode, compliant along it
+        alone and pushing with ``force_n``, until the TCP has gone ``push_mm``; the arm is
+        stopped (and force mode ended) on every way out. Returns the millimetres gone.
+
+        Against a spring whose position is known only to the contact search's accuracy, the
+        arm presses no harder than ``force_n`` wherever the spring is, and the distance
+        gone is measured, not assumed. ``normal`` (the task plane's) fixes the task frame's
+        z; its other axes are held stiff. A spring that holds ``force_n`` short of
+        ``push_mm`` is a ``MotionTimeout`` naming how far it got."""
+        self._check_safety()
+        x = np.asarray(direction, float)
+        z = np.asarray(normal, float)
+        here = np.asarray(self.dev.arm.tcp_pose()[:3], float)
+        rot = Rotation.from_matrix(np.column_stack([x, np.cross(z, x), z])).as_rotvec()
+        speed_mm_s = self.sc.speeds.search_mm_s
+        budget = (push_mm / speed_mm_s) * slowed_by(self.dev.arm) + MOTION_MARGIN_S
+
+        def gone_mm() -> float:
+            return float((np.asarray(self.dev.arm.tcp_pose()[:3]) - here) @ x) * 1e3
+
+        t0 = time.monotonic()
+        await self.dev.arm.force_mode(
+            [force_n, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [1, 0, 0, 0, 0, 0],
+            time_s=budget,
+            frame=[*here, *rot],
+            limits=[speed_mm_s / 1e3, *FORCE_HOLD_LIMITS],
+            damping=self.opt.force_damping,
+        )
+        try:
+            with subscription(self.dev.ft) as stream:  # paced by the wrench stream
+                async for _ in stream:
+                    if gone_mm() >= push_mm:
+                        break
+                    if time.monotonic() - t0 > budget:
+                        raise MotionTimeout(
+                            f"force push of {push_mm:g} mm at {force_n:g} N: "
+                            f"{gone_mm():.1f} mm gone after {time.monotonic() - t0:.2f} s "
+                            f"(budget {budget:.2f} s); {self._where()}"
+                        )
+                else:
+                    raise ExecutiveError("the wrench stream ended during a force push")
+        finally:
+            # a stop ends force mode and holds the arm where it is
+            await self.dev.arm.stop(self.accel_m_s2)
+        moved = gone_mm()
+        self.log("force push", mm=round(moved, 3), s=round(time.monotonic() - t0, 3))
+        return moved
 
     def _shifted_here(self, d_base_mm: ArrayLike) -> np.ndarray:
         t = to_matrix(self.dev.arm.tcp_pose())

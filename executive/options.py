@@ -103,6 +103,9 @@ class CellOptions:
     retreat_mm: float = 40.0
     #: Downward press during the lego push-slide.
     push_press_mm: float = 1.0
+    #: Force mode's damping in a force push (``force_mode_set_damping``: the share of the
+    #: compliant speed lost per 2 ms; UR's default 0.005 lets a light contact ring).
+    force_damping: float = 0.025
     #: A tuck whose planned openings spread wider than this (mm) opens the gripper along the
     #: arm's stream (the fixed-grasp tuck); otherwise the opening stays as the regrasp left it.
     tuck_open_tol_mm: float = 0.5

@@ -152,7 +152,27 @@ class ArmPort(Protocol):
         ...
 
     async def stop(self, decel_m_s2: float) -> Any:
-        """Decelerate to rest now (returns when the controller has taken the stop)."""
+        """Decelerate to rest now (returns when the controller has taken the stop); ends
+        force mode too."""
+        ...
+
+    async def force_mode(
+        self,
+        wrench: Sequence[float],
+        selection: Sequence[int],
+        *,
+        time_s: float,
+        frame: Sequence[float],
+        limits: Sequence[float],
+        damping: float,
+    ) -> Any:
+        """Comply along the ``selection`` axes of the task frame ``frame`` (a pose in the base
+        frame) so as to apply ``wrench`` there, at most at ``limits`` (m/s, rad/s), until
+        ``end_force_mode`` or ``time_s``; returns once the controller has taken it."""
+        ...
+
+    async def end_force_mode(self) -> Any:
+        """Stiff again where the arm is."""
         ...
 
 

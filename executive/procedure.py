@@ -317,19 +317,20 @@ class Procedure(Motion):
         """Step 7b: tilt again, θ → ε2 (the dry cell's spring push comes after it)."""
         ws = sorted(self._waypoints("tilt2"), key=lambda w: -w.theta_deg)
         await self._stream("tilt2", ws, self.sc.speeds.tilt_deg_s, self._frame())
-        push = self.sc.variants.spring_push_mm
+        push, push_n = self.sc.variants.spring_push_mm, self.sc.variants.spring_push_force_n
         if push > 0:
             # Push along the floor towards G to compress the spring; G moves with the part.
             frame = self._frame()
-            self.log("spring push", push_mm=push)
-            await self.watched(
-                self._move_l(
-                    self._shifted_here(-push * np.asarray(frame.floor_dir)),
-                    self.sc.speeds.search_mm_s,
+            towards_g = -np.asarray(frame.floor_dir, float)
+            self.log("spring push", push_mm=push, force_n=push_n or None)
+            if push_n > 0:
+                push = await self.watched(self.force_push(towards_g, frame.normal, push, push_n))
+            else:
+                await self.watched(
+                    self._move_l(self._shifted_here(push * towards_g), self.sc.speeds.search_mm_s)
                 )
-            )
             self.learned.contact_frame = TaskFrame(
-                origin=np.asarray(frame.origin) - push / 1e3 * np.asarray(frame.floor_dir),
+                origin=np.asarray(frame.origin) + push / 1e3 * towards_g,
                 floor_dir=np.asarray(frame.floor_dir),
                 wall_dir=np.asarray(frame.wall_dir),
             )

@@ -138,6 +138,33 @@ class LoggedArm:
         self._cmd("stop", decel_m_s2=decel_m_s2)
         return await self._inner.stop(decel_m_s2)
 
+    async def force_mode(
+        self,
+        wrench: Sequence[float],
+        selection: Sequence[int],
+        *,
+        time_s: float,
+        frame: Sequence[float],
+        limits: Sequence[float],
+        damping: float,
+    ) -> Any:
+        self._cmd(
+            "force_mode",
+            wrench=_floats(wrench),
+            selection=[int(s) for s in selection],
+            time_s=time_s,
+            frame=_floats(frame),
+            limits=_floats(limits),
+            damping=damping,
+        )
+        return await self._inner.force_mode(
+            wrench, selection, time_s=time_s, frame=frame, limits=limits, damping=damping
+        )
+
+    async def end_force_mode(self) -> Any:
+        self._cmd("end_force_mode")
+        return await self._inner.end_force_mode()
+
 
 class LoggedGripper:
     """A ``GripperPort`` that records every command and every move's outcome."""

@@ -53,6 +53,40 @@ async def test_force_mode_ends_by_itself_after_its_time(ctrl: FakeURController, 
     await ctrl.wait_until(lambda: not arm.force_mode_active(), WAIT)
 
 
+async def test_force_mode_in_a_task_frame_given_as_a_pose(ctrl: FakeURController, arm: Arm) -> None:
+    # A task frame turned 30 deg about the base's z: its x axis is (cos 30, sin 30, 0) in the
+    # base. Compliant along that axis only, pushing 5 N with nothing in the way: the TCP
+    # moves along that axis and not across it (the frame reached the controller).
+    a = np.radians(30.0)
+    p0 = np.asarray(arm.tcp_pose()[:3], float)
+    await arm.force_mode(
+        [5.0, 0, 0, 0, 0, 0],
+        [1, 0, 0, 0, 0, 0],
+        time_s=20.0,
+        frame=[0.6, -0.25, 0.3, 0.0, 0.0, float(a)],
+        limits=[0.01, 0.05, 0.05, 0.3, 0.3, 0.3],
+    )
+    assert ctrl.compliance.frame[:3, 0] == pytest.approx([np.cos(a), np.sin(a), 0.0], abs=1e-9)
+    await ctrl.wait_until(lambda: np.linalg.norm(ctrl.tcp_pose[:3] - p0) > 0.003, WAIT)
+    await arm.end_force_mode()
+    await ctrl.wait_until(lambda: not arm.force_mode_active(), WAIT)
+    d = np.asarray(ctrl.tcp_pose[:3]) - p0
+    along = float(d @ [np.cos(a), np.sin(a), 0.0])
+    assert along > 0.003
+    assert np.linalg.norm(d - along * np.array([np.cos(a), np.sin(a), 0.0])) < 1e-6
+
+
+async def test_a_stop_ends_force_mode(ctrl: FakeURController, arm: Arm) -> None:
+    await arm.force_mode([0, 0, 5.0, 0, 0, 0], [0, 0, 1, 0, 0, 0], time_s=20.0)
+    await ctrl.wait_until(arm.force_mode_active, WAIT)
+    await arm.stop(1.0)
+    assert ctrl.compliance.mode is None
+    await ctrl.wait_until(lambda: not arm.force_mode_active(), WAIT)
+    z = float(ctrl.tcp_pose[2])
+    await arm.idle()
+    assert float(ctrl.tcp_pose[2]) == pytest.approx(z, abs=1e-9)
+
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
@@ -62,6 +96,8 @@ async def test_force_mode_ends_by_itself_after_its_time(ctrl: FakeURController, 
         ({"selection": [0, 0, 0, 0, 0, 0]}, "at least one"),
         ({"selection": [0, 0, 2, 0, 0, 0]}, "0/1"),
         ({"frame": "world"}, "frame"),
+        ({"frame": [0.1, 0.2, 0.3, 0.0, 0.0]}, "task frame must be 6"),
+        ({"frame": [0.1, 0.2, 0.3, 0.0, float("inf"), 0.0]}, "task frame has a non-finite"),
         ({"limits": [0.05, 0.05, 1.0, 0.3, 0.3, 0.3]}, "limits"),
         ({"limits": [0.05, 0.05, 0.0, 0.3, 0.3, 0.3]}, "limits"),
         ({"damping": 1.5}, "damping"),

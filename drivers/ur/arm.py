@@ -447,14 +447,15 @@ class Arm:
         selection: Sequence[bool | int],
         *,
         time_s: float,
-        frame: str = "base",
+        frame: str | Vector = "base",
         limits: Vector = DEFAULT_FORCE_LIMITS,
         damping: float = DEFAULT_DAMPING,
         gain_scaling: float = DEFAULT_GAIN_SCALING,
     ) -> None:
-        """Comply along the ``selection`` axes of ``frame`` ("base", or "tool": the TCP's at
-        the start) so as to apply ``wrench`` (N, N·m), at most at ``limits`` (m/s, rad/s);
-        the program ends it after ``time_s`` or at ``end_force_mode()`` (``force.py``)."""
+        """Comply along the ``selection`` axes of ``frame`` ("base", "tool": the TCP's at
+        the start, or a pose in the base frame) so as to apply ``wrench`` (N, N·m), at most
+        at ``limits`` (m/s, rad/s); the program ends it after ``time_s``, at
+        ``end_force_mode()`` or at a stop (``force.py``)."""
         req = force_request(
             wrench,
             selection,
@@ -464,8 +465,8 @@ class Arm:
             gain_scaling=gain_scaling,
             time_s=time_s,
         )
-        await self.program.command(req.setup, QUICK_TIMEOUT_S)
-        await self.program.command(req.start, QUICK_TIMEOUT_S)
+        for command in req.commands:
+            await self.program.command(command, QUICK_TIMEOUT_S)
 
     async def end_force_mode(self) -> None:
         await self.program.command(mb.end_force_mode(), QUICK_TIMEOUT_S)

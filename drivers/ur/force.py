@@ -1,8 +1,9 @@
 """Force mode requests, checked before anything is sent (``IllegalRequest`` otherwise).
 
-The arm complies along the selected axes of a task frame (the base's, or the TCP's when force
-mode starts) so as to apply the given wrench, moving at most at the given speeds; the control
-program ends it by itself after ``time_s`` (and when the heartbeat is lost). The bounds below
+The arm complies along the selected axes of a task frame (the base's, the TCP's when force
+mode starts, or any pose given in the base frame) so as to apply the given wrench, moving at
+most at the given speeds; the control program ends it by itself after ``time_s``, at a stop,
+and when the heartbeat is lost. The bounds below
 are the driver's: a wrench well under the controller's protective stop, hand-guiding speeds.
 """
 
@@ -38,14 +39,21 @@ class ForceRequest:
     """A checked force-mode request: the two mailbox commands that start it."""
 
     setup: mb.Command
+    #: Sets the task frame first (a frame given as a pose), else None.
+    frame: mb.Command | None
     start: mb.Command
+
+    @property
+    def commands(self) -> list[mb.Command]:
+        """In the order they are sent."""
+        return [c for c in (self.setup, self.frame, self.start) if c is not None]
 
 
 def force_request(
     wrench: Vector,
     selection: Sequence[bool | int],
     *,
-    frame: str = "base",
+    frame: str | Vector = "base",
     limits: Vector = DEFAULT_LIMITS,
     damping: float = DEFAULT_DAMPING,
     gain_scaling: float = DEFAULT_GAIN_SCALING,
@@ -62,8 +70,12 @@ def force_request(
         raise IllegalRequest(f"selection must be six 0/1 (or bool) values, got {sel!r}")
     if not any(sel):
         raise IllegalRequest("force mode needs at least one compliant axis")
-    if frame not in FRAMES:
-        raise IllegalRequest(f"frame must be one of {FRAMES}, got {frame!r}")
+    if isinstance(frame, str):
+        if frame not in FRAMES:
+            raise IllegalRequest(f"frame must be one of {FRAMES} or a pose, got {frame!r}")
+        kind, set_frame = mb.TaskFrame.TOOL if frame == "tool" else mb.TaskFrame.BASE, None
+    else:
+        kind, set_frame = mb.TaskFrame.SET, mb.force_frame(finite(frame, 6, "task frame"))
     lim = finite(limits, 6, "limits")
     caps = np.array([MAX_SPEED_M_S] * 3 + [MAX_RATE_RAD_S] * 3)
     if np.any(lim <= 0) or np.any(lim > caps):
@@ -77,5 +89,6 @@ def force_request(
     mask = sum(1 << i for i, s in enumerate(sel) if s)
     return ForceRequest(
         mb.force_setup(lim, float(damping), float(gain_scaling)),
-        mb.force_mode(w, mask, frame == "tool", float(time_s)),
+        set_frame,
+        mb.force_mode(w, mask, kind, float(time_s)),
     )

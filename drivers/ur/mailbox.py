@@ -68,6 +68,7 @@ class Code(enum.IntEnum):
     FORCE_SETUP = 9
     FORCE_MODE = 10
     END_FORCE_MODE = 11
+    FORCE_FRAME = 12
 
 
 class Result(enum.IntEnum):
@@ -141,14 +142,27 @@ def force_setup(limits: Iterable[float], damping: float, gain_scaling: float) ->
     return Command(Code.FORCE_SETUP, (*_six(limits), damping, gain_scaling))
 
 
+class TaskFrame(enum.IntEnum):
+    """Force mode's task frame (the ``force mode`` command's d7)."""
+
+    BASE = 0
+    #: The TCP's frame when force mode starts.
+    TOOL = 1
+    #: The pose the last ``force frame`` command set.
+    SET = 2
+
+
 def force_mode(
-    wrench: Iterable[float], selection_mask: int, tool_frame: bool, time_s: float
+    wrench: Iterable[float], selection_mask: int, frame: TaskFrame, time_s: float
 ) -> Command:
     """Comply along the axes of ``selection_mask`` (bit i = axis i) to apply ``wrench``, in
-    the base frame or the TCP's frame at the start, for at most ``time_s``."""
-    return Command(
-        Code.FORCE_MODE, (*_six(wrench), float(selection_mask), float(tool_frame), time_s)
-    )
+    the task frame ``frame``, for at most ``time_s``."""
+    return Command(Code.FORCE_MODE, (*_six(wrench), float(selection_mask), float(frame), time_s))
+
+
+def force_frame(pose: Iterable[float]) -> Command:
+    """The task frame (a pose in the base frame) of the next force mode with ``TaskFrame.SET``."""
+    return Command(Code.FORCE_FRAME, _six(pose))
 
 
 def end_force_mode() -> Command:

@@ -78,6 +78,8 @@ PAPER: dict[str, dict[str, Any]] = {
 }
 #: The paper's lego hole had no side walls (Section V-C): its row stands beside ``lego_open``.
 PAPER["lego_open"] = PAPER["lego"]
+#: ... and the dry cell pushed in force mode beside its own row.
+PAPER["drycell_force"] = PAPER["drycell"]
 
 
 @dataclass(frozen=True)

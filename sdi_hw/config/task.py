@@ -141,6 +141,10 @@ class Variants(_Strict, frozen=True, kw_only=True):
 
     pre_tilt_deg: Deg90 = 0.0
     spring_push_mm: NonNeg = 0.0
+    #: 0: the spring push is a linear move of ``spring_push_mm``; > 0: it is made in force
+    #: mode, the arm compliant along the push only and pushing with this force (N) until the
+    #: part has gone ``spring_push_mm`` (``Motion.force_push``).
+    spring_push_force_n: NonNeg = 0.0
     push_slide_mm: NonNeg = 0.0
     expedited: bool = False
 

@@ -18,6 +18,7 @@ from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from sdi_hw.config.task import Scenario
 from sdi_hw.errors import GuardNotTripped
@@ -111,6 +112,9 @@ class DoubleCell:
     guarded_index: int = 0
     safety: str | None = None
     ft_error: Exception | None = None
+    #: In force mode the arm goes at its compliant speed limit along the pushed axis until
+    #: this far (mm: where what it pushes holds the asked force), None: never held.
+    force_holds_at_mm: float | None = None
 
     def on_state(self, state: str) -> None:
         self.state = state
@@ -140,9 +144,49 @@ class ArmDouble:
         self._v: np.ndarray | None = None
         self._v_p0 = np.zeros(3)
         self.contact_at: float | None = None
+        #: In force mode: where it started, its velocity (m/s, base) and when.
+        self._force: tuple[np.ndarray, np.ndarray, float] | None = None
 
     def tcp_pose(self) -> list[float]:
+        if self._force is not None:
+            p0, v, t0 = self._force
+            gone = v * (time.monotonic() - t0) * self.cell.rate
+            cap = self.cell.force_holds_at_mm
+            if cap is not None and np.linalg.norm(gone) * 1e3 > cap:
+                gone = gone / np.linalg.norm(gone) * cap / 1e3
+            self._pose[:3] = [float(a) for a in p0 + gone]
         return list(self._pose)
+
+    async def force_mode(
+        self,
+        wrench: Sequence[float],
+        selection: Sequence[int],
+        *,
+        time_s: float,
+        frame: Sequence[float],
+        limits: Sequence[float],
+        damping: float,
+    ) -> None:
+        """Compliant along one selected axis of ``frame``: moves along it at that axis's
+        limit, the way its wrench pushes (``cell.force_holds_at_mm``)."""
+        await self.cell.enter(
+            "arm",
+            "force_mode",
+            wrench=list(wrench),
+            selection=list(selection),
+            frame=list(frame),
+            limits=list(limits),
+            time_s=time_s,
+        )
+        self._halt()
+        axis = int(np.argmax(selection))
+        r = Rotation.from_rotvec(np.asarray(frame[3:], float)).as_matrix()
+        v = r[:, axis] * limits[axis] * np.sign(wrench[axis])
+        self._force = (np.asarray(self._pose[:3], float), v, time.monotonic())
+
+    async def end_force_mode(self) -> None:
+        await self.cell.enter("arm", "end_force_mode", gated=False)
+        self._halt()
 
     def travelled_mm(self) -> float:
         return float(np.linalg.norm(np.asarray(self._pose[:3]) - self._v_p0)) * 1e3
@@ -222,6 +266,8 @@ class ArmDouble:
         self._halt()
 
     def _halt(self) -> None:
+        self.tcp_pose()  # a force mode's pose, frozen where it got to
+        self._force = None
         self._v = None
         self.contact_at = None
 
