@@ -67,6 +67,8 @@ class ExecutiveTable(_Table, frozen=True, kw_only=True):
     release_margin_mm: NonNeg | None = None
     retreat_mm: Pos | None = None
     push_press_mm: NonNeg | None = None
+    #: Force mode's damping in a force push (``force_mode_set_damping``'s range).
+    force_damping: Annotated[float, msgspec.Meta(ge=0, le=1)] | None = None
     tuck_open_tol_mm: NonNeg | None = None
     tuck_relief_mm: Pos | None = None
     tuck_relief_max_mm: NonNeg | None = None
