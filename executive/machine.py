@@ -182,9 +182,13 @@ class Executive:
         return bool(await self.abort())
 
     async def request_retry(self) -> RunSummary:
-        """After an abort or a fault: resume where it is safe, else from the start."""
+        """After an abort or a fault: resume where it is safe, else from the start. Waits for
+        the abort's or the fault's handling (the arm's stop, the gripper's hold) to end first:
+        a new trigger cancels the one in progress, so a retry asked meanwhile cancelled the
+        stop (the fault campaign's retried run, session 12)."""
         if self.state not in ("aborted", "fault"):
             raise ExecutiveError(f"cannot retry from {self.state}: only after an abort or a fault")
+        await self._wait_settled()
         if not await self.retry():
             raise ExecutiveError(f"cannot retry from {self.state}: {self._retry_refusal}")
         return await self.run()

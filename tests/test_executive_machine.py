@@ -155,6 +155,43 @@ async def test_retry_after_a_failed_locate_resumes_there():
     assert cell.commands("arm").count("move_until") == grasps + 2
 
 
+async def test_a_retry_asked_while_the_fault_is_handled_waits_for_the_arm_to_stop():
+    # The fault's handling stops the arm; a retry asked meanwhile (the operator quick, or a
+    # test that saw the state "fault") used to cancel that stop: a new trigger cancels the
+    # one in progress.
+    _sc, cell, _sink, ex = setup("card")
+    hole = cell.hole_pose
+    cell.hole_pose = None
+    arm = ex.raw_devices.arm
+    stop = arm.stop
+    stopping, release = asyncio.Event(), asyncio.Event()
+    stopped_in: list[str] = []
+
+    async def slow_stop(decel_m_s2):
+        if not stopped_in:
+            stopping.set()
+            await release.wait()
+        await stop(decel_m_s2)
+        stopped_in.append(ex.state)
+
+    arm.stop = slow_stop
+    first = asyncio.create_task(ex.run())
+    try:
+        async with asyncio.timeout(RUN_TIMEOUT_S):
+            await stopping.wait()
+            assert ex.state == "fault"
+            cell.hole_pose = hole
+            retry = asyncio.create_task(ex.request_retry())
+            await asyncio.sleep(0)
+            release.set()
+            assert (await first).state == "fault"
+            summary = await retry
+    finally:
+        await ex.close()
+    assert stopped_in and stopped_in[0] == "fault"  # the fault's stop ran to its end
+    assert summary.success and summary.attempts == 2
+
+
 async def test_retry_after_a_fault_in_tilt_resumes_at_the_approach():
     _sc, cell, sink, ex = setup("card")
     cell.fail[("arm", "servo_path")] = RuntimeError("RTDE connection dropped")

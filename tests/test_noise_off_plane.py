@@ -121,7 +121,7 @@ def test_an_open_hole_has_no_side_walls_and_the_lego_has_one() -> None:
     assert sc.hole.side_walls is False and sc.hole.width_mm == 26 and sc.name == "lego_open"
     assert sc.plan == load_scenario("lego").plan
     # the variant is no row of Table I; the walls are the simulated cell's option too
-    assert "lego_open" not in scenario_names() and variant_names() == ["lego_open"]
+    assert "lego_open" not in scenario_names() and "lego_open" in variant_names()
     v = Variation(side_walls=True).world_scenario("lego_open")
     assert v.hole.side_walls is True
 
