@@ -143,6 +143,7 @@ class Executive:
         self._error: BaseException | None = None
         self._failed_in: str | None = None
         self._abort_reason = ""
+        self._retry_refusal = ""
         self._resume_to = PHASES[0]
         self._settled = asyncio.Event()
         self._settled.set()
@@ -182,10 +183,8 @@ class Executive:
         return bool(await self.abort())
 
     async def request_retry(self) -> RunSummary:
-        """After an abort or a fault: resume where it is safe, else from the start. Waits for
-        the abort's or the fault's handling (the arm's stop, the gripper's hold) to end first:
-        a new trigger cancels the one in progress, so a retry asked meanwhile cancelled the
-        stop (the fault campaign's retried run, session 12)."""
+        """After an abort or a fault, once its handling (the arm's stop) has ended, as a new
+        trigger cancels the one in progress: resume where it is safe, else from the start."""
         if self.state not in ("aborted", "fault"):
             raise ExecutiveError(f"cannot retry from {self.state}: only after an abort or a fault")
         await self._wait_settled()
@@ -328,8 +327,6 @@ class Executive:
         fault = self.raw_devices.arm.safety_fault()
         self._retry_refusal = "" if fault is None else f"the arm reports {fault}; clear it first"
         return fault is None
-
-    _retry_refusal = ""
 
     def _verified(self, event: Any) -> bool:
         v = self.proc.learned.verdict
