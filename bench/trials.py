@@ -3,16 +3,21 @@
 Each scenario's row is merged into ``bench/results/trials.json`` as soon as its trials are
 done (a long run that is stopped keeps the rows it finished; each row says its own n and
 seed; rows of scenarios not run this time are kept), with the overall rate against
-the goal (≥ 96 %, the paper's 154/160) recomputed from the rows present. Record paths are
-dropped (the records live in a temporary folder).
+the goal (≥ 96 %, the paper's 154/160) recomputed from the rows present. The records live in
+a temporary folder, except those of failed, void or defect trials, which are copied into
+``--keep`` (default ``runs/bench-trials/``, kept out of git) so a failure can be read
+afterwards (session 12's lid #11 defect could not be: its record was gone); each such trial's
+row names its kept record.
 
-Run: ``.venv/bin/python bench/trials.py [-n 20] [--jobs 2] [--seed 1] [--scenario NAME ...]``.
+Run: ``.venv/bin/python bench/trials.py [-n 20] [--jobs 2] [--seed 1] [--scenario NAME ...]
+[--keep DIR]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 import tempfile
 import time
@@ -26,6 +31,20 @@ from sdi_hw.cli.trials import bounds, overall, run_trials, table
 from sdi_hw.config import scenario_names, variant_names
 
 RESULTS = Path(__file__).parent / "results" / "trials.json"
+KEEP = Path(__file__).resolve().parents[1] / "runs" / "bench-trials"
+
+
+def keep_record(t: dict[str, Any], keep: Path) -> str | None:
+    """Copy a failed, void or defect trial's record (and its report, if any) into ``keep``;
+    the copy's path, or None for a trial that passed cleanly or left no record."""
+    rec = t.get("record")
+    if not rec or (t.get("success") and not t.get("void") and not t.get("defect")):
+        return None
+    src = Path(rec)
+    keep.mkdir(parents=True, exist_ok=True)
+    for f in src.parent.glob(src.stem + ".*"):
+        shutil.copy2(f, keep / f.name)
+    return str(keep / src.name)
 
 
 def save(rows: dict[str, dict[str, Any]], args: argparse.Namespace) -> None:
@@ -51,6 +70,7 @@ def main() -> None:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--scenario", action="append", help="only these (default: all eight)")
+    ap.add_argument("--keep", type=Path, default=KEEP, help="folder for failed trials' records")
     args = ap.parse_args()
     rows: dict[str, dict[str, Any]] = {}
     if RESULTS.exists():
@@ -62,7 +82,10 @@ def main() -> None:
         for name in args.scenario or scenario_names():
             t0 = time.monotonic()
             r = run_trials(name, args.n, args.seed, Path(tmp), args.jobs)
-            r["trials"] = [{k: v for k, v in t.items() if k != "record"} for t in r["trials"]]
+            r["trials"] = [
+                {**{k: v for k, v in t.items() if k != "record"}, "kept": keep_record(t, args.keep)}
+                for t in r["trials"]
+            ]
             r["wall_s"] = time.monotonic() - t0
             rows[name] = r
             save(rows, args)

@@ -88,14 +88,14 @@ class MujocoWorld:
         self._read = Readout(m, self.scene)
         #: The part's verdicts (geometry on this scene): inserted, dropped, placed, ...
         self.verdicts = PartVerdicts(self.scene)
-        self._grasp = GraspTracker(
-            self.verdicts, self._dt, self._g_part, self._g_pad1, self._g_pad2
-        )
         # The hole's geoms (its body and the spring terminal's, below it): contact G's state.
         b_hole = name(m, mujoco.mjtObj.mjOBJ_BODY, "hole")
         self._hole_geoms = [g for g in range(m.ngeom) if m.body_rootid[m.geom_bodyid[g]] == b_hole]
         self._is_hole = np.zeros(m.ngeom, dtype=bool)
         self._is_hole[self._hole_geoms] = True
+        self._grasp = GraspTracker(
+            self.verdicts, self._dt, self._g_part, self._g_pad1, self._g_pad2, self._is_hole
+        )
         self._hole_names = {
             mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in self._hole_geoms
         }

@@ -128,20 +128,34 @@ class PartVerdicts:
 
 
 class GraspTracker:
-    """Grasped / slipped, updated after every step (stepping thread only): grasped while both
-    pads touch the part with the fingers apart across it (``GRASP_MIN_OPENING_FRACTION``).
+    """Grasped / slipped, updated after every step (stepping thread only): a grasp begins with
+    both pads on the part and the fingers apart across it (``GRASP_MIN_OPENING_FRACTION``), and
+    lasts while both pads touch it, or one pad presses it against the hole (``hole_geoms``).
+
+    The second is the regrasp's hold: the fingers open a little at a time and the part turns
+    about G after them, so between steps finger #1's pad leaves it while finger #2 pins it to
+    the hole. Counting only two-pad contact read that as a slip, dozens of times in every dry
+    cell run, and a slip latched by the last of them (no two-pad contact after it) failed a
+    part lying in its pocket.
 
     A grasp lost while the hand was not opened past its holding opening, before the part lay
     in the pocket, is a slip -- latched until the next grasp, so a part that slipped out and
     happened to fall into the hole still counts as dropped, not inserted."""
 
     def __init__(
-        self, verdicts: PartVerdicts, dt: float, g_part: int, g_pad1: int, g_pad2: int
+        self,
+        verdicts: PartVerdicts,
+        dt: float,
+        g_part: int,
+        g_pad1: int,
+        g_pad2: int,
+        hole_geoms: Array,
     ) -> None:
         self._verdicts = verdicts
         self._min_opening = GRASP_MIN_OPENING_FRACTION * verdicts.scene.part_dims_m[0]
         self._dt = dt
         self._g_part, self._g_pad1, self._g_pad2 = g_part, g_pad1, g_pad2
+        self._is_hole = np.asarray(hole_geoms, dtype=bool)
         #: Both pads on the part (within ``GRASP_LOST_S``).
         self.grasped = False
         #: The last grasp ended in a slip.
@@ -153,8 +167,10 @@ class GraspTracker:
         """After a step: the touching geom pairs, the fingers' opening and servo set-point, and
         the part's pose."""
         on_part = pairs[(pairs == self._g_part).any(axis=1)]
-        both = (on_part == self._g_pad1).any() and (on_part == self._g_pad2).any()
-        if both and opening >= self._min_opening:
+        other = on_part.sum(axis=1) - self._g_part  # the geom each contact pairs the part with
+        pad1, pad2 = bool((other == self._g_pad1).any()), bool((other == self._g_pad2).any())
+        pinned = self.grasped and (pad1 or pad2) and bool(self._is_hole[other].any())
+        if (pad1 and pad2 and opening >= self._min_opening) or pinned:
             self.grasped, self.slipped = True, False
             self._ungrasped_steps = 0
             self._held_opening = opening
