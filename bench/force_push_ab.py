@@ -26,6 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench._machine import machine
+from bench.trials import KEEP, keep_record
 from sdi_hw.cli.trials import run_trials
 from sdi_hw.record.reader import read_record
 
@@ -105,6 +106,7 @@ def main() -> None:
             t0 = time.monotonic()
             row = run_trials(name, args.n, args.seed, Path(tmp) / name, args.jobs)
             for trial in row["trials"]:
+                trial["kept"] = keep_record(trial, KEEP)
                 rec = trial.pop("record", None)
                 trial.update(push_figures(rec) if rec and Path(rec).exists() else {})
             row["wall_s"] = round(time.monotonic() - t0, 1)
