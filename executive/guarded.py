@@ -31,6 +31,7 @@ from sdi_hw.executive.ports import (
     WrenchLike,
     slowed_by,
 )
+from sdi_hw.executive.slider_time import slider_timeout
 from sdi_hw.executive.trajectory import to_matrix
 
 #: Extra time a guarded move may run beyond distance/speed plus its ramp before the executive
@@ -137,6 +138,9 @@ async def guarded_move(
 
     t0 = time.monotonic()
 
+    def slowdown() -> float:
+        return slowed_by(arm)
+
     def not_tripped() -> GuardNotTripped:
         return guard_not_tripped(
             name, guard.threshold_n, max(fg.max_seen_n, 0.0), time.monotonic() - t0
@@ -145,10 +149,9 @@ async def guarded_move(
     async def stage(sub: SubscriptionLike, mm_s: float, travel_mm: float) -> GuardResultLike | None:
         """One stage of the search; None when the arm covered ``travel_mm`` untripped."""
         speed = mm_s / 1e3
-        motion_s = (travel_mm / mm_s + speed / accel_m_s2) * slowed_by(arm)
-        budget = asyncio.timeout(motion_s + GUARD_SLACK_S)
+        motion_s = travel_mm / mm_s + speed / accel_m_s2
         try:
-            async with budget:
+            async with slider_timeout(slowdown, motion_s + GUARD_SLACK_S) as budget:
                 return await arm.move_until(
                     [float(v) for v in move],
                     speed,
@@ -222,11 +225,11 @@ async def relieve(
 
     t0 = time.monotonic()
     speed = speed_mm_s / 1e3
-    motion_s = (max_travel_mm / speed_mm_s + speed / accel_m_s2) * slowed_by(arm)
-    budget = asyncio.timeout(motion_s + GUARD_SLACK_S)
+    motion_s = max_travel_mm / speed_mm_s + speed / accel_m_s2
+    budget: asyncio.Timeout | None = None
     with subscription(ft) as sub:
         try:
-            async with budget:
+            async with slider_timeout(lambda: slowed_by(arm), motion_s + GUARD_SLACK_S) as budget:
                 res = await arm.move_until(
                     [float(v) for v in back],
                     speed,
@@ -238,7 +241,7 @@ async def relieve(
         except (GuardNotTripped, TimeoutError) as exc:
             if isinstance(exc, TimeoutError):
                 await arm.stop(GUARD_STOP_DECEL_M_S2)
-                if not budget.expired():
+                if budget is None or not budget.expired():
                     raise  # a device's own timeout, not the back-off's
             seen = fg.value(last[0]) if last else float("nan")
             raise ExecutiveError(

@@ -2,7 +2,8 @@
 
 ``AsyncMachine(queued=False, auto_transitions=False)``: unqueued so that ``abort`` (a transition
 that passes its guards) cancels the running phase at once; every phase is an ``AsyncTimeout``
-state whose work runs in its ``on_enter`` callback. A small runner loop fires the next trigger
+state whose work runs in its ``on_enter`` callback (its deadline counted at full speed:
+``slider_time.SliderTimeout``). A small runner loop fires the next trigger
 when a phase returns (no trigger chains inside callbacks). Never wrap a trigger in
 ``asyncio.timeout``: transitions 0.9.3 swallows outside cancellation (the trigger returns False,
 see ``tests/test_executive_transitions_lib.py``), so the runner treats a trigger that returned
@@ -16,9 +17,9 @@ import asyncio
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import asdict, dataclass, field
-from typing import Any, cast
+from typing import Any
 
-from transitions.extensions.asyncio import AsyncMachine, AsyncTimeout
+from transitions.extensions.asyncio import AsyncMachine
 from transitions.extensions.states import add_state_features
 
 from sdi_hw.config.task import Scenario
@@ -28,6 +29,7 @@ from sdi_hw.executive.health import HealthWatcher, part_min_width_mm
 from sdi_hw.executive.options import CellOptions
 from sdi_hw.executive.ports import Devices, PlanLike, RunView, force_norm_n, slowed_by
 from sdi_hw.executive.procedure import PHASES, Procedure
+from sdi_hw.executive.slider_time import SliderTimeout
 from sdi_hw.executive.states import (
     RESUME_FROM,
     RETREAT_SAFE,
@@ -48,7 +50,7 @@ RETREAT_DEADLINE_S = 10.0
 SETTLE_DEADLINE_S = STOP_DEADLINE_S + HOLD_DEADLINE_S + RETREAT_DEADLINE_S + 1.0
 
 
-@add_state_features(AsyncTimeout)
+@add_state_features(SliderTimeout)
 class _Machine(AsyncMachine):
     pass
 
@@ -126,9 +128,7 @@ class Executive:
         self.scenario, self.plan, self.options = scenario, plan, opt
         self.proc = Procedure(self.devices, scenario, plan, opt, self.sink)
         deadlines = {**default_deadlines(scenario, opt), **(deadlines_s or {})}
-        #: Each phase's deadline at full speed; stretched by the speed slider on entry.
-        self._deadlines = deadlines
-        states, trans = machine_definition(deadlines)
+        states, trans = machine_definition(deadlines)  # at full speed (``_SliderTimeout``)
         self.machine = _Machine(
             model=self,
             states=states,
@@ -227,13 +227,11 @@ class Executive:
             self._record_plan()
         self.attempts += 1
         if self.state == "idle":
-            self._stretch_deadlines()
             await self.start()
         while True:
             st = self.state
             if st in PHASES:
                 if self._outcome == (st, "ok"):
-                    self._stretch_deadlines()
                     await self.next()
                 elif self._outcome == (st, "error"):
                     await self.fail()
@@ -245,7 +243,6 @@ class Executive:
                 else:
                     await self._wait_settled()
             elif st == "retry":
-                self._stretch_deadlines()
                 await self.resume()
             else:
                 if st in ("aborted", "fault"):
@@ -254,13 +251,9 @@ class Executive:
                 self.sink.write("/executive/summary", asdict(summary))
                 return summary
 
-    def _stretch_deadlines(self) -> None:
-        """Before a phase is entered: every phase's deadline by the speed slider now (the
-        pendant's slider at 50 % doubles every motion's time, so the deadline too)."""
-        k = slowed_by(self.raw_devices.arm)
-        for name in PHASES:
-            state = cast(AsyncTimeout, self.machine.get_state(name))  # every phase is one
-            state.timeout = self._deadlines[name] * k
+    def slowdown(self) -> float:
+        """How much longer than planned motions take now (the speed slider; ``slowed_by``)."""
+        return slowed_by(self.raw_devices.arm)
 
     async def _wait_settled(self) -> None:
         try:
@@ -315,8 +308,11 @@ class Executive:
             self._outcome = (phase, "ok")
 
     def _note_timeout(self, event: Any) -> None:
+        k = self.slowdown()
+        slider = f" (the speed slider now at {100 / k:.0f} %)" if k > 1 else ""
         self._error = StepTimeout(
-            f"state {self.state} exceeded its deadline of {event.state.timeout:.1f} s"
+            f"state {self.state} exceeded its deadline of {event.state.timeout:.1f} s "
+            f"at full speed{slider}"
         )
 
     def _begin_stop(self, event: Any) -> None:

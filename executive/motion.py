@@ -33,6 +33,7 @@ from sdi_hw.executive.errors import (
 from sdi_hw.executive.guarded import GuardTrip, guarded_move, relieve, subscription
 from sdi_hw.executive.options import CellOptions
 from sdi_hw.executive.ports import Devices, PlanLike, WaypointLike, force_norm_n, slowed_by
+from sdi_hw.executive.slider_time import slider_timeout
 from sdi_hw.executive.telemetry import NullSink, RecordSink
 from sdi_hw.executive.trajectory import (
     join_poses,
@@ -167,25 +168,29 @@ class Motion:
         here = np.asarray(self.dev.arm.tcp_pose()[:3], float)
         dist_mm = float(np.linalg.norm(t[:3, 3] - here)) * 1e3
         motion_s = dist_mm / speed_mm_s + 2 * speed_mm_s / 1e3 / self.accel_m_s2
-        budget = motion_s * slowed_by(self.dev.arm) + MOTION_MARGIN_S
         await self._within(
             self.dev.arm.move_l(to_ur(t), speed_mm_s / 1e3, self.accel_m_s2),
-            budget,
+            motion_s + MOTION_MARGIN_S,
             f"linear move of {dist_mm:.1f} mm at {speed_mm_s:g} mm/s",
         )
 
+    def slowdown(self) -> float:
+        """How much longer than planned motions take now (the speed slider; ``slowed_by``)."""
+        return slowed_by(self.dev.arm)
+
     async def _within(self, motion: Awaitable[Any], budget_s: float, what: str) -> Any:
-        """``motion`` within ``budget_s``, else :class:`MotionTimeout` naming it and the arm."""
+        """``motion`` within ``budget_s`` at full speed (``slider_time``: the speed slider
+        stretches it while it runs), else :class:`MotionTimeout` naming it and the arm."""
         t0 = time.monotonic()
         try:
-            async with asyncio.timeout(budget_s):
+            async with slider_timeout(self.slowdown, budget_s):
                 return await motion
         except TimeoutError as exc:
             if isinstance(exc, SdiError):  # a driver's own, typed timeout says more
                 raise
             raise MotionTimeout(
-                f"{what} not done after {time.monotonic() - t0:.2f} s (budget {budget_s:.2f} s); "
-                f"{self._where()}"
+                f"{what} not done after {time.monotonic() - t0:.2f} s (budget {budget_s:.2f} s "
+                f"at full speed); {self._where()}"
             ) from None
 
     def _where(self) -> str:
@@ -376,12 +381,11 @@ class Motion:
         )
         poses = join + list(poses)
         planned = float(ts[-1]) + len(join) * period
-        slack = STREAM_TIME_SLACK * slowed_by(self.dev.arm)
         await self._within(
             self.watched(self.dev.arm.servo_path(poses), soft_n),
-            planned * slack + MOTION_MARGIN_S,
+            planned * STREAM_TIME_SLACK + MOTION_MARGIN_S,
             f"{primitive}: servo stream of {len(poses)} poses ({planned:.2f} s planned at "
-            f"{rate_deg_s:g} deg/s; budget x{slack:g} + {MOTION_MARGIN_S:g} s)",
+            f"{rate_deg_s:g} deg/s; budget x{STREAM_TIME_SLACK:g} + {MOTION_MARGIN_S:g} s)",
         )
         self.progress.theta_deg, self.progress.psi_deg = thetas[-1], psis[-1]
         self.progress.seg_t = ()

@@ -277,13 +277,15 @@ async def test_state_deadline_fires_a_fault():
 
 async def test_state_deadlines_stretch_with_the_speed_slider():
     # The pendant's slider at 25 %: every motion takes four times as long, so does the
-    # deadline (read on each phase's entry).
+    # deadline (counted at full speed: ``slider_time``; a slider moved mid-phase is
+    # tests/test_executive_slider_time.py's).
     _sc, cell, _sink, ex = setup("card", deadlines_s={"approach": 0.05})
     ex.raw_devices.arm.speed_slider = 0.25
     cell.block_from = "approach"
     summary = await run(ex)
     assert summary.stopped_in == "approach" and summary.fault["kind"] == "StepTimeout"
-    assert "deadline of 0.2 s" in summary.fault["error"], summary.fault["error"]
+    assert "(the speed slider now at 25 %)" in summary.fault["error"], summary.fault["error"]
+    assert summary.phases_s["approach"] > 0.15, summary.phases_s  # 0.05 s x 4
 
 
 async def test_protective_stop_faults_and_blocks_retry():
