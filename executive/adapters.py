@@ -75,6 +75,9 @@ class UrArm:
     async def servo_path(self, poses: Sequence[Pose]) -> Any:
         return await self.arm.servo_path(poses)
 
+    async def servo_follow(self, next_pose: Callable[[], Pose | None], limit_s: float) -> Any:
+        return await self.arm.servo_follow(next_pose, limit_s)
+
     async def stop(self, decel_m_s2: float) -> Any:
         return await self.arm.stop(decel_m_s2)
 

@@ -123,6 +123,14 @@ class CellOptions:
     #: gets a new opening at a pace it can follow while the arm streams the chunk (the normal
     #: profile's regrasp, and the fixed-grasp tuck's chunks in either profile).
     regrasp_chunk_s: float = 0.25
+    #: The regrasp (and a fixed-grasp tuck) as one continuous stream, the arm slaved to the
+    #: opening the 2F reports (``streamed.follow_openings``), instead of chunks; the arm goes
+    #: no further along the path than where the planned opening is the reported one plus
+    #: ``follow_tol_mm``. 0: the arm steps with the fingers' 0.37 mm position counts; on the
+    #: simulated card the wrist force's ripple was 3.2 N at 0, 7.6 N at 0.3 mm (the arm on
+    #: the clock between counts, the fingers stepping: bench/regrasp_ab.py).
+    regrasp_continuous: bool = False
+    follow_tol_mm: float = 0.0
     #: Deadline for one camera result (the locator averages several frames at ~30 fps).
     vision_timeout_s: float = 5.0
     vision_max_age_s: float = 1.0

@@ -151,6 +151,11 @@ class ArmPort(Protocol):
         """Stream ``poses`` one per ``servo_period_s``; returns when the last one is reached."""
         ...
 
+    async def servo_follow(self, next_pose: Callable[[], Pose | None], limit_s: float) -> Any:
+        """Stream ``next_pose()`` one per ``servo_period_s`` until it gives None (a path
+        decided as it goes), at most ``limit_s``; then stop."""
+        ...
+
     async def stop(self, decel_m_s2: float) -> Any:
         """Decelerate to rest now (returns when the controller has taken the stop); ends
         force mode too."""
@@ -223,6 +228,11 @@ class GripperPort(Protocol):
 
     async def move(self, width_mm: float, speed_mm_s: float, force_n: float) -> GripOutcomeLike:
         """Move the fingers to ``width_mm`` apart; returns how the move ended."""
+        ...
+
+    async def aim(self, width_mm: float, speed_mm_s: float, force_n: float) -> GripOutcomeLike:
+        """A new target and the status back, in one exchange, without waiting for the move
+        (outcome ``moving`` until the fingers stop)."""
         ...
 
     async def stop(self) -> Any:

@@ -134,6 +134,10 @@ class LoggedArm:
         )
         return await self._inner.servo_path(poses)
 
+    async def servo_follow(self, next_pose: Callable[[], Pose | None], limit_s: float) -> Any:
+        self._cmd("servo_follow", period_s=self._inner.servo_period_s, limit_s=limit_s)
+        return await self._inner.servo_follow(next_pose, limit_s)
+
     async def stop(self, decel_m_s2: float) -> Any:
         self._cmd("stop", decel_m_s2=decel_m_s2)
         return await self._inner.stop(decel_m_s2)
@@ -188,6 +192,20 @@ class LoggedGripper:
                 "end": str(out.outcome),
                 "width_mm": float(out.width_mm),
                 "object": bool(out.object_detected),
+            },
+        )
+        return out
+
+    async def aim(self, width_mm: float, speed_mm_s: float, force_n: float) -> GripOutcomeLike:
+        out = await self._inner.aim(width_mm, speed_mm_s, force_n)
+        self._sink.write(
+            "/gripper/aim",
+            {
+                "target_mm": float(width_mm),
+                "speed_mm_s": float(speed_mm_s),
+                "force_n": float(force_n),
+                "end": str(out.outcome),
+                "width_mm": float(out.width_mm),
             },
         )
         return out

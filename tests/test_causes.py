@@ -80,6 +80,16 @@ def test_a_slip_is_part_dropped_and_nothing_after_the_release_counts() -> None:
     assert set(tr.events) == {"part dropped"}
 
 
+def test_a_part_let_go_that_then_leaves_the_plane_left_the_plane() -> None:
+    """The lego without side walls: no event while held; let go, the block drifts across."""
+    released = {"grasped": False, "slipped": False}
+    tr = trace([released, {**released, "part_in_hole": pose(x_mm=20, y_mm=1)}])
+    assert tr.events == {}  # along the floor after the release: nothing (the tuck's fall)
+    tr.update(Sample(9.0, pose(y_mm=PLANE_MM + 1), True, 0.0, False, False))
+    assert tr.cause(inserted=False, dropped=True) == "part left the plane"
+    assert tr.events == {"part left the plane": 9.0}
+
+
 def test_a_slip_before_g_is_no_event_but_a_part_left_dropped_is_dropped() -> None:
     tr = CauseTracker()
     held = {"part_in_hole": pose(y_mm=90), "touches_hole": False, "hole_force_n": 0.0}

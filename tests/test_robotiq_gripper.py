@@ -354,3 +354,25 @@ async def test_late_fingers_are_not_an_object():
         world.frozen = None
         r = await asyncio.wait_for(move, WAIT_S)
         assert r.outcome == "reached" and r.width_mm == pytest.approx(0.0, abs=0.5)
+
+
+async def test_aim_retargets_the_fingers_while_they_move(fake, gripper):
+    """``aim``: one FC23 exchange sets a new target without waiting; the fingers head for the
+    newest one (the continuous regrasp streams them)."""
+    await gripper.activate()
+    await gripper.move(10.0)
+    first = await gripper.aim(60.0, speed_mm_s=20)
+    assert first.outcome == "moving"
+    await wait_status(gripper, lambda s: gripper.stroke.to_mm(s.gPO) > 20.0)
+    out = await gripper.aim(30.0, speed_mm_s=150)  # a new target mid-move
+    deadline = time.monotonic() + 5.0
+    while out.outcome == "moving" and time.monotonic() < deadline:
+        out = await gripper.aim(30.0, speed_mm_s=150)
+    assert out.outcome == "reached" and out.width_mm == pytest.approx(30.0, abs=0.5)
+
+
+async def test_aim_raises_a_fault_the_status_shows(fake, gripper):
+    await gripper.activate()
+    fake.inject_fault(0x0B)
+    with pytest.raises(E.GripperFault):
+        await gripper.aim(40.0)

@@ -153,6 +153,40 @@ async def test_servo_path(ctrl: FakeURController, arm: Arm) -> None:
     assert end.tcp_pose[2] < start[2] - 0.005
 
 
+async def test_servo_follow_streams_poses_decided_as_it_goes(
+    ctrl: FakeURController, arm: Arm
+) -> None:
+    start = arm.tcp_pose()
+    asked = 0
+
+    def next_pose() -> np.ndarray | None:
+        nonlocal asked
+        asked += 1
+        if asked > 100:
+            return None
+        return start + np.array([0.0, 0.0, -0.0001 * asked, 0, 0, 0])
+
+    end = await arm.servo_follow(next_pose, 5.0)
+    assert asked == 101
+    assert end.tcp_pose[2] < start[2] - 0.005
+
+
+async def test_servo_follow_refuses_a_pose_too_far_and_stops_the_arm(
+    ctrl: FakeURController, arm: Arm
+) -> None:
+    """A pose beyond the TCP speed limit from the one before: ``IllegalRequest`` naming it,
+    and a stop on the wire (the poses before it were sent)."""
+    start = arm.tcp_pose()
+    poses = [start + np.array([0.0, 0.0, -0.0001 * i, 0, 0, 0]) for i in range(1, 20)]
+    poses.append(poses[-1] + np.array([0.05, 0, 0, 0, 0, 0]))  # 50 mm in one period
+    it = iter(poses)
+    t0 = time.monotonic()
+    with pytest.raises(IllegalRequest, match="from the previous one"):
+        await arm.servo_follow(lambda: next(it, None), 5.0)
+    ev = await ctrl.log.wait_for("decel_start", t0, timeout=WAIT)
+    assert ev.detail["cause"] == "stopl"
+
+
 async def test_set_tcp_and_payload(ctrl: FakeURController, arm: Arm) -> None:
     await arm.set_tcp([0, 0, 0.25, 0, 0, 0])
     await arm.rtde.wait_for(lambda s: True, WAIT)

@@ -62,7 +62,7 @@ FUNCTION_CODES = {
     "readwrite_registers": 0x17,
 }
 
-Outcome = Literal["reached", "object_closing", "object_opening", "stopped"]
+Outcome = Literal["reached", "object_closing", "object_opening", "stopped", "moving"]
 
 
 @dataclass(frozen=True)
@@ -358,6 +358,26 @@ class Gripper:
             await self.write_command(encode_command(act=True, position=position))
         await self.write_command(command)
         return await self._await_move_end(position)
+
+    async def aim(
+        self, width_mm: float, speed_mm_s: float | None = None, force_n: float | None = None
+    ) -> MoveResult:
+        """Set a new target and read the status, in one FC23 exchange, without waiting for the
+        move: the fingers head for the newest target whenever it changes (a streamed regrasp,
+        one exchange every ~10 ms). The outcome is the status's: ``moving`` until the fingers
+        stop at the target or on an object. A faulted status raises its typed fault."""
+        spec = self.model
+        position = self.stroke.to_count(width_mm)
+        speed = speed_byte(spec, spec.speed_range_mm_s[1] if speed_mm_s is None else speed_mm_s)
+        force = force_byte(spec, spec.force_range_n[1] if force_n is None else force_n)
+        command = encode_command(act=True, gto=True, position=position, speed=speed, force=force)
+        self._stop_requested.clear()
+        status = await self.write_and_read(command)
+        self._raise_fault(status)
+        if status.gACT == 0:
+            raise GripperActivationRequired(detail="call activate() before aim()")
+        outcome = "moving" if status.gOBJ == ObjectStatus.MOVING else _OUTCOMES[status.gOBJ]
+        return self._result(outcome, status)
 
     async def _await_move_end(self, position: int) -> MoveResult:
         timeout = self.config.move_timeout_s

@@ -22,6 +22,7 @@ import numpy as np
 
 from sdi_hw.config.ur import URConfig
 from sdi_hw.drivers.ur import mailbox as mb
+from sdi_hw.drivers.ur import servo
 from sdi_hw.drivers.ur.dashboard import DashboardClient
 from sdi_hw.drivers.ur.errors import (
     CommandPreempted,
@@ -397,34 +398,35 @@ class Arm:
         path = self.limits.servo_poses(poses)
         dt = 1.0 / self.rtde.frequency_hz
         self.limits.servo_steps(path, self.tcp_pose(), dt)
-        look = self.config.servo_lookahead_s if lookahead_s is None else lookahead_s
-        g = self.config.servo_gain if gain is None else gain
-        await self.program.ready()
-        seq = 0
-        i = 0
+        it = iter(path)
         limit = len(path) * dt * 20 + self.config.limits.move_timeout_s
-        t0 = time.monotonic()
-        try:
-            async with asyncio.timeout(limit):
-                # depth 1: after a hiccup, answer only the newest state (the path slows down
-                # rather than skipping points, which would exceed the speed limit)
-                async for s in self.rtde.states(depth=1):
-                    fault = fault_in(s, self.program.session)
-                    if fault is not None:
-                        raise fault
-                    if i >= len(path):
-                        break
-                    seq = self.program.send(mb.servo(path[i], dt, look, g))
-                    i += 1
-        except TimeoutError as exc:
-            if isinstance(exc, URError):
-                raise
-            raise CommandTimeout(
-                f"servo path: {i} of {len(path)} poses sent in {time.monotonic() - t0:.2f} s "
-                f"(limit {limit:.2f} s: 20 periods a pose + limits.move_timeout_s)"
-            ) from None
-        await self.program.wait_seq(seq, ACK_TIMEOUT_S, done=True)
-        return await self.stop(decel_m_s2)
+        return await servo.stream(
+            self,
+            lambda: next(it, None),
+            limit,
+            f"of {len(path)} poses",
+            lookahead_s,
+            gain,
+            decel_m_s2,
+        )
+
+    async def servo_follow(
+        self,
+        next_pose: Callable[[], Vector | None],
+        limit_s: float,
+        *,
+        lookahead_s: float | None = None,
+        gain: float | None = None,
+        decel_m_s2: float | None = None,
+    ) -> ArmState:
+        """Stream the poses ``next_pose()`` gives, one per controller cycle, until it gives
+        None or ``limit_s`` ends (``CommandTimeout``), then stop: a path decided as it goes
+        (a regrasp slaved to the opening the gripper reports). Each pose is checked as it
+        comes, as ``servo_path`` checks a whole path: finite, in the workspace, within the TCP
+        speed limit of the one before (``IllegalRequest``, the arm stopped)."""
+        dt = 1.0 / self.rtde.frequency_hz
+        checked = servo.checked(self.limits, next_pose, np.asarray(self.tcp_pose(), float), dt)
+        return await servo.stream(self, checked, limit_s, "followed", lookahead_s, gain, decel_m_s2)
 
     # --- settings -------------------------------------------------------------------------
 

@@ -10,7 +10,10 @@ steps, from MuJoCo's contacts and the part's pose), and latches the first time o
 - ``lost contact at G``: held, no contact with the hole for ``LOST_S``;
 - ``part left the plane``: its lower tip's centre moved across the insertion plane (the hole
   frame's y, the paper's Fig. 2 z) more than ``PLANE_MM`` from where it first touched, or its
-  width axis turned out of the hole's more than ``PLANE_DEG``;
+  width axis turned out of the hole's more than ``PLANE_DEG`` -- while held, or after a
+  release that was not a slip, until the end (session 13: the lego without side walls failed
+  3 of 20 with its block 2.5-4.6 mm across the plane and no event while held; tracking ended
+  at the release, so the world could only call it dropped);
 - ``part dropped``: after contact G, the grasp ended in a slip (``verdicts.GraspTracker``; a
   slip before G that the fingers recover from is none; one they do not ends ``dropped``);
 - ``jammed``: the hole pushed on the part with more than ``JAM_N`` for ``JAM_S``.
@@ -66,22 +69,26 @@ class CauseTracker:
         self._ref: tuple[float, float] | None = None  # tip x and centre y at first contact (m)
         self._last_touch = 0.0
         self._jam_since: float | None = None
+        self._released = False
         self._done = False
 
     def update(self, s: Sample) -> None:
         if self._done:
             return
+        if self._released or (not s.grasped and self._ref is not None):
+            if s.slipped and not self._released:
+                self._latch("part dropped", s.t_s)
+                self._done = True  # what follows a slip follows from it
+                return
+            self._released = True  # let go: only leaving the plane counts from here
+            self._left_plane(s)
+            return
         if not s.grasped:
-            if self._ref is not None:
-                if s.slipped:
-                    self._latch("part dropped", s.t_s)
-                self._done = True  # released (or dropped): the insertion's contacts are over
             return
         tip_x = float(s.part_in_hole[0, 3])
-        centre_y = float(s.part_in_hole[1, 3])  # the lower tip's centre, across the plane
         if self._ref is None:
             if s.touches_hole:
-                self._ref = (tip_x, centre_y)
+                self._ref = (tip_x, float(s.part_in_hole[1, 3]))
                 self._last_touch = s.t_s
             return
         if s.touches_hole:
@@ -90,17 +97,22 @@ class CauseTracker:
             self._latch("lost contact at G", self._last_touch)
         if tip_x - self._ref[0] > SLID_MM / 1e3:
             self._latch("slid at G", s.t_s)
-        width_axis_out = abs(float(s.part_in_hole[1, 1]))  # part y along hole y: 1 on the plane
-        if abs(centre_y - self._ref[1]) > PLANE_MM / 1e3 or width_axis_out < np.cos(
-            np.radians(PLANE_DEG)
-        ):
-            self._latch("part left the plane", s.t_s)
+        self._left_plane(s)
         if s.hole_force_n > JAM_N:
             self._jam_since = s.t_s if self._jam_since is None else self._jam_since
             if s.t_s - self._jam_since >= JAM_S:
                 self._latch("jammed", self._jam_since)
         else:
             self._jam_since = None
+
+    def _left_plane(self, s: Sample) -> None:
+        assert self._ref is not None
+        centre_y = float(s.part_in_hole[1, 3])  # the lower tip's centre, across the plane
+        width_axis_out = abs(float(s.part_in_hole[1, 1]))  # part y along hole y: 1 on the plane
+        if abs(centre_y - self._ref[1]) > PLANE_MM / 1e3 or width_axis_out < np.cos(
+            np.radians(PLANE_DEG)
+        ):
+            self._latch("part left the plane", s.t_s)
 
     def _latch(self, cause: str, t_s: float) -> None:
         self.events.setdefault(cause, t_s)

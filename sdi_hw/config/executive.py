@@ -74,6 +74,8 @@ class ExecutiveTable(_Table, frozen=True, kw_only=True):
     tuck_relief_max_mm: NonNeg | None = None
     tuck_backoff_deg: NonNeg | None = None
     regrasp_chunk_s: Pos | None = None
+    regrasp_continuous: bool | None = None
+    follow_tol_mm: NonNeg | None = None
     # the camera and the sensor
     vision_timeout_s: Pos | None = None
     vision_max_age_s: Pos | None = None

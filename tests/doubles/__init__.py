@@ -112,6 +112,10 @@ class DoubleCell:
     guarded_index: int = 0
     safety: str | None = None
     ft_error: Exception | None = None
+    #: The fingers' speed in ``aim`` (mm/s), None: the commanded speed x ``rate``.
+    finger_speed_mm_s: float | None = None
+    #: (finger width, pose) at each pose ``servo_follow`` sent.
+    followed: list[tuple[float, list[float]]] = field(default_factory=list)
     #: In force mode the arm goes at its compliant speed limit along the pushed axis until
     #: this far (mm: where what it pushes holds the asked force), None: never held.
     force_holds_at_mm: float | None = None
@@ -260,6 +264,20 @@ class ArmDouble:
             t_next += period
             await asyncio.sleep(max(0.0, t_next - time.monotonic()))
 
+    async def servo_follow(self, next_pose, limit_s: float) -> None:
+        """As ``servo_path``, the poses asked for one period at a time (``limit_s``: the
+        driver's ``CommandTimeout``, as a ``TimeoutError``)."""
+        await self.cell.enter("arm", "servo_follow", limit_s=limit_s)
+        self._halt()
+        period = self.servo_period_s / self.cell.rate
+        t_next = time.monotonic()
+        async with asyncio.timeout(limit_s):
+            while (p := next_pose()) is not None:
+                self._pose = list(map(float, p))
+                self.cell.followed.append((self.gripper.width_mm, list(self._pose)))
+                t_next += period
+                await asyncio.sleep(max(0.0, t_next - time.monotonic()))
+
     async def stop(self, decel_m_s2: float) -> None:
         await self.cell.enter("arm", "stop", gated=False, decel_m_s2=decel_m_s2)
         self.cell.blocking = False
@@ -270,6 +288,8 @@ class ArmDouble:
         self._force = None
         self._v = None
         self.contact_at = None
+
+    gripper: GripperDouble
 
     def moving_direction(self) -> np.ndarray | None:
         if self._v is None or np.linalg.norm(self._v) == 0:
@@ -301,6 +321,25 @@ class GripperDouble:
             return GripOutcome("object_closing", obj)
         self.width_mm = width_mm
         return GripOutcome("reached", width_mm)
+
+    async def aim(self, width_mm: float, speed_mm_s: float, force_n: float) -> GripOutcome:
+        """A new target: the fingers go towards it at ``speed_mm_s`` (x ``cell.rate``, or
+        ``cell.finger_speed_mm_s`` when set: slow fingers) from where the last aim left them."""
+        await self.cell.enter("gripper", "aim", width_mm=width_mm, speed_mm_s=speed_mm_s)
+        if not (20.0 <= speed_mm_s <= 150.0 and 20.0 <= force_n <= 235.0 and 0 <= width_mm <= 85):
+            raise ValueError(f"gripper aim out of range: {width_mm}, {speed_mm_s}, {force_n}")
+        now = time.monotonic()
+        if self._aimed_at is not None:
+            v = self.cell.finger_speed_mm_s or speed_mm_s * self.cell.rate
+            reach = v * (now - self._aimed_at)
+            self.width_mm += float(np.clip(self._target - self.width_mm, -reach, reach))
+        self._aimed_at, self._target = now, width_mm
+        await asyncio.sleep(0.001)
+        at = abs(self.width_mm - width_mm) < 1e-9
+        return GripOutcome("reached" if at else "moving", self.width_mm)
+
+    _aimed_at: float | None = None
+    _target = 0.0
 
     def _at_part(self) -> bool:
         # The part is between the fingers once the fingertips are below its top edge.
@@ -436,6 +475,7 @@ def devices_for(cell: DoubleCell) -> Devices:
     arm = ArmDouble(cell, to_ur(se3(np.diag([1.0, -1.0, -1.0]), (0.3, 0.0, 0.4))))
     grip = GripperDouble(cell)
     grip.arm = arm
+    arm.gripper = grip
     return Devices(arm=arm, gripper=grip, ft=FTDouble(cell, arm), vision=VisionDouble(cell))
 
 
