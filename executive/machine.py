@@ -128,7 +128,7 @@ class Executive:
         self.scenario, self.plan, self.options = scenario, plan, opt
         self.proc = Procedure(self.devices, scenario, plan, opt, self.sink)
         deadlines = {**default_deadlines(scenario, opt), **(deadlines_s or {})}
-        states, trans = machine_definition(deadlines)  # at full speed (``_SliderTimeout``)
+        states, trans = machine_definition(deadlines)  # at full speed (``SliderTimeout``)
         self.machine = _Machine(
             model=self,
             states=states,

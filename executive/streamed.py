@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from sdi_hw.config.robotiq import GRIPPER_MODELS
+from sdi_hw.drivers.ur.limits import MIN_SPEED_FRACTION
 from sdi_hw.executive.errors import ExecutiveError
 from sdi_hw.executive.motion import MOTION_MARGIN_S, STREAM_JOIN_MM, STREAM_TIME_SLACK, together
 from sdi_hw.executive.ports import Pose, WaypointLike
@@ -42,7 +43,7 @@ GRIP_PERIOD_S = 0.01
 #: The fingers' target leads the time schedule by this much (s): the 2F's own lag.
 GRIP_LEAD_S = 0.1
 #: The fingers have reached the path's last opening within this (mm: more than one of the
-#: 2F-85's 0.33 mm position counts), or stopped there.
+#: 2F-85's 0.37 mm position counts), or stopped there.
 END_TOL_MM = 0.5
 #: The arm catches up on the clock at most this many path steps a servo period.
 CATCH_UP_STEPS = 2
@@ -125,7 +126,8 @@ async def follow_openings(
     )
     m._check_safety()
     budget = planned_s * STREAM_TIME_SLACK + MOTION_MARGIN_S
-    limit = budget * m.slowdown() * 2 + MOTION_MARGIN_S  # the driver's own last bound
+    # The driver's own last bound, past the budget at any slider (its floor, 5 %, is x20).
+    limit = budget / MIN_SPEED_FRACTION + MOTION_MARGIN_S
     await m._within(
         together(m.watched(m.dev.arm.servo_follow(next_pose, limit)), fingers()),
         budget,

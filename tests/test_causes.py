@@ -90,6 +90,19 @@ def test_a_part_let_go_that_then_leaves_the_plane_left_the_plane() -> None:
     assert tr.events == {"part left the plane": 9.0}
 
 
+def test_a_part_let_go_that_rolls_about_its_length_stays_in_the_plane() -> None:
+    """Lying loose in a pocket wider than it, a part may roll about its own long axis (its
+    width axis then leaves the hole's y): no event; turned about the hole's normal, it is."""
+    released = {"grasped": False, "slipped": False}
+    roll = se3(rotation_about_axis((0, 0, 1.0), np.radians(40)), (0.0, 0.0, 0.0))
+    flat = se3(rotation_about_axis((0, 1.0, 0), np.radians(90)), (0.0, 0.0, 0.0))  # z along x
+    tr = trace([released, {**released, "part_in_hole": flat @ roll}])
+    assert tr.events == {}
+    yawed = rotation_about_axis((0, 0, 1.0), np.radians(PLANE_DEG + 5)) @ flat[:3, :3]
+    tr.update(Sample(9.0, se3(yawed, (0.0, 0.0, 0.0)), True, 0.0, False, False))
+    assert tr.events == {"part left the plane": 9.0}
+
+
 def test_a_slip_before_g_is_no_event_but_a_part_left_dropped_is_dropped() -> None:
     tr = CauseTracker()
     held = {"part_in_hole": pose(y_mm=90), "touches_hole": False, "hole_force_n": 0.0}

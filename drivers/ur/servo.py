@@ -88,5 +88,6 @@ async def stream(
     except IllegalRequest:
         arm.stop_now(decel_m_s2)
         raise
-    await arm.program.wait_seq(seq, ACK_TIMEOUT_S, done=True)
+    if i:  # (a follower may give no pose at all)
+        await arm.program.wait_seq(seq, ACK_TIMEOUT_S, done=True)
     return await arm.stop(decel_m_s2)

@@ -1,8 +1,9 @@
 """Why a part was not inserted: the physical cause, from the world's contact state over the run.
 
 :class:`CauseTracker` follows the part from its first contact with the hole while held (contact
-G) to the release, one :class:`Sample` at a time (the world feeds it every ``EVERY_STEPS``
-steps, from MuJoCo's contacts and the part's pose), and latches the first time of each event:
+G) to the release (and past it for ``part left the plane``), one :class:`Sample` at a time
+(the world feeds it every ``EVERY_STEPS`` steps, from MuJoCo's contacts and the part's pose),
+and latches the first time of each event:
 
 - ``slid at G``: the part's lower tip moved along the floor more than ``SLID_MM`` from where it
   first touched (the lego's push-slide is 2 mm, the dry cell's spring push 4 mm towards G,
@@ -11,9 +12,11 @@ steps, from MuJoCo's contacts and the part's pose), and latches the first time o
 - ``part left the plane``: its lower tip's centre moved across the insertion plane (the hole
   frame's y, the paper's Fig. 2 z) more than ``PLANE_MM`` from where it first touched, or its
   width axis turned out of the hole's more than ``PLANE_DEG`` -- while held, or after a
-  release that was not a slip, until the end (session 13: the lego without side walls failed
-  3 of 20 with its block 2.5-4.6 mm across the plane and no event while held; tracking ended
-  at the release, so the world could only call it dropped);
+  release that was not a slip, until the end; let go, its long axis turned about the hole's
+  normal instead (a loose part may roll about its length and stay in the plane). Session 13:
+  the lego without side walls failed 3 of 20 with its block 2.5-4.6 mm across the plane and
+  no event while held; tracking ended at the release, so the world could only call it
+  dropped;
 - ``part dropped``: after contact G, the grasp ended in a slip (``verdicts.GraspTracker``; a
   slip before G that the fingers recover from is none; one they do not ends ``dropped``);
 - ``jammed``: the hole pushed on the part with more than ``JAM_N`` for ``JAM_S``.
@@ -81,7 +84,7 @@ class CauseTracker:
                 self._done = True  # what follows a slip follows from it
                 return
             self._released = True  # let go: only leaving the plane counts from here
-            self._left_plane(s)
+            self._left_plane(s, let_go=True)
             return
         if not s.grasped:
             return
@@ -105,13 +108,20 @@ class CauseTracker:
         else:
             self._jam_since = None
 
-    def _left_plane(self, s: Sample) -> None:
+    def _left_plane(self, s: Sample, let_go: bool = False) -> None:
+        """Across the plane by more than ``PLANE_MM``, or turned out of it by more than
+        ``PLANE_DEG``: held, its width axis out of the hole's; let go, its long axis turned
+        about the hole's normal (a part lying loose may roll about its own length -- the
+        dry cell in its receptacle, 2 mm wider than it, did in 3 of 20 inserted trials --
+        which leaves it in the plane)."""
         assert self._ref is not None
-        centre_y = float(s.part_in_hole[1, 3])  # the lower tip's centre, across the plane
-        width_axis_out = abs(float(s.part_in_hole[1, 1]))  # part y along hole y: 1 on the plane
-        if abs(centre_y - self._ref[1]) > PLANE_MM / 1e3 or width_axis_out < np.cos(
-            np.radians(PLANE_DEG)
-        ):
+        r = s.part_in_hole
+        across = abs(float(r[1, 3]) - self._ref[1]) > PLANE_MM / 1e3  # the lower tip's centre
+        if let_go:
+            turned = abs(float(r[1, 2])) > np.sin(np.radians(PLANE_DEG))  # long axis along y
+        else:
+            turned = abs(float(r[1, 1])) < np.cos(np.radians(PLANE_DEG))  # width axis off y
+        if across or turned:
             self._latch("part left the plane", s.t_s)
 
     def _latch(self, cause: str, t_s: float) -> None:
