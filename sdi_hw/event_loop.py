@@ -14,8 +14,9 @@ debug with asyncio's debug mode).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import os
-from collections.abc import Coroutine
+from collections.abc import Coroutine, Iterator
 from typing import Any, TypeVar
 
 from sdi_hw.errors import ConfigError
@@ -54,3 +55,19 @@ def run(main: Coroutine[Any, Any, T]) -> T:
         with asyncio.Runner(loop_factory=uvloop.new_event_loop) as runner:
             return runner.run(main)
     return asyncio.run(main)
+
+
+@contextlib.contextmanager
+def cancel_not_swallowed() -> Iterator[None]:
+    """Raise ``CancelledError`` after the block when the task was cancelled during it and the
+    block returned anyway: a library swallowed the cancellation. pymodbus awaits its replies
+    with ``asyncio.wait_for``, which on Python 3.11 drops an outer cancellation when the reply
+    lands in the same loop pass; a 2F keep-alive poll cancelled that way ran on, and the health
+    watcher's teardown waited for it for good (a Table I trial hung after ``done``, session
+    13). Counted against the task's ``cancelling()`` at the start, so cleanup code already
+    running under a cancellation is not cut short."""
+    task = asyncio.current_task()
+    before = task.cancelling() if task is not None else 0
+    yield
+    if task is not None and task.cancelling() > before:
+        raise asyncio.CancelledError

@@ -376,3 +376,62 @@ async def test_aim_raises_a_fault_the_status_shows(fake, gripper):
     fake.inject_fault(0x0B)
     with pytest.raises(E.GripperFault):
         await gripper.aim(40.0)
+
+
+class _SwallowingClient:
+    """A pymodbus client whose read swallows a cancellation and returns the reply anyway, as
+    ``asyncio.wait_for`` on Python 3.11 does when the reply lands in the same loop pass."""
+
+    connected = True
+
+    def __init__(self, reply) -> None:
+        self.reply, self.started = reply, asyncio.Event()
+
+    async def read_holding_registers(self, *args, **kwargs):
+        self.started.set()
+        try:
+            await asyncio.sleep(10)
+        except asyncio.CancelledError:
+            pass
+        return self.reply
+
+    read_input_registers = read_holding_registers
+
+
+async def test_a_cancellation_swallowed_by_pymodbus_is_raised_again(fake, gripper):
+    """A 2F poll cancelled while pymodbus waits must end cancelled, not return: the health
+    watcher's keep-alive ran on after such a cancel and a trial's teardown hung (session 13)."""
+    await gripper.activate()
+    real = gripper._client
+    reply = await real.read_input_registers(0x07D0, count=3, device_id=gripper.config.device_id)
+    gripper._client = _SwallowingClient(reply)
+    try:
+        task = asyncio.create_task(gripper.read_status())
+        await asyncio.wait_for(gripper._client.started.wait(), 5.0)
+        task.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await asyncio.wait_for(task, 5.0)
+    finally:
+        gripper._client = real
+
+
+async def test_an_exchange_in_cleanup_after_a_cancel_still_runs(fake, gripper):
+    """Cleanup under a cancellation already delivered (the gripper's hold after an abort)
+    is not cut short: only a cancel that arrives during the exchange counts."""
+    await gripper.activate()
+    done = asyncio.Event()
+
+    async def cancelled_then_cleans_up() -> None:
+        try:
+            await asyncio.sleep(10)
+        except asyncio.CancelledError:
+            await gripper.read_status()  # the hold: cancelling() is 1 all along
+            done.set()
+            raise
+
+    task = asyncio.create_task(cancelled_then_cleans_up())
+    await asyncio.sleep(0)
+    task.cancel()
+    with pytest.raises(asyncio.CancelledError):
+        await asyncio.wait_for(task, 5.0)
+    assert done.is_set()

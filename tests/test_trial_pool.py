@@ -81,3 +81,19 @@ def test_without_the_cluster_extra_the_scheduler_is_refused(
     with pytest.raises(ConfigError, match=r"pip install 'sdi-hw\[cluster\]'"):
         with trial_pool.trial_pool(1, "tcp://127.0.0.1:8786"):
             pass
+
+
+def test_a_trial_that_does_not_end_is_stopped_and_counted_failed(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """A trial hung in its teardown (session 13) held its whole row: each is now bounded."""
+    import asyncio
+
+    async def hangs(*args: Any, **kwargs: Any) -> None:
+        await asyncio.Event().wait()
+
+    monkeypatch.setattr(trials, "insert_once", hangs)
+    monkeypatch.setattr(trials, "TRIAL_TIMEOUT_S", 0.05)
+    row = trials.run_one("card", 1, 0, str(tmp_path))
+    assert row["success"] is False
+    assert row["error"] == "TimeoutError: the trial did not end within 0.05 s"

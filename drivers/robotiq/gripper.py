@@ -42,6 +42,7 @@ from sdi_hw.drivers.robotiq.gripper_codec import (
     force_byte,
     speed_byte,
 )
+from sdi_hw.event_loop import cancel_not_swallowed
 
 log = logging.getLogger(__name__)
 
@@ -193,9 +194,10 @@ class Gripper:
                 await self._reopen()
             assert self._client is not None
             try:
-                reply = await getattr(self._client, fn_name)(
-                    *args, device_id=self.config.device_id, **kwargs
-                )
+                with cancel_not_swallowed():  # pymodbus's wait_for may drop a cancellation
+                    reply = await getattr(self._client, fn_name)(
+                        *args, device_id=self.config.device_id, **kwargs
+                    )
             except ConnectionException as exc:
                 if attempt:
                     raise RobotiqLinkError(f"gripper link lost: {exc}") from exc

@@ -14,9 +14,10 @@ per scenario and overall. The bounds are stated in ``docs/run.md``.
 from __future__ import annotations
 
 import argparse
+import asyncio
 import statistics
 import tempfile
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from concurrent.futures import as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -25,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from sdi_hw import event_loop
-from sdi_hw.cli.insertion import insert_once
+from sdi_hw.cli.insertion import RunOutcome, insert_once
 from sdi_hw.cli.trial_pool import trial_pool
 from sdi_hw.config import load_scenario, scenario_names
 from sdi_hw.errors import SdiError
@@ -55,6 +56,9 @@ ARM_MOVE_MM = 0.05
 PART_PLAY = 1.0
 #: The issue's goal for all scenarios together (the paper: 154/160 = 96 %).
 GOAL_RATE = 0.96
+#: A trial that has not ended after this long (s; a trial takes about a minute) is stopped and
+#: counted failed: one trial that hung in its teardown (session 13) held a whole row.
+TRIAL_TIMEOUT_S = 600.0
 #: A trial is void when its simulated cell fell behind real time by more than this (s): the
 #: fake controller's longest late cycle, or the FT 300 fake's longest gap between frames. A
 #: real controller misses no 2 ms cycle; 0.2 s is 100 of them, two and a half times the
@@ -222,7 +226,7 @@ def run_one(name: str, seed: int, index: int, out_dir: str) -> dict[str, Any]:
     sc = load_scenario(name)
     try:
         o = event_loop.run(
-            insert_once(sc, out_dir=Path(out_dir), sim_args=d.sim_args(), report=False)
+            _bounded(insert_once(sc, out_dir=Path(out_dir), sim_args=d.sim_args(), report=False))
         )
     except (SdiError, OSError, TimeoutError) as exc:  # a failed trial is a result
         return {
@@ -232,6 +236,14 @@ def run_one(name: str, seed: int, index: int, out_dir: str) -> dict[str, Any]:
             "draw": asdict(d),
         }
     return trial_result(index, d, o)
+
+
+async def _bounded(run: Awaitable[RunOutcome]) -> RunOutcome:
+    try:
+        async with asyncio.timeout(TRIAL_TIMEOUT_S):
+            return await run
+    except TimeoutError:
+        raise TimeoutError(f"the trial did not end within {TRIAL_TIMEOUT_S:g} s") from None
 
 
 #: What runs one trial: ``run_one``'s signature (a test's stand-in takes its place).
