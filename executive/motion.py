@@ -420,19 +420,13 @@ class Motion:
     ) -> None:
         """Stream the arm and open the gripper along the planned openings, together.
 
-        With ``regrasp_continuous`` (and openings that only grow or only shrink), one
-        continuous stream instead (``streamed.follow_openings``). Otherwise the path (in its
-        order) is cut into chunks of at least ``chunk_s`` (timed as
+        (``Procedure._together`` streams it continuously instead where the options say so.)
+        The path (in its order) is cut into chunks of at least ``chunk_s`` (timed as
         ``_stream`` times them: ``path_progress``); in each chunk the arm streams its poses
         while the gripper moves to the chunk's last planned opening, and both must finish
         before the next chunk starts, so they never drift further apart than one chunk.
         """
         opt = self.opt
-        from sdi_hw.executive.streamed import follow_openings, monotone  # (it imports this)
-
-        if opt.regrasp_continuous and monotone([w.opening_mm for w in ws]):
-            await follow_openings(self, primitive, ws, rate_deg_s, frame)
-            return
         prog = path_progress([w.theta_deg for w in ws], [w.psi_deg for w in ws])
         chunk_deg = max(rate_deg_s * chunk_s, 1e-6)
         chunks: list[list[WaypointLike]] = [[ws[0]]]

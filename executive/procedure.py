@@ -36,6 +36,7 @@ from sdi_hw.executive.placed import (
     with_retreat,
 )
 from sdi_hw.executive.ports import Devices, PlanLike, WaypointLike
+from sdi_hw.executive.streamed import follow_openings, monotone
 from sdi_hw.executive.telemetry import RecordSink
 from sdi_hw.executive.trajectory import shift_in_plane, to_matrix
 from sdi_hw.geometry import TaskFrame, invert, se3
@@ -306,12 +307,12 @@ class Procedure(Motion):
 
     async def regrasp(self) -> None:
         """Step 7a: ψ → 90° − ε1 about A, the arm's stream and the opening coordinated
-        (``_coordinated``, in chunks of the profile's ``regrasp_chunk_s``)."""
+        (``_together``: in chunks of the profile's ``regrasp_chunk_s``, or one stream)."""
         ws = sorted(self._waypoints("regrasp"), key=lambda w: w.psi_deg)
         if len(ws) < 2:
             return
         rate = self.sc.speeds.regrasp_deg_s
-        await self._coordinated("regrasp", ws, rate, self.prof.regrasp_chunk_s, self._frame())
+        await self._together("regrasp", ws, rate, self.prof.regrasp_chunk_s, self._frame())
 
     async def tilt2(self) -> None:
         """Step 7b: tilt again, θ → ε2 (the dry cell's spring push comes after it)."""
@@ -345,7 +346,7 @@ class Procedure(Motion):
             # A tuck that keeps finger #1 where it holds the part (the lego's: the planner's
             # fixed-grasp tuck) opens the fingers as B slides down finger #2, coordinated with
             # the arm's stream as in the regrasp.
-            await self._coordinated("tuck", ws, rate, opt.regrasp_chunk_s, frame)
+            await self._together("tuck", ws, rate, opt.regrasp_chunk_s, frame)
         elif 0 < self.sc.thresholds.tuck_soft_force_n < self.sc.thresholds.max_force_n:
             await self._compliant_tuck(ws, frame)
         else:
@@ -416,6 +417,15 @@ class Procedure(Motion):
                         f"(relief to {width:.1f} mm)"
                     ) from e
         self.learned.tuck_relief_mm = relief
+
+    async def _together(
+        self, primitive: str, ws: Sequence[WaypointLike], rate: float, chunk_s: float, f: TaskFrame
+    ) -> None:
+        """Arm and fingers along ``ws``: one stream (``streamed``) or chunks (``_coordinated``)."""
+        if self.opt.regrasp_continuous and monotone([w.opening_mm for w in ws]):
+            await follow_openings(self, primitive, ws, rate, f)
+        else:
+            await self._coordinated(primitive, ws, rate, chunk_s, f)
 
     async def release(self) -> None:
         """Open the fingers, then retreat out of the hole, the wrist force averaged at both

@@ -6,7 +6,7 @@ from __future__ import annotations
 import asyncio
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -17,8 +17,18 @@ from sdi_hw.drivers.ur.program_client import ACK_TIMEOUT_S
 from sdi_hw.drivers.ur.safety import fault_in
 from sdi_hw.drivers.ur.state import ArmState
 
-if TYPE_CHECKING:
-    from sdi_hw.drivers.ur.arm import Arm
+
+class ServoArm(Protocol):
+    """What a stream needs of ``Arm`` (its links, its config, its stops)."""
+
+    rtde: Any
+    program: Any
+    config: Any
+
+    def stop_now(self, decel_m_s2: float | None = None) -> int: ...
+
+    async def stop(self, decel_m_s2: float | None = None) -> ArmState: ...
+
 
 NextPose = Callable[[], "np.ndarray | None"]
 
@@ -47,7 +57,7 @@ def checked(
 
 
 async def stream(
-    arm: Arm,
+    arm: ServoArm,
     next_pose: NextPose,
     limit_s: float,
     what: str,
