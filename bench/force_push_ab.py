@@ -26,6 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench._machine import machine
+from bench._record import force_norm
 from bench.trials import KEEP, keep_record
 from sdi_hw.cli.trials import run_trials
 from sdi_hw.record.reader import read_record
@@ -55,9 +56,7 @@ def push_figures(record: str) -> dict[str, Any]:
     logs = list(zip(r.times_s("/log"), r.topic("/log"), strict=True))
     start = next((t for t, m in logs if m["message"] == "spring push"), None)
     pushed = next((m for _, m in logs if m["message"] == "force push"), None)
-    w = r.topic("/ft300/wrench")
-    t = np.array(r.times_s("/ft300/wrench"))
-    f = np.array([np.linalg.norm([m["fx"], m["fy"], m["fz"]]) for m in w])
+    t, f = force_norm(r)
     tuck, release = states.get("tuck"), states.get("release")
     return {
         "push_s": None if start is None or tuck is None else tuck - start,

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import itertools
 import json
 import statistics
 import sys
@@ -30,11 +29,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench._machine import machine
+from bench._record import force_norm
 from sdi_hw import event_loop
 from sdi_hw.cli.insertion import insert_once
 from sdi_hw.config import load_scenario
 from sdi_hw.executive.options import run_options
 from sdi_hw.record.reader import read_record
+from sdi_hw.report import phase_spans
 from sdi_hw.threads import share_gil_for_realtime
 
 RESULTS = Path(__file__).parent / "results" / "regrasp_ab.json"
@@ -62,26 +63,16 @@ def ripple_n(t: np.ndarray, f: np.ndarray, t0: float, t1: float) -> float | None
 
 def figures(record: str) -> dict[str, Any]:
     r = read_record(record)
-    entered = list(
-        zip(
-            (s["to"] for s in r.topic("/executive/state")),
-            r.times_s("/executive/state"),
-            strict=True,
-        )
-    )
-    at = {s: t for s, t in entered}
-    nxt = {a: b for (a, _), (b, _) in itertools.pairwise(entered)}
-    w = r.topic("/ft300/wrench")
-    t = np.array(r.times_s("/ft300/wrench"))
-    f = np.array([np.linalg.norm([m["fx"], m["fy"], m["fz"]]) for m in w])
-    out: dict[str, Any] = {"ft_frames": len(w)}
+    t, f = force_norm(r)
+    states = r.times_s("/executive/state")
+    t -= states[0] if states else 0.0  # phase_spans counts from the first state change
+    spans = {state: (a, b) for state, a, b in phase_spans(r)}
+    out: dict[str, Any] = {"ft_frames": len(t), "aims": len(r.topic("/gripper/aim"))}
     for phase in ("regrasp", "tuck"):
-        t0, after = at.get(phase), nxt.get(phase)
-        t1 = at.get(after) if after else None
-        out[f"{phase}_ripple_n"] = None if t0 is None or t1 is None else ripple_n(t, f, t0, t1)
+        t0, t1 = spans.get(phase, (None, None))
+        out[f"{phase}_ripple_n"] = None if t0 is None else ripple_n(t, f, t0, t1)
         window = (t >= (t0 or 0)) & (t <= (t1 or 0))
         out[f"{phase}_max_n"] = float(f[window].max()) if window.any() else None
-    out["aims"] = len(r.topic("/gripper/aim"))
     return out
 
 

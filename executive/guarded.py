@@ -14,6 +14,7 @@ import contextlib
 import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -138,9 +139,6 @@ async def guarded_move(
 
     t0 = time.monotonic()
 
-    def slowdown() -> float:
-        return slowed_by(arm)
-
     def not_tripped() -> GuardNotTripped:
         return guard_not_tripped(
             name, guard.threshold_n, max(fg.max_seen_n, 0.0), time.monotonic() - t0
@@ -151,7 +149,7 @@ async def guarded_move(
         speed = mm_s / 1e3
         motion_s = travel_mm / mm_s + speed / accel_m_s2
         try:
-            async with slider_timeout(slowdown, motion_s + GUARD_SLACK_S) as budget:
+            async with slider_timeout(partial(slowed_by, arm), motion_s + GUARD_SLACK_S) as budget:
                 return await arm.move_until(
                     [float(v) for v in move],
                     speed,
@@ -229,7 +227,7 @@ async def relieve(
     budget: asyncio.Timeout | None = None
     with subscription(ft) as sub:
         try:
-            async with slider_timeout(lambda: slowed_by(arm), motion_s + GUARD_SLACK_S) as budget:
+            async with slider_timeout(partial(slowed_by, arm), motion_s + GUARD_SLACK_S) as budget:
                 res = await arm.move_until(
                     [float(v) for v in back],
                     speed,

@@ -5,14 +5,11 @@ fingers are a named ``MotionTimeout`` with the arm stopped)."""
 
 from __future__ import annotations
 
-import asyncio
-
 import numpy as np
-from doubles import ListSink, default_cell, devices_for, plan_for
+from doubles import executive_for, plan_for, run_to_end
 from scipy.spatial.transform import Rotation
 
 from sdi_hw.config import load_scenario
-from sdi_hw.executive.machine import Executive
 from sdi_hw.executive.options import CellOptions
 from sdi_hw.executive.streamed import END_TOL_MM
 
@@ -23,18 +20,11 @@ RUN_TIMEOUT_S = 60.0
 
 def setup(options: CellOptions = CONTINUOUS, speeds: dict | None = None):
     sc = load_scenario("card", {"speeds": {**FAST["speeds"], **(speeds or {})}})
-    cell = default_cell(sc)
-    sink = ListSink(cell)
-    ex = Executive(devices_for(cell), sc, plan_for(sc), options=options, sink=sink)
-    return sc, cell, sink, ex
+    return (sc, *executive_for(sc, options=options))
 
 
-async def run(ex: Executive):
-    try:
-        async with asyncio.timeout(RUN_TIMEOUT_S):
-            return await ex.run()
-    finally:
-        await ex.close()
+async def run(ex):
+    return await run_to_end(ex, RUN_TIMEOUT_S)
 
 
 async def test_the_regrasp_is_one_stream_of_the_arm_and_one_of_the_fingers() -> None:

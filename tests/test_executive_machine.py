@@ -7,7 +7,7 @@ import asyncio
 
 import numpy as np
 import pytest
-from doubles import ListSink, default_cell, devices_for, plan_for
+from doubles import ListSink, default_cell, devices_for, executive_for, plan_for, run_to_end
 
 from sdi_hw.config import load_scenario, scenario_names
 from sdi_hw.executive.errors import ExecutiveError, ScenarioRefused
@@ -33,18 +33,11 @@ RUN_TIMEOUT_S = 20.0
 
 def setup(name: str = "card", overrides: dict | None = None, **kw):
     sc = load_scenario(name, {**FAST, **(overrides or {})})
-    cell = default_cell(sc)
-    sink = ListSink(cell)
-    ex = Executive(devices_for(cell), sc, plan_for(sc), sink=sink, **kw)
-    return sc, cell, sink, ex
+    return (sc, *executive_for(sc, **kw))
 
 
 async def run(ex: Executive):
-    try:
-        async with asyncio.timeout(RUN_TIMEOUT_S):
-            return await ex.run()
-    finally:
-        await ex.close()
+    return await run_to_end(ex, RUN_TIMEOUT_S)
 
 
 def states_entered(sink: ListSink) -> list[str]:

@@ -11,11 +11,10 @@ import asyncio
 import time
 
 import pytest
-from doubles import ListSink, default_cell, devices_for, plan_for
+from doubles import executive_for, run_to_end
 
 import sdi_hw.executive.slider_time as slider_time
 from sdi_hw.config import load_scenario
-from sdi_hw.executive.machine import Executive
 from sdi_hw.executive.slider_time import full_speed_sleep, slider_timeout
 
 RUN_TIMEOUT_S = 20.0
@@ -60,20 +59,8 @@ async def test_a_budget_not_used_up_lets_its_body_finish() -> None:
 
 def _executive(deadlines_s: dict[str, float]):
     fast = {"speeds": {"travel_mm_s": 500, "approach_mm_s": 250, "search_mm_s": 50}}
-    sc = load_scenario("card", fast)
-    cell = default_cell(sc)
-    ex = Executive(
-        devices_for(cell), sc, plan_for(sc), sink=ListSink(cell), deadlines_s=deadlines_s
-    )
+    cell, _sink, ex = executive_for(load_scenario("card", fast), deadlines_s=deadlines_s)
     return cell, ex
-
-
-async def _run(ex: Executive):
-    try:
-        async with asyncio.timeout(RUN_TIMEOUT_S):
-            return await ex.run()
-    finally:
-        await ex.close()
 
 
 async def test_a_slider_lowered_mid_phase_stretches_the_running_phases_deadline() -> None:
@@ -90,7 +77,7 @@ async def test_a_slider_lowered_mid_phase_stretches_the_running_phases_deadline(
             loop.call_later(0.1, setattr, ex.raw_devices.arm, "speed_slider", 0.25)
 
     cell.on_state = on_state  # type: ignore[method-assign]
-    summary = await _run(ex)
+    summary = await run_to_end(ex, RUN_TIMEOUT_S)
     assert summary.stopped_in == "approach" and summary.fault["kind"] == "StepTimeout"
     err = summary.fault["error"]
     assert "deadline of 0.2 s at full speed (the speed slider now at 25 %)" in err, err
@@ -100,6 +87,6 @@ async def test_a_slider_lowered_mid_phase_stretches_the_running_phases_deadline(
 async def test_at_full_speed_the_deadline_is_the_deadline() -> None:
     cell, ex = _executive({"approach": 0.05})
     cell.block_from = "approach"
-    summary = await _run(ex)
+    summary = await run_to_end(ex, RUN_TIMEOUT_S)
     assert summary.fault["kind"] == "StepTimeout"
     assert summary.fault["error"].endswith("deadline of 0.1 s at full speed"), summary.fault

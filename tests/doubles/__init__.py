@@ -493,3 +493,23 @@ class ListSink:
 
     def topic(self, name: str) -> list[dict[str, Any]]:
         return [p for t, p in self.messages if t == name]
+
+
+def executive_for(sc: Scenario, **kw: Any) -> tuple[DoubleCell, ListSink, Any]:
+    """The default double cell for ``sc``, its sink, and an ``Executive`` on them (``kw``: the
+    executive's own keywords: options, deadlines_s, ...)."""
+    from sdi_hw.executive.machine import Executive
+
+    cell = default_cell(sc)
+    sink = ListSink(cell)
+    return cell, sink, Executive(devices_for(cell), sc, plan_for(sc), sink=sink, **kw)
+
+
+async def run_to_end(ex: Any, timeout_s: float = 20.0) -> Any:
+    """``ex.run()`` within ``timeout_s`` (generous: the doubles finish a run in well under a
+    second, but the other core may be busy), the executive closed either way."""
+    try:
+        async with asyncio.timeout(timeout_s):
+            return await ex.run()
+    finally:
+        await ex.close()
