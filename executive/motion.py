@@ -66,6 +66,13 @@ STREAM_TIME_SLACK = 3.0
 #: A stream whose first pose is further than this from the arm (mm) starts with a short
 #: linear move to it: 0.2 mm is 0.1 m/s over one 2 ms servo period, well inside the arm's limit.
 STREAM_JOIN_MM = 0.2
+#: A stream's progress speeds up from rest and slows back to rest over this (s) at its ends
+#: (``trajectory.knot_times``). Timed at a flat rate, a stream ended at full speed and its
+#: closing ``stopl`` decelerated the arm along its last velocity: at 90 deg/s the tool turned
+#: on past the path's end into the hole, and the controller's force limit stopped it (the
+#: expedited card at twice its speed, δ0 30 mm: 5 protective stops in 5 trials, 30 ms into
+#: tilt2's closing stop). 0.1 s is the servo lookahead: a real arm's lag behind the stream.
+STREAM_RAMP_S = 0.1
 
 
 @dataclass
@@ -352,17 +359,21 @@ class Motion:
         frame: TaskFrame,
         offset_mm: tuple[float, float] = (0.0, 0.0),
         soft_n: float | None = None,
+        ramp: bool = True,
     ) -> None:
         """Stream the arm along waypoints, neither θ nor ψ faster than ``rate_deg_s``
-        (``path_progress``), force-watched (``soft_n``: see :meth:`_watch_force`)."""
+        (``path_progress``), from rest to rest (``ramp``: ``STREAM_RAMP_S``; a regrasp
+        chunk's gripper sets its pace instead), force-watched (``soft_n``: see
+        :meth:`_watch_force`)."""
         if len(ws) < 2:
             return
         mats = [shift_in_plane(self.plan.tcp_pose(w, frame), frame, *offset_mm) for w in ws]
         prog = path_progress([w.theta_deg for w in ws], [w.psi_deg for w in ws])
-        ts, poses = resample(mats, prog, rate_deg_s, self.dev.arm.servo_period_s)
+        ramp_s = STREAM_RAMP_S if ramp else 0.0
+        ts, poses = resample(mats, prog, rate_deg_s, self.dev.arm.servo_period_s, ramp_s)
         if not poses:
             return
-        knots = knot_times(prog, rate_deg_s)
+        knots = knot_times(prog, rate_deg_s, ramp_s)
         thetas = [w.theta_deg for w in ws]
         psis = [w.psi_deg for w in ws]
         self._segment(primitive, knots, thetas, psis)
@@ -445,7 +456,7 @@ class Motion:
             d_open = abs(chunk[-1].opening_mm - chunk[0].opening_mm)
             speed = max(d_open / max(dt, 1e-3), 1.0)
             grip = self._grip(chunk[-1].opening_mm, speed, opt.regrasp_force_n)
-            stream = self._stream(primitive, chunk, rate_deg_s, frame)
+            stream = self._stream(primitive, chunk, rate_deg_s, frame, ramp=False)
             _, out = await together(stream, grip)
             if out.outcome == "stopped":
                 raise ExecutiveError(

@@ -5,7 +5,9 @@ A path of waypoints is timed by its progress (each step's larger change of θ an
 angle outruns the scenario's angular speed) and resampled at the servo period with linear
 position and spherical rotation interpolation, so the arm sees a smooth stream whatever the
 planner's resolution; a stream that does not start where the arm is begins with a few
-poses joining the two (``join_poses``).
+poses joining the two (``join_poses``). With ``ramp_s`` the progress rises to its rate and
+falls back to rest over that time at each end (a trapezoid), so the stream itself brings the
+arm to rest on its last pose: the stop that follows it has nothing left to decelerate.
 """
 
 from __future__ import annotations
@@ -56,16 +58,60 @@ def path_progress(thetas_deg: Sequence[float], psis_deg: Sequence[float]) -> NDA
     return np.concatenate([[0.0], np.cumsum(np.maximum(np.abs(np.diff(th)), np.abs(np.diff(ps))))])
 
 
-def knot_times(progress_deg: ArrayLike, rate_deg_s: float) -> NDArray[np.float64]:
-    """Time (s) at which each waypoint is reached when progress runs at ``rate_deg_s``."""
-    prog = np.abs(np.diff(np.asarray(progress_deg, float)))
-    return np.concatenate([[0.0], np.cumsum(prog / rate_deg_s)])
+def _travelled(progress_deg: ArrayLike) -> NDArray[np.float64]:
+    """Progress travelled (deg) at each waypoint, from 0."""
+    return np.concatenate([[0.0], np.cumsum(np.abs(np.diff(np.asarray(progress_deg, float))))])
+
+
+def _trapezoid(total_deg: float, rate_deg_s: float, ramp_s: float) -> tuple[float, float, float]:
+    """(peak rate, ramp time, duration) of a progress of ``total_deg`` that speeds up to
+    ``rate_deg_s`` in ``ramp_s`` and slows to rest as fast (a triangle when too short to
+    reach the rate)."""
+    accel = rate_deg_s / ramp_s
+    peak = min(rate_deg_s, float(np.sqrt(total_deg * accel)))
+    ramp = peak / accel
+    return peak, ramp, 2 * ramp + (total_deg - peak * ramp) / peak
+
+
+def knot_times(
+    progress_deg: ArrayLike, rate_deg_s: float, ramp_s: float = 0.0
+) -> NDArray[np.float64]:
+    """Time (s) at which each waypoint is reached when progress runs at ``rate_deg_s``
+    (``ramp_s``: speeding up from rest and slowing to rest over that time at the ends)."""
+    done = _travelled(progress_deg)
+    total = float(done[-1])
+    if ramp_s <= 0 or total <= 0:
+        return done / rate_deg_s
+    peak, ramp, duration = _trapezoid(total, rate_deg_s, ramp_s)
+    accel = peak / ramp
+    edge = peak * ramp / 2  # progress made in one ramp
+    middle = ramp + (done - edge) / peak
+    up = np.sqrt(2 * np.clip(done, 0, None) / accel)
+    down = duration - np.sqrt(2 * np.clip(total - done, 0, None) / accel)
+    return np.where(done <= edge, up, np.where(done >= total - edge, down, middle))
+
+
+def progress_at(ts: ArrayLike, total_deg: float, rate_deg_s: float, ramp_s: float) -> Matrix:
+    """Progress travelled (deg) at times ``ts`` on ``knot_times``' trapezoid."""
+    t = np.asarray(ts, float)
+    peak, ramp, duration = _trapezoid(total_deg, rate_deg_s, ramp_s)
+    accel = peak / ramp
+    edge = peak * ramp / 2
+    up = accel * t**2 / 2
+    middle = edge + peak * (t - ramp)
+    down = total_deg - accel * np.clip(duration - t, 0, None) ** 2 / 2
+    return np.where(t <= ramp, up, np.where(t >= duration - ramp, down, middle))
 
 
 def resample(
-    poses: Sequence[Matrix], progress_deg: ArrayLike, rate_deg_s: float, dt_s: float
+    poses: Sequence[Matrix],
+    progress_deg: ArrayLike,
+    rate_deg_s: float,
+    dt_s: float,
+    ramp_s: float = 0.0,
 ) -> tuple[NDArray[np.float64], list[list[float]]]:
-    """Times and UR poses along a path timed at ``rate_deg_s`` of progress, one every ``dt_s``.
+    """Times and UR poses along a path timed at ``rate_deg_s`` of progress (with ``ramp_s``
+    at each end: ``knot_times``), one every ``dt_s``.
 
     The first pose is left out (the arm is there already); the last one is always included.
     Waypoints that add no progress are dropped.
@@ -78,10 +124,19 @@ def resample(
     mats = [np.asarray(p, float) for p, k in zip(poses, keep, strict=True) if k]
     if len(mats) < 2:
         return np.zeros(0), []
-    total = float(t_knots[-1])
-    n = max(1, int(np.ceil(total / dt_s)))
-    ts = np.linspace(0.0, total, n + 1)[1:]
-    return ts, interpolate(mats, t_knots, ts)
+    if ramp_s <= 0:
+        total = float(t_knots[-1])
+        n = max(1, int(np.ceil(total / dt_s)))
+        ts = np.linspace(0.0, total, n + 1)[1:]
+        return ts, interpolate(mats, t_knots, ts)
+    # Interpolated by progress, not by knot time: between two knots the rate still changes.
+    p_knots = t_knots * rate_deg_s
+    total_deg = float(p_knots[-1])
+    duration = _trapezoid(total_deg, rate_deg_s, ramp_s)[2]
+    n = max(1, int(np.ceil(duration / dt_s)))
+    ts = np.linspace(0.0, duration, n + 1)[1:]
+    s = np.clip(progress_at(ts, total_deg, rate_deg_s, ramp_s), 0.0, total_deg)
+    return ts, interpolate(mats, p_knots, s)
 
 
 def interpolate(
@@ -112,6 +167,6 @@ def join_poses(
     return interpolate([here, there], [0.0, 1.0], np.arange(1, n + 1) / n)
 
 
-def duration_s(progress_deg: Sequence[float], rate_deg_s: float) -> float:
-    """How long a path of this progress takes at ``rate_deg_s``."""
-    return float(np.sum(np.abs(np.diff(np.asarray(progress_deg, float))))) / rate_deg_s
+def duration_s(progress_deg: Sequence[float], rate_deg_s: float, ramp_s: float = 0.0) -> float:
+    """How long a path of this progress takes at ``rate_deg_s`` (``ramp_s``: ``knot_times``)."""
+    return float(knot_times(progress_deg, rate_deg_s, ramp_s)[-1])

@@ -69,6 +69,36 @@ def test_resample_matches_the_per_pose_interpolation():
     np.testing.assert_allclose(np.array(out[-1]), np.array(to_ur(poses[-1])), atol=1e-9)
 
 
+def _tool_rates_deg_s(out: list[list[float]], dt: float) -> np.ndarray:
+    rv = Rotation.from_rotvec(np.array(out)[:, 3:])
+    return np.degrees((rv[1:] * rv[:-1].inv()).magnitude()) / dt
+
+
+@pytest.mark.parametrize("total_deg", [60.0, 2.0])  # a trapezoid, and a triangle
+def test_a_ramped_stream_starts_and_ends_at_rest(total_deg: float) -> None:
+    """With a ramp the stream itself brings the tool to rest (its closing stop has nothing
+    left to decelerate: STREAM_RAMP_S); the rate never passes the scenario's."""
+    rate, ramp, dt = 45.0, 0.1, 0.002
+    progress = np.linspace(90.0, 90.0 - total_deg, 31)
+    poses = [
+        se3(Rotation.from_euler("y", np.radians(p)).as_matrix(), (0, 0, 0.5)) for p in progress
+    ]
+    ts, out = resample(poses, progress, rate, dt, ramp)
+    w = _tool_rates_deg_s(out, dt)
+    assert w.max() <= rate * 1.001
+    assert w[-1] < 0.02 * rate and w[0] < 0.05 * rate  # from rest, to rest
+    np.testing.assert_allclose(np.array(out[-1]), np.array(to_ur(poses[-1])), atol=1e-9)
+    knots = knot_times(progress, rate, ramp)
+    assert knots[-1] == pytest.approx(ts[-1])
+    assert np.all(np.diff(knots) > 0)
+    if total_deg > rate * ramp:  # long enough to reach the rate: one ramp's time more
+        assert ts[-1] == pytest.approx(total_deg / rate + ramp)
+        assert w.max() == pytest.approx(rate, rel=1e-3)
+    # Without a ramp: the flat rate from the first pose to the last (the former timing).
+    _, flat = resample(poses, progress, rate, dt)
+    assert _tool_rates_deg_s(flat, dt)[-1] > 0.9 * rate
+
+
 # --- the two-stage guarded move --------------------------------------------------------------
 
 

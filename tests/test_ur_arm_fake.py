@@ -317,6 +317,9 @@ async def test_a_stop_with_rtde_quiet_goes_both_ways_and_a_retry_restarts_the_pr
 async def test_protective_stop_and_recovery(ctrl: FakeURController, arm: Arm) -> None:
     target = arm.tcp_pose()
     target[2] -= 0.1
+    reason_seen = asyncio.Event()
+    # after the arm's own listener: by the time this one runs, the reason is kept
+    arm.secondary.listeners.append(lambda _: arm.safety.stop_reason and reason_seen.set())
     move = asyncio.create_task(arm.move_l(target, speed_m_s=0.1, timeout_s=WAIT))
     await ctrl.log.wait_for("motion_start", time.monotonic() - 1, timeout=WAIT)
     ctrl.faults.protective_stop()
@@ -326,11 +329,17 @@ async def test_protective_stop_and_recovery(ctrl: FakeURController, arm: Arm) ->
         ev = await arm.events.get()
     assert ev.kind is SafetyEventKind.PROTECTIVE_STOP
     assert arm.protective_stopped.is_set()
-    with pytest.raises(ProtectiveStop):
+    # The stop's error says what the controller said of it (its ERROR_CODE on the secondary
+    # interface, which may come a little after the RTDE state that showed the stop).
+    async with asyncio.timeout(WAIT):
+        await reason_seen.wait()
+    with pytest.raises(
+        ProtectiveStop, match=r"protective stop \(C153A0: Protective stop: injected\)"
+    ):
         await arm.idle()
     await arm.recover()
     assert arm.safety_mode() == "NORMAL" and arm.runtime_state() == "PLAYING"
-    assert not arm.protective_stopped.is_set()
+    assert not arm.protective_stopped.is_set() and arm.safety.stop_reason == ""
     await arm.idle()
     back = arm.tcp_pose()
     back[2] += 0.01

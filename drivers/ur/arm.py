@@ -87,7 +87,7 @@ class Arm:
         self.secondary = PrimaryClient(c.host, c.secondary_port, c.connect_timeout_s)
         self.dashboard = DashboardClient(c.host, c.dashboard_port, c.connect_timeout_s)
         self.safety = SafetyMonitor()
-        self.program = ProgramClient(self.rtde, self.secondary, c, self.safety.on_script_error)
+        self.program = ProgramClient(self.rtde, self.secondary, c, self.safety)
         self.limits = MotionLimits(c)
         self._connected = False
 
@@ -100,6 +100,7 @@ class Arm:
             self.rtde.listeners.append(self.safety.on_state)
             await self.secondary.connect()
             self.secondary.listeners.append(self.program.on_robot_message)
+            self.secondary.listeners.append(self.safety.on_robot_message)
             await self.dashboard.connect()
             version = self.rtde.controller_version
             assert version is not None  # the RTDE handshake asked for it

@@ -38,7 +38,7 @@ from sdi_hw.drivers.ur.primary import (
 )
 from sdi_hw.drivers.ur.rtde.client import RTDEClient
 from sdi_hw.drivers.ur.rtde.state import RTDEState
-from sdi_hw.drivers.ur.safety import fault_in
+from sdi_hw.drivers.ur.safety import SafetyMonitor
 
 log = logging.getLogger(__name__)
 
@@ -79,12 +79,13 @@ class ProgramClient:
         rtde: RTDEClient,
         secondary: PrimaryClient,
         config: URConfig,
-        on_script_error: Callable[[URError], None] | None = None,
+        safety: SafetyMonitor | None = None,
     ) -> None:
         self.rtde = rtde
         self.secondary = secondary
         self.config = config
-        self.on_script_error = on_script_error
+        #: Told of script errors; says why a protective stop stopped the arm.
+        self.safety = safety or SafetyMonitor()
         #: The token of the program upload that runs now (0 = none yet).
         self.session = 0
         self.script_errors: list[URError] = []
@@ -147,8 +148,7 @@ class ProgramClient:
             return
         self.script_errors.append(err)
         self._script_error_seen.set()
-        if self.on_script_error is not None:
-            self.on_script_error(err)
+        self.safety.on_script_error(err)
 
     # --- heartbeat ------------------------------------------------------------------------
 
@@ -204,7 +204,7 @@ class ProgramClient:
                 s = await self.rtde.wait_for(lambda _: True, ACK_TIMEOUT_S)
             except TimeoutError:
                 raise LinkLost(f"no RTDE state within {ACK_TIMEOUT_S} s") from None
-        fault = fault_in(s, self.session)
+        fault = self.safety.fault(s, self.session)
         if fault is not None:
             raise fault
 
@@ -235,7 +235,7 @@ class ProgramClient:
                 return True
             if seq_after(ack, seq):
                 raise CommandPreempted(f"command {seq} was replaced by command {ack}")
-            fault = fault_in(s, self.session)
+            fault = self.safety.fault(s, self.session)
             if fault is not None:
                 raise fault
             return False

@@ -30,7 +30,13 @@ from sdi_hw.drivers.ur.modes import (
     SafetyMode,
     name_of,
 )
+from sdi_hw.drivers.ur.primary import ErrorCodeMessage, RobotMessage
 from sdi_hw.drivers.ur.rtde.state import RTDEState
+
+#: An ERROR_CODE message's report level from which it is an error of the controller's (the
+#: primary interface's levels: 0 debug, 1 info, 2 warning, 3 violation, 4 fault; + 128 for
+#: the DEVL_ ones).
+WARNING_LEVEL = 2
 
 
 class SafetyEventKind(enum.Enum):
@@ -49,11 +55,13 @@ class SafetyEvent:
     detail: str = ""
 
 
-def fault_in(s: RTDEState, session: int) -> URError | None:
-    """Why ``s`` allows no command: a stop, a safety fault, or our program not running."""
+def fault_in(s: RTDEState, session: int, stop_reason: str = "") -> URError | None:
+    """Why ``s`` allows no command: a stop, a safety fault, or our program not running
+    (``stop_reason``: what the controller said of its protective stop, if it said it)."""
     mode = s.integer("safety_mode")
     if mode == SafetyMode.PROTECTIVE_STOP:
-        return ProtectiveStop("the arm is in a protective stop")
+        why = f" ({stop_reason})" if stop_reason else ""
+        return ProtectiveStop(f"the arm is in a protective stop{why}")
     if mode in EMERGENCY_STOPS:
         return EmergencyStop(f"the arm is emergency-stopped ({SafetyMode(mode).name})")
     if mode not in MAY_MOVE:
@@ -75,6 +83,9 @@ class SafetyMonitor:
         self.emergency_stopped = asyncio.Event()
         #: When the last protective or emergency stop began (monotonic), for the unlock delay.
         self.last_stop_at: float | None = None
+        #: The controller's last error report (``C153A0: Protective stop: force limit``) since
+        #: the arm last ran normally: why it stopped, in the stop's error.
+        self.stop_reason = ""
         self._last_safety: int | None = None
         self._last_runtime: int | None = None
 
@@ -99,6 +110,7 @@ class SafetyMonitor:
                 self.emergency_stopped.set()
                 self.emit(SafetyEventKind.EMERGENCY_STOP, mode)
             elif mode in MAY_MOVE and self._last_safety is not None:
+                self.stop_reason = ""
                 self.protective_stopped.clear()
                 self.emergency_stopped.clear()
                 self.emit(SafetyEventKind.NORMAL, mode)
@@ -107,6 +119,18 @@ class SafetyMonitor:
             if self._last_runtime == RuntimeState.PLAYING and runtime == RuntimeState.STOPPED:
                 self.emit(SafetyEventKind.PROGRAM_STOPPED, mode)
             self._last_runtime = runtime
+
+    def fault(self, s: RTDEState, session: int) -> URError | None:
+        """``fault_in`` with the controller's reason for a protective stop."""
+        return fault_in(s, session, self.stop_reason)
+
+    def on_robot_message(self, msg: RobotMessage) -> None:
+        """A secondary-interface listener: keeps the controller's error reports (a protective
+        stop comes with one: its code and what tripped it)."""
+        p = msg.payload
+        if isinstance(p, ErrorCodeMessage) and p.report_level & 0x7F >= WARNING_LEVEL:
+            text = f": {p.text}" if p.text else ""
+            self.stop_reason = f"C{p.code}A{p.argument}{text}"
 
     def on_script_error(self, err: URError) -> None:
         """The control program reported an error (or was refused) on the secondary interface."""

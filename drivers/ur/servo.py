@@ -14,7 +14,6 @@ from sdi_hw.drivers.ur import mailbox as mb
 from sdi_hw.drivers.ur.errors import CommandTimeout, IllegalRequest, URError
 from sdi_hw.drivers.ur.limits import MotionLimits, Vector
 from sdi_hw.drivers.ur.program_client import ACK_TIMEOUT_S
-from sdi_hw.drivers.ur.safety import fault_in
 from sdi_hw.drivers.ur.state import ArmState
 
 
@@ -79,7 +78,7 @@ async def stream(
             # depth 1: after a hiccup, answer only the newest state (the path slows down
             # rather than skipping points, which would exceed the speed limit)
             async for s in arm.rtde.states(depth=1):
-                fault = fault_in(s, arm.program.session)
+                fault = arm.program.safety.fault(s, arm.program.session)
                 if fault is not None:
                     raise fault
                 pose = next_pose()

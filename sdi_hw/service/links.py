@@ -30,7 +30,6 @@ from sdi_hw.drivers.camera.camera import Camera
 from sdi_hw.drivers.robotiq.ft300 import FT300, FTEvent
 from sdi_hw.drivers.robotiq.gripper import Gripper
 from sdi_hw.drivers.ur.arm import Arm
-from sdi_hw.drivers.ur.safety import fault_in
 from sdi_hw.executive.adapters import devices_from_drivers
 from sdi_hw.executive.cell import connect_arm, connect_ft, connect_gripper, hand_vision
 from sdi_hw.executive.health import HealthLimits
@@ -352,9 +351,10 @@ def arm_detail(arm: Arm) -> str:
     if arm.emergency_stopped.is_set():
         return "emergency stop"
     if arm.protective_stopped.is_set():
-        return "protective stop"
+        why = arm.safety.stop_reason
+        return f"protective stop ({why})" if why else "protective stop"
     s = arm.rtde.latest
-    fault = None if s is None else fault_in(s, arm.session)
+    fault = None if s is None else arm.safety.fault(s, arm.session)
     return "" if fault is None else str(fault)
 
 

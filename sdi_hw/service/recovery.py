@@ -17,7 +17,6 @@ from collections.abc import Mapping, Sequence
 from sdi_hw.config.commissioning import TaughtPose
 from sdi_hw.drivers.ur.arm import Arm
 from sdi_hw.drivers.ur.errors import ProgramStopped, URError
-from sdi_hw.drivers.ur.safety import fault_in
 from sdi_hw.executive.cell import set_tool
 from sdi_hw.executive.errors import NotAtHome
 from sdi_hw.executive.start_pose import check_at_home
@@ -35,7 +34,7 @@ PSTOP_HELP = "a protective stop holds the arm; clear it on the pendant, then `sd
 
 def _fault(arm: Arm) -> URError | None:
     s = arm.rtde.latest
-    return None if s is None else fault_in(s, arm.session)
+    return None if s is None else arm.safety.fault(s, arm.session)
 
 
 async def restart_program(arm: Arm) -> None:
