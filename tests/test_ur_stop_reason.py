@@ -4,6 +4,8 @@ runs normally again (``drivers/ur/safety.py``; over the wire: ``test_ur_arm_fake
 
 from __future__ import annotations
 
+import asyncio
+
 import pytest
 
 from sdi_hw.drivers.ur import mailbox as mb
@@ -40,6 +42,23 @@ def test_the_stop_names_the_controllers_reason() -> None:
     m.on_state(_state(SafetyMode.NORMAL))  # recovered: the next stop says its own reason
     assert m.stop_reason == ""
     assert m.fault(_state(SafetyMode.NORMAL), 7) is None
+
+
+async def test_a_stop_seen_before_its_reason_waits_for_it_briefly() -> None:
+    m = SafetyMonitor()
+    early = m.fault(_state(SafetyMode.PROTECTIVE_STOP), 7)
+    assert isinstance(early, ProtectiveStop) and early.reason == ""
+
+    async def report() -> None:
+        await asyncio.sleep(0)  # the secondary interface's message, a moment after RTDE
+        m.on_robot_message(_error(153, 2, "Protective stop: force limit"))
+
+    task = asyncio.create_task(report())
+    late = await m.explained(early)
+    await task
+    assert str(late) == "the arm is in a protective stop (C153A0: Protective stop: force limit)"
+    # No reason at all: the stop as it was, after the short wait (the arm stops regardless).
+    assert await SafetyMonitor().explained(early) is early
 
 
 @pytest.mark.parametrize("level", [2 + 128, 4])  # a DEVL_ warning, a fault

@@ -74,7 +74,12 @@ class ControllerFault(URError):
 
 
 class ProtectiveStop(ControllerFault):
-    """The controller is in a protective stop (safety mode 3)."""
+    """The controller is in a protective stop (safety mode 3); ``reason``: what the controller
+    said of it (its ERROR_CODE), when that had come."""
+
+    def __init__(self, message: str = "the arm is in a protective stop", reason: str = "") -> None:
+        super().__init__(f"{message} ({reason})" if reason else message)
+        self.reason = reason
 
 
 class EmergencyStop(ControllerFault):

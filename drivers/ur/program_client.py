@@ -25,6 +25,7 @@ from sdi_hw.drivers.ur.errors import (
     ControllerRefused,
     LinkLost,
     ProgramStopped,
+    ProtectiveStop,
     ScriptRefused,
     URError,
     WatchdogTripped,
@@ -206,7 +207,7 @@ class ProgramClient:
                 raise LinkLost(f"no RTDE state within {ACK_TIMEOUT_S} s") from None
         fault = self.safety.fault(s, self.session)
         if fault is not None:
-            raise fault
+            raise await self.safety.explained(fault)
 
     async def command(self, cmd: mb.Command, timeout_s: float) -> RTDEState:
         """Send ``cmd`` once the arm is ready and wait until the program finished it."""
@@ -245,6 +246,8 @@ class ProgramClient:
         except TimeoutError:
             what = "finished" if done else "accepted"
             raise CommandTimeout(f"command {seq} not {what} within {timeout_s} s") from None
+        except ProtectiveStop as stop:  # its reason may trail RTDE too
+            raise await self.safety.explained(stop) from None
         except ProgramStopped as stopped:
             # The reason (a runtime exception) comes on the secondary interface, which may
             # trail RTDE by a moment: give it that moment, then report the better error.

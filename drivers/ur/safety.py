@@ -37,6 +37,10 @@ from sdi_hw.drivers.ur.rtde.state import RTDEState
 #: primary interface's levels: 0 debug, 1 info, 2 warning, 3 violation, 4 fault; + 128 for
 #: the DEVL_ ones).
 WARNING_LEVEL = 2
+#: How long a protective stop seen on RTDE waits for the controller's reason (s): the ERROR_CODE
+#: comes on the secondary interface, sent in the same controller cycle but on another socket.
+#: The arm is stopping by itself meanwhile.
+REASON_WAIT_S = 0.05
 
 
 class SafetyEventKind(enum.Enum):
@@ -60,8 +64,7 @@ def fault_in(s: RTDEState, session: int, stop_reason: str = "") -> URError | Non
     (``stop_reason``: what the controller said of its protective stop, if it said it)."""
     mode = s.integer("safety_mode")
     if mode == SafetyMode.PROTECTIVE_STOP:
-        why = f" ({stop_reason})" if stop_reason else ""
-        return ProtectiveStop(f"the arm is in a protective stop{why}")
+        return ProtectiveStop(reason=stop_reason)
     if mode in EMERGENCY_STOPS:
         return EmergencyStop(f"the arm is emergency-stopped ({SafetyMode(mode).name})")
     if mode not in MAY_MOVE:
@@ -86,6 +89,7 @@ class SafetyMonitor:
         #: The controller's last error report (``C153A0: Protective stop: force limit``) since
         #: the arm last ran normally: why it stopped, in the stop's error.
         self.stop_reason = ""
+        self._reason_seen = asyncio.Event()
         self._last_safety: int | None = None
         self._last_runtime: int | None = None
 
@@ -111,6 +115,7 @@ class SafetyMonitor:
                 self.emit(SafetyEventKind.EMERGENCY_STOP, mode)
             elif mode in MAY_MOVE and self._last_safety is not None:
                 self.stop_reason = ""
+                self._reason_seen.clear()
                 self.protective_stopped.clear()
                 self.emergency_stopped.clear()
                 self.emit(SafetyEventKind.NORMAL, mode)
@@ -131,6 +136,18 @@ class SafetyMonitor:
         if isinstance(p, ErrorCodeMessage) and p.report_level & 0x7F >= WARNING_LEVEL:
             text = f": {p.text}" if p.text else ""
             self.stop_reason = f"C{p.code}A{p.argument}{text}"
+            self._reason_seen.set()
+
+    async def explained(self, exc: URError) -> URError:
+        """``exc``, or for a protective stop seen before the controller's reason came, the same
+        stop with the reason (waited for up to ``REASON_WAIT_S``)."""
+        if not isinstance(exc, ProtectiveStop) or exc.reason:
+            return exc
+        if not self.stop_reason:
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(REASON_WAIT_S):
+                    await self._reason_seen.wait()
+        return ProtectiveStop(reason=self.stop_reason) if self.stop_reason else exc
 
     def on_script_error(self, err: URError) -> None:
         """The control program reported an error (or was refused) on the secondary interface."""

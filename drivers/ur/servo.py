@@ -80,7 +80,7 @@ async def stream(
             async for s in arm.rtde.states(depth=1):
                 fault = arm.program.safety.fault(s, arm.program.session)
                 if fault is not None:
-                    raise fault
+                    raise await arm.program.safety.explained(fault)
                 pose = next_pose()
                 if pose is None:
                     break
