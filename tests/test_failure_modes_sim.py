@@ -1,21 +1,22 @@
-"""Failure modes on the simulated cell, each with its parameter inside the bound and past it:
-the same scenario and seeded draw inserts inside and fails, named, past it. Each case is one
-trial of ``sdi trials --sweep`` (``sweep.run_cell_trial``: the cell's scenario, the draw, the
-world's cause), picked where the sweeps (``bench/results/sweep-*.json``, seed 18) gave the
-same outcome in every trial of the cell.
+"""A failure mode on the simulated cell with its parameter inside the bound and past it: the
+same scenario and seeded draw inserts inside and fails, named, past it. The case is one trial
+of ``sdi trials --sweep`` (``sweep.run_cell_trial``: the cell's scenario, the draw, the world's
+cause), picked where the sweeps (``bench/results/sweep-*.json``, seed 18) gave the same outcome
+in every trial of the cell.
 
-- **A stream ending at full speed** (issue #18 item 4, the expedited card's protective stops):
-  timed at a flat rate, a servo stream ended at full speed and its closing ``stopl``
-  decelerated the arm along its last joint velocity: the tool turned on past the path's end
-  into the hole, and the fake controller's force limit (150 N, a UR's default) stopped it about
-  30 ms into that stop. At twice the expedited rates with δ0 = 30 mm that was every trial, in
-  tilt2. Streams now run from rest to rest (``motion.STREAM_RAMP_S``); with the ramp off the
-  same trial ends in that stop, named with the controller's own reason.
-- **Speed**: at four times the expedited rates (180 deg/s tilt, the UR10's wrist) the regrasp
-  presses the card past the executive's 60 N limit (5 of 5); at twice them it inserts.
-- **μ at B**: at 0.8 (the card's is 0.2) the tuck jams, the hole pushing back until the
-  executive's 60 N limit ends it (8 of 8 over the two μ sweeps; the world's ``jammed`` in 7); at
-  0.05-0.4 it inserts (16 of 16), at the card's own μ also ``test_run_sim.py``.
+A stream ending at full speed (issue #18 item 4, the expedited card's protective stops): timed
+at a flat rate, a servo stream ended at full speed and its closing ``stopl`` decelerated the
+arm along its last joint velocity. The tool turned on past the path's end into the hole, and
+the fake controller's force limit (150 N, a UR's default) stopped it about 30 ms into that
+stop: at twice the expedited rates with δ0 = 30 mm in every trial, in tilt2. Streams now run
+from rest to rest (``motion.STREAM_RAMP_S``); with the ramp off the same trial ends in that
+stop, named with the controller's own reason.
+
+The sweeps' other modes are figures of ``bench/``, not tests here (each costs a minute of CI's
+25): four times the expedited rates presses the card past the 60 N limit in the regrasp (5 of
+5, ``sweep-speed-delta0.json``), and μ at B = 0.8 jams the card's tuck (8 of 8 over two
+sweeps, ``sweep-mu-b.json``; the world's ``jammed`` in 7). At the world's level: θ0 past the
+window (``test_world_insertion.py``) and each of the world's causes (``test_causes.py``).
 
 A trial whose simulated cell fell behind real time is the host's result, not the stack's
 (``trials.void_reason``): it is skipped, named, never counted either way.
@@ -65,20 +66,3 @@ def test_a_stream_ending_at_full_speed_trips_the_controllers_force_limit(
     assert not t["success"]
     assert t["stopped_in"] in ("tilt", "tilt2", "tuck"), _fault(t)
     assert t["fault"].startswith("ProtectiveStop") and "force limit" in t["fault"], _fault(t)
-
-
-def test_four_times_the_expedited_rates_presses_past_the_limit_in_the_regrasp(
-    tmp_path: Path,
-) -> None:
-    t = _trial("expedited", {"speed": 4.0, "delta0_mm": 30.0}, tmp_path)
-    assert not t["success"]
-    assert t["stopped_in"] == "regrasp" and t["fault"].startswith("ForceLimitExceeded"), _fault(t)
-
-
-def test_a_high_friction_at_b_jams_the_tuck(tmp_path: Path) -> None:
-    t = _trial("card", {"mu_b": 0.8}, tmp_path)
-    assert not t["success"]
-    # The executive's 60 N limit ends the tuck; the world names the jam when the hole's push
-    # lasted its 0.2 s first (7 of the sweeps' 8 trials), and never another cause.
-    assert t["stopped_in"] == "tuck" and t["fault"].startswith("ForceLimitExceeded"), _fault(t)
-    assert t["cause"] in ("jammed", None), (_fault(t), t["cause_events"])

@@ -9,6 +9,7 @@ import asyncio
 import pytest
 
 from sdi_hw.drivers.ur import mailbox as mb
+from sdi_hw.drivers.ur import safety
 from sdi_hw.drivers.ur.errors import ProtectiveStop
 from sdi_hw.drivers.ur.modes import RuntimeState, SafetyMode
 from sdi_hw.drivers.ur.primary import RM_ERROR_CODE, ErrorCodeMessage, RobotMessage
@@ -59,6 +60,18 @@ async def test_a_stop_seen_before_its_reason_waits_for_it_briefly() -> None:
     assert str(late) == "the arm is in a protective stop (C153A0: Protective stop: force limit)"
     # No reason at all: the stop as it was, after the short wait (the arm stops regardless).
     assert await SafetyMonitor().explained(early) is early
+
+
+def test_a_report_from_long_before_the_stop_is_not_its_reason(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    m = SafetyMonitor()
+    m.on_state(_state(SafetyMode.NORMAL))
+    m.on_robot_message(_error(210, 2, "script refused"))  # an earlier warning, kept...
+    monkeypatch.setattr(safety, "REASON_FRESH_S", -1.0)  # ... and by now too old
+    m.on_state(_state(SafetyMode.PROTECTIVE_STOP))
+    assert m.stop_reason == ""
+    assert str(m.fault(_state(SafetyMode.PROTECTIVE_STOP), 7)) == "the arm is in a protective stop"
 
 
 @pytest.mark.parametrize("level", [2 + 128, 4])  # a DEVL_ warning, a fault

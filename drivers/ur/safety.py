@@ -41,6 +41,8 @@ WARNING_LEVEL = 2
 #: comes on the secondary interface, sent in the same controller cycle but on another socket.
 #: The arm is stopping by itself meanwhile.
 REASON_WAIT_S = 0.05
+#: An error report older than this (s) when the stop begins is an earlier one's, not its reason.
+REASON_FRESH_S = 1.0
 
 
 class SafetyEventKind(enum.Enum):
@@ -89,6 +91,7 @@ class SafetyMonitor:
         #: The controller's last error report (``C153A0: Protective stop: force limit``) since
         #: the arm last ran normally: why it stopped, in the stop's error.
         self.stop_reason = ""
+        self._reason_at = 0.0
         self._reason_seen = asyncio.Event()
         self._last_safety: int | None = None
         self._last_runtime: int | None = None
@@ -107,6 +110,8 @@ class SafetyMonitor:
         if mode != self._last_safety:
             if mode == SafetyMode.PROTECTIVE_STOP:
                 self.last_stop_at = time.monotonic()
+                if self.last_stop_at - self._reason_at > REASON_FRESH_S:
+                    self._forget_reason()  # a report from before: not this stop's
                 self.protective_stopped.set()
                 self.emit(SafetyEventKind.PROTECTIVE_STOP, mode)
             elif mode in EMERGENCY_STOPS:
@@ -114,8 +119,7 @@ class SafetyMonitor:
                 self.emergency_stopped.set()
                 self.emit(SafetyEventKind.EMERGENCY_STOP, mode)
             elif mode in MAY_MOVE and self._last_safety is not None:
-                self.stop_reason = ""
-                self._reason_seen.clear()
+                self._forget_reason()
                 self.protective_stopped.clear()
                 self.emergency_stopped.clear()
                 self.emit(SafetyEventKind.NORMAL, mode)
@@ -136,7 +140,12 @@ class SafetyMonitor:
         if isinstance(p, ErrorCodeMessage) and p.report_level & 0x7F >= WARNING_LEVEL:
             text = f": {p.text}" if p.text else ""
             self.stop_reason = f"C{p.code}A{p.argument}{text}"
+            self._reason_at = time.monotonic()
             self._reason_seen.set()
+
+    def _forget_reason(self) -> None:
+        self.stop_reason = ""
+        self._reason_seen.clear()
 
     async def explained(self, exc: URError) -> URError:
         """``exc``, or for a protective stop seen before the controller's reason came, the same
