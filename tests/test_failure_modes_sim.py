@@ -19,7 +19,7 @@ sweeps, ``sweep-mu-b.json``; the world's ``jammed`` in 7). At the world's level:
 window (``test_world_insertion.py``) and each of the world's causes (``test_causes.py``).
 
 A trial whose simulated cell fell behind real time is the host's result, not the stack's
-(``trials.void_reason``): it is skipped, named, never counted either way.
+(``trials.void_reason``): it is run once more, and skipped, named, if it is void again.
 """
 
 from __future__ import annotations
@@ -43,9 +43,13 @@ def _trial(scenario: str, cell: dict[str, Any], out: Path, key: str = "") -> dic
     key = key or f"{scenario} {cell}"
     if key not in _runs:
         _runs[key] = run_cell_trial(scenario, cell, False, SEED, 0, str(out))
+        if _runs[key].get("void"):  # the host fell behind once: one more try
+            _runs[key] = run_cell_trial(scenario, cell, False, SEED, 0, str(out))
     t = _runs[key]
     if t.get("void"):
-        pytest.skip(f"{key}: void trial ({t['void']})")
+        # Twice behind real time: the host's result, which says nothing of the stack either
+        # way (trials.void_reason). A skip, named, rather than a verdict the host made.
+        pytest.skip(f"{key}: void trial twice ({t['void']})")
     return t
 
 
