@@ -2,8 +2,9 @@
 
 The simulated cell's camera rides on the flange and sees neither tag from the start pose; its
 ``sdi sim --json`` line gives a flange pose per body from which it does (``views``). Before
-each sighting the arm goes there, lets it settle, locates and goes back where it was, so the
-executive's next move starts from the same place as without a view
+each sighting the arm goes there, lets it settle and locates; it stays there. The step after
+a look begins with a linear move of its own (the grasp's to above the part, the approach's
+over the hole), so going back first would only cost a move each way: 4 s of the card's run
 (``sdi_hw.executive.options.HAND_CAMERA`` and ``HAND_CAMERA_VIEW``: the sighting's age and
 the view moves).
 """
@@ -49,23 +50,19 @@ class ViewingVision:
         self.arm, self.locator, self.camera, self.motion = arm, locator, camera, motion
         self.views = {k: pose_to_matrix(v) @ tcp_in_flange for k, v in views.items()}
 
-    async def _look(self, name: str, locate: Callable[[], Awaitable[LocatedLike]]) -> LocatedLike:
+    async def _look(self, name: str, locate: Callable[[], Awaitable[Any]]) -> Any:
         m = self.motion
         if self.camera is not None:
             await self.camera.start()
         try:
             view = self.views.get(name)
-            if view is None:
-                return await locate()
-            back = np.asarray(self.arm.tcp_pose(), float).copy()
-            await self.arm.move_l(matrix_to_pose(view), m.speed_m_s, m.accel_m_s2)
-            await asyncio.sleep(m.settle_s)
-            seen = await locate()
+            if view is not None:
+                await self.arm.move_l(matrix_to_pose(view), m.speed_m_s, m.accel_m_s2)
+                await asyncio.sleep(m.settle_s)
+            return await locate()
         finally:
             if self.camera is not None:
                 await self.camera.stop()
-        await self.arm.move_l(back, m.speed_m_s, m.accel_m_s2)
-        return seen
 
     async def locate_part(self) -> LocatedLike:
         return await self._look("part", self.locator.locate_part)
@@ -75,18 +72,5 @@ class ViewingVision:
 
     async def locate_placed(self) -> tuple[LocatedLike, LocatedLike]:
         """The last look (after the release): from the hole's view, where the part lying in
-        its pocket shows its tag beside the hole's, over ``PLACED_FRAMES`` frames; the arm
-        stays there (the run is over, nothing needs it back)."""
-        m = self.motion
-        if self.camera is not None:
-            await self.camera.start()
-        try:
-            view = self.views.get("hole")
-            if view is not None:
-                await self.arm.move_l(matrix_to_pose(view), m.speed_m_s, m.accel_m_s2)
-                await asyncio.sleep(m.settle_s)
-            part, hole = await self.locator.locate_placed(PLACED_FRAMES)
-        finally:
-            if self.camera is not None:
-                await self.camera.stop()
-        return part, hole
+        its pocket shows its tag beside the hole's, over ``PLACED_FRAMES`` frames."""
+        return await self._look("hole", lambda: self.locator.locate_placed(PLACED_FRAMES))

@@ -60,14 +60,16 @@ EXPEDITED = Profile(
 class CellOptions:
     """Cell-side distances and limits that are not part of a scenario (mm, s, N)."""
 
-    #: Height of the fingertips above the part's top edge before the edge search.
-    edge_clearance_mm: float = 15.0
+    #: Height of the fingertips above the part's top edge before the edge search: the
+    #: camera's error in the part's height (~0.2 mm on the simulated cell) with room to spare.
+    edge_clearance_mm: float = 10.0
     #: How far past the expected top edge the search may go before it gives up.
     edge_search_extra_mm: float = 15.0
     #: Lift after the edge search, before opening the gripper around the part.
     edge_retract_mm: float = 5.0
-    #: Opening beyond the part's thickness while the fingers go down around it.
-    grasp_open_margin_mm: float = 15.0
+    #: Opening beyond the part's thickness while the fingers go down around it: 5 mm a side
+    #: for the part's place across its thickness (the camera's error and the holder's play).
+    grasp_open_margin_mm: float = 10.0
     grasp_force_n: float = 40.0
     #: Dwell after the fingers report the object, before lifting: the grip force is still
     #: building when the 2F reports contact (on the simulated cell a lift at once let the card
@@ -76,10 +78,14 @@ class CellOptions:
     grasp_settle_s: float = 0.0
     #: Finger speed of the grasp, the relief and (normal profile) the release.
     grip_speed_mm_s: float = 50.0
+    #: Finger speed of the opening above the part's edge, nothing between the fingers (the
+    #: 2F-85's top speed; clamped to the model's range).
+    open_speed_mm_s: float = 150.0
     #: Lift out of the holder after grasping.
     lift_mm: float = 60.0
-    #: Extra height (base +z) of the transit pose above the approach pose.
-    transit_mm: float = 50.0
+    #: Extra height (base +z) of the transit pose above the approach pose: the part's tip
+    #: then passes 40 mm over the hole's rim (the approach's clearance below it).
+    transit_mm: float = 30.0
     #: The normal profile's approach (``Profile.clearance_mm``, ``approach_offset_mm``); the
     #: clearance is also how far above the rim the approach first lifts the part out of the
     #: hole (a retry may start in it), and both size contact G's deadline, in either profile.
@@ -87,6 +93,12 @@ class CellOptions:
     approach_offset_mm: float = 10.0
     #: How far past the expected contact a contact search may go.
     contact_extra_mm: float = 10.0
+    #: The normal profile's fast stretch of the edge search and the contact searches
+    #: (``Profile.search_fast_mm_s``, ``search_margin_mm``): the expedited profile's, which
+    #: met its contacts at the search speed in every trial (the camera places the part and
+    #: the hole to ~0.2 mm here, the arm to 0.1 mm). 0 = every search at ``search_mm_s``.
+    search_fast_mm_s: float = 30.0
+    search_margin_mm: float = 2.0
     #: After a contact guard trips, back off at this speed until the reading is down to the
     #: guard's threshold: on a stiff contact the guard's reaction time (a few 100 Hz samples)
     #: leaves a press several times the threshold (19 N for a 4 N guard on the simulated
@@ -141,16 +153,16 @@ class CellOptions:
 
     def profile(self, sc: Scenario) -> Profile:
         """The profile a run of ``sc`` follows: ``expedited`` for ``variants.expedited``, else
-        the normal one, made of the fields above (no fast stretch, the release at the grip
-        speed, the scenario's acceleration)."""
+        the normal one, made of the fields above (the release at the grip speed, the
+        scenario's acceleration)."""
         if sc.variants.expedited:
             return self.expedited
         return Profile(
             clearance_mm=self.clearance_mm,
             approach_offset_mm=self.approach_offset_mm,
             regrasp_chunk_s=self.regrasp_chunk_s,
-            search_fast_mm_s=0.0,
-            search_margin_mm=0.0,
+            search_fast_mm_s=self.search_fast_mm_s,
+            search_margin_mm=self.search_margin_mm,
             release_mm_s=self.grip_speed_mm_s,
             accel_factor=1.0,
         )
@@ -207,6 +219,6 @@ class ViewMotion:
 
 
 #: The hand camera's view moves: at the arm's configured maximum speed (0.25 m/s; nothing is
-#: held or touched on these moves but the part in the hand), and 0.3 s to settle (the soft
+#: held or touched on these moves but the part in the hand), and 0.2 s to settle (the soft
 #: weld of the simulated tool, and a real arm's vibration, settle within ~0.2 s).
-HAND_CAMERA_VIEW = ViewMotion(speed_m_s=0.25, accel_m_s2=0.8, settle_s=0.3)
+HAND_CAMERA_VIEW = ViewMotion(speed_m_s=0.25, accel_m_s2=0.8, settle_s=0.2)

@@ -25,7 +25,7 @@ from sdi_hw.executive.errors import (
     SoftForceLimit,
 )
 from sdi_hw.executive.guards import require_object, require_sighting
-from sdi_hw.executive.motion import Motion
+from sdi_hw.executive.motion import Motion, together
 from sdi_hw.executive.options import CellOptions
 from sdi_hw.executive.placed import (
     RETREAT_SAMPLES,
@@ -38,7 +38,7 @@ from sdi_hw.executive.placed import (
 from sdi_hw.executive.ports import Devices, PlanLike, WaypointLike
 from sdi_hw.executive.streamed import follow_openings, monotone
 from sdi_hw.executive.telemetry import RecordSink
-from sdi_hw.executive.trajectory import shift_in_plane, to_matrix
+from sdi_hw.executive.trajectory import shift_in_plane
 from sdi_hw.geometry import TaskFrame, invert, se3
 from sdi_hw.run_states import PHASES as PHASES  # the phases are this procedure's steps
 
@@ -152,9 +152,11 @@ class Procedure(Motion):
         lift_to_edge = self.plan.delta0_mm + opt.edge_clearance_mm
         above = part @ in_part
         above[:3, 3] += up * lift_to_edge / 1e3
-        await self._move_l(above, sp.travel_mm_s)
-        # Closed fingers make a flat pad for the edge search.
-        await self._grip(0.0, opt.grip_speed_mm_s, opt.grasp_force_n)
+        # Closed fingers make a flat pad for the edge search: they close on the way there.
+        await together(
+            self._move_l(above, sp.travel_mm_s),
+            self._grip(0.0, opt.grip_speed_mm_s, opt.grasp_force_n),
+        )
         trip = await self._guarded(
             "edge_search",
             self.sc.thresholds.edge_search,
@@ -163,6 +165,7 @@ class Procedure(Motion):
             sp.search_mm_s,
             frame=None,
             relieve_press=True,
+            fast_mm=self._free_mm(opt.edge_clearance_mm),
         )
         # The part's real top edge: where the fingertips stopped, along the part's axis
         # (nominally clearance below the start).
@@ -181,7 +184,7 @@ class Procedure(Motion):
         width = min(
             self.sc.part.thickness_mm + opt.grasp_open_margin_mm, self.sc.gripper.max_opening_mm
         )
-        await self._grip(width, opt.grip_speed_mm_s, opt.grasp_force_n)
+        await self._grip(width, opt.open_speed_mm_s, opt.grasp_force_n)
         await self._move_l(grasp_at, sp.approach_mm_s)
         out = await self._grip(0.0, opt.grip_speed_mm_s, opt.grasp_force_n)
         require_object(out, "grasp")
@@ -215,6 +218,13 @@ class Procedure(Motion):
         h, prof = self.sc.hole, self.prof
         return (min(prof.approach_offset_mm, h.floor_mm / 2), h.depth_mm + prof.clearance_mm)
 
+    def _free_mm(self, expected_mm: float) -> float:
+        """The stretch of a search crossed at the profile's fast speed: short of the contact
+        expected (from the camera's sighting) by the profile's margin; 0 without a fast speed."""
+        if self.prof.search_fast_mm_s <= 0:
+            return 0.0
+        return max(0.0, expected_mm - self.prof.search_margin_mm)
+
     async def approach(self) -> None:
         """Step 4: above the hole, the part perpendicular to it, not touching (pre-tilt: tilted)."""
         if not self.learned.holding:
@@ -226,15 +236,18 @@ class Procedure(Motion):
         off = self._approach_offset()
         w90 = self._nearest("tilt", 90.0)
         vertical = shift_in_plane(self.plan.tcp_pose(w90, frame), frame, *off)
-        # Leave any contact first (a retry may start here): out of the hole along its normal,
-        # then up to the transit height, then over the transit pose.
-        out_of_hole = np.asarray(frame.wall_dir) * (self.sc.hole.depth_mm + self.opt.clearance_mm)
-        await self._move_l(self._shifted_here(out_of_hole), sp.approach_mm_s)
-        here = to_matrix(self.dev.arm.tcp_pose())
-        lift = max(0.0, (vertical[2, 3] - here[2, 3]) * 1e3) + self.opt.transit_mm
-        await self._move_l(self._shifted_here((0.0, 0.0, lift)), sp.travel_mm_s)
         transit = vertical.copy()
         transit[2, 3] += self.opt.transit_mm / 1e3
+        if self.dev.arm.tcp_pose()[2] < transit[2, 3]:
+            # Below the transit height (a retry may start in the hole): out of the hole along
+            # its normal, then up to that height. From the hole's view, or the part lifted out
+            # of its holder to it, the arm goes over at once.
+            depth = self.sc.hole.depth_mm + self.opt.clearance_mm
+            await self._move_l(
+                self._shifted_here(np.asarray(frame.wall_dir) * depth), sp.approach_mm_s
+            )
+            lift = max(0.0, (transit[2, 3] - self.dev.arm.tcp_pose()[2]) * 1e3)
+            await self._move_l(self._shifted_here((0.0, 0.0, lift)), sp.travel_mm_s)
         await self._move_l(transit, sp.travel_mm_s)
         await self._move_l(vertical, sp.approach_mm_s)
         self.progress.theta_deg, self.progress.psi_deg = 90.0, 0.0
@@ -250,16 +263,8 @@ class Procedure(Motion):
         frame = self.learned.frame
         if frame is None:
             raise ExecutiveError("contact before the hole was located")
-        th, sp, opt, prof = self.sc.thresholds, self.sc.speeds, self.opt, self.prof
+        th, sp, opt = self.sc.thresholds, self.sc.speeds, self.opt
         off_x, off_y = self._approach_offset()
-
-        def free_mm(expected_mm: float) -> float:
-            """The stretch of a search crossed fast (a profile with a fast search): short of
-            the contact expected from the located hole by the margin."""
-            if prof.search_fast_mm_s <= 0:
-                return 0.0
-            return max(0.0, expected_mm - prof.search_margin_mm)
-
         await self._guarded(
             "contact_down",
             th.contact_down,
@@ -268,7 +273,7 @@ class Procedure(Motion):
             sp.search_mm_s,
             frame,
             relieve_press=True,
-            fast_mm=free_mm(off_y),
+            fast_mm=self._free_mm(off_y),
         )
         trip = await self._guarded(
             "contact_side",
@@ -281,7 +286,7 @@ class Procedure(Motion):
             # zero the floor's reaction away and cost another half second.
             tare=False,
             relieve_press=True,
-            fast_mm=free_mm(off_x),
+            fast_mm=self._free_mm(off_x),
         )
         # Where G really is: the planned contact pose put where the arm now is, in the plane.
         w = self._nearest("tilt", self.contact_theta_deg)

@@ -97,7 +97,7 @@ def test_an_executive_override_takes_effect() -> None:
     from sdi_hw.executive.options import EXPEDITED, CellOptions, run_options
 
     cfg = decode_toml(
-        "[executive]\nretreat_mm = 30\nvision_max_age_s = 4.5\n"
+        "[executive]\nretreat_mm = 30\nvision_max_age_s = 4.5\nsearch_fast_mm_s = 20.0\n"
         "sensor_in_tool_rotvec = [0.0, 0.0, 1.5]\n"
         "[executive.expedited]\nrelease_mm_s = 120.0\n",
         CellConfig,
@@ -113,7 +113,8 @@ def test_an_executive_override_takes_effect() -> None:
     # The profile a scenario follows comes from the options, chosen by variants.expedited.
     assert opt.profile(load_scenario("expedited")).release_mm_s == 120.0
     card = opt.profile(load_scenario("card"))
-    assert card.release_mm_s == opt.grip_speed_mm_s and card.search_fast_mm_s == 0.0
+    assert card.release_mm_s == opt.grip_speed_mm_s and card.search_fast_mm_s == 20.0
+    assert card.search_margin_mm == CellOptions().search_margin_mm
 
 
 def test_sdi_run_options_without_a_table_are_the_presets() -> None:

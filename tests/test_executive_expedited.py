@@ -177,19 +177,8 @@ async def test_no_fast_stage_unless_it_is_faster():
 
 async def _run(name: str):
     sc = load_scenario(name)
-    cell = default_cell(sc)
+    cell = default_cell(sc)  # the contacts where expected: in each search's slow stage
     opt = CellOptions()
-    if sc.variants.expedited:
-        # Each stage is its own guarded move for the doubles (travel counted from its start):
-        # nothing in the fast stretches, the contacts 1 mm into the slow ones.
-        cell.contacts_mm.update(
-            {
-                ("contact_g", 0): None,
-                ("contact_g", 1): opt.expedited.search_margin_mm - 1.0,
-                ("contact_g", 2): None,
-                ("contact_g", 3): opt.expedited.search_margin_mm - 1.0,
-            }
-        )
     cell.rate = 20.0
     sink = ListSink(cell)
     ex = Executive(devices_for(cell), sc, plan_for(sc), options=opt, sink=sink)
@@ -201,29 +190,48 @@ async def _run(name: str):
     return sc, opt, cell, summary
 
 
-async def test_expedited_contact_g_crosses_its_free_stretches_fast():
-    sc, opt, cell, summary = await _run("expedited")
+@pytest.mark.parametrize("name", ["expedited", "card"])
+async def test_the_searches_cross_their_free_stretches_fast(name):
+    """Either profile: the edge search and contact G's two searches each go fast up to the
+    margin before the contact the camera's sighting puts there, then at the search speed."""
+    sc, opt, cell, summary = await _run(name)
     assert summary.success, summary.fault
-    moves = _moves(cell)[1:]  # after the edge search
-    clear = sc.hole.depth_mm + opt.expedited.clearance_mm
-    along = opt.expedited.approach_offset_mm
-    fast, slow = opt.expedited.search_fast_mm_s, sc.speeds.search_mm_s
-    m = opt.expedited.search_margin_mm
-    assert [v for v, _ in moves] == pytest.approx([fast, slow, fast, slow])
-    assert moves[0][1] == pytest.approx(clear - m)
-    assert moves[2][1] == pytest.approx(along - m)
-    # The release opens at the expedited speed.
+    prof = opt.profile(sc)
+    fast, slow, m = prof.search_fast_mm_s, sc.speeds.search_mm_s, prof.search_margin_mm
+    moves = _moves(cell)
+    assert [v for v, _ in moves] == pytest.approx([fast, slow] * 3)
+    edge = opt.edge_clearance_mm
+    assert moves[0][1] == pytest.approx(edge - m)
+    # the rest of the search's reach (less what the fast stage overshot on the double)
+    assert opt.edge_search_extra_mm < moves[1][1] <= opt.edge_search_extra_mm + m + 1e-9
+    clear = sc.hole.depth_mm + prof.clearance_mm
+    assert moves[2][1] == pytest.approx(clear - m)
+    assert moves[4][1] == pytest.approx(prof.approach_offset_mm - m)
+    # The release opens at the profile's speed.
     opens = [a for d, c, a in cell.calls if (d, c) == ("gripper", "move")]
-    assert opens[-1]["speed_mm_s"] == pytest.approx(opt.expedited.release_mm_s)
+    assert opens[-1]["speed_mm_s"] == pytest.approx(prof.release_mm_s)
 
 
-async def test_other_scenarios_search_in_one_stage_at_their_search_speed():
-    sc, opt, cell, summary = await _run("card")
+async def test_a_profile_without_a_fast_speed_searches_in_one_stage():
+    import dataclasses
+
+    sc = load_scenario("card")
+    opt = dataclasses.replace(CellOptions(), search_fast_mm_s=0.0)
+    cell = default_cell(sc)
+    cell.contacts_mm = {
+        ("grasp", 0): opt.edge_clearance_mm,
+        ("contact_g", 0): sc.hole.depth_mm + opt.clearance_mm,
+        ("contact_g", 1): opt.approach_offset_mm,
+    }
+    cell.rate = 20.0
+    ex = Executive(devices_for(cell), sc, plan_for(sc), options=opt, sink=ListSink(cell))
+    try:
+        async with asyncio.timeout(RUN_TIMEOUT_S):
+            summary = await ex.run()
+    finally:
+        await ex.close()
     assert summary.success, summary.fault
-    moves = _moves(cell)[1:]
-    assert [v for v, _ in moves] == pytest.approx([sc.speeds.search_mm_s] * 2)
-    opens = [a for d, c, a in cell.calls if (d, c) == ("gripper", "move")]
-    assert opens[-1]["speed_mm_s"] == pytest.approx(opt.grip_speed_mm_s)
+    assert [v for v, _ in _moves(cell)] == pytest.approx([sc.speeds.search_mm_s] * 3)
 
 
 # --- the expedited preset's budget --------------------------------------------------------------

@@ -1,8 +1,10 @@
 """Issue 16's two failures through ``sdi run --faults`` on the simulated cell (a child ``sdi
-sim``, the real drivers over the wire): the FT 300 unplugged 4 s after the grasp, and the part
-slipping out of the fingers 12 s after it, each fault the run where it happens — named ("FT 300
-stream lost", "part lost"), the arm stopped, the record complete — not at a later state (they
-faulted at contact G before the health watcher).
+sim``, the real drivers over the wire): the FT 300 unplugged 2 s after the grasp, and the part
+slipping out of the fingers on the way to the hole, each fault the run where it happens — named
+("FT 300 stream lost", "part lost"), the arm stopped, the record complete — not at a later
+state (they faulted at contact G before the health watcher; the issue's 4 s and 12 s after the
+grasp were in the approach and at contact G then, and are past contact G now that the steps
+before it take 15 s, not 29 s).
 
 Timings (fault → fault raised, → arm decelerating) are ``bench/health.py``'s; here the name, the
 state and the order of events.
@@ -22,20 +24,19 @@ from sdi_hw.record import read_record
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
 
 
-def faults_file(tmp_path: Path, device: str, hook: str, delay_s: float) -> Path:
+def faults_file(tmp_path: Path, device: str, hook: str, when: str) -> Path:
+    """One fault, fired ``when`` (a faults file's trigger keys, e.g. ``on = "part_grasped"``
+    and ``delay_s``)."""
     p = tmp_path / "faults.toml"
-    p.write_text(
-        f'[[fault]]\non = "part_grasped"\ndelay_s = {delay_s}\n'
-        f'device = "{device}"\nhook = "{hook}"\n'
-    )
+    p.write_text(f'[[fault]]\n{when}\ndevice = "{device}"\nhook = "{hook}"\n')
     return p
 
 
-async def run_with(tmp_path: Path, device: str, hook: str, delay_s: float) -> RunOutcome:
+async def run_with(tmp_path: Path, device: str, hook: str, when: str) -> RunOutcome:
     return await insert_once(
         load_scenario("card"),
         out_dir=tmp_path / "runs",
-        faults=str(faults_file(tmp_path, device, hook, delay_s)),
+        faults=str(faults_file(tmp_path, device, hook, when)),
         report=False,
     )
 
@@ -69,7 +70,7 @@ def assert_stopped_after_the_fault(out: RunOutcome, rec: Any) -> float:
 
 
 async def test_ft300_unplugged_after_the_grasp_faults_before_contact_g(tmp_path: Path) -> None:
-    out = await run_with(tmp_path, "ft300", "unplug", 4.0)
+    out = await run_with(tmp_path, "ft300", "unplug", 'on = "part_grasped"\ndelay_s = 2.0')
     s = out.summary
     assert s.state == "fault", s
     assert s.fault is not None and s.fault["kind"] == "FTStreamLost", s.fault
@@ -83,21 +84,8 @@ async def test_ft300_unplugged_after_the_grasp_faults_before_contact_g(tmp_path:
     assert_stopped_after_the_fault(out, rec)
 
 
-@pytest.mark.xfail(
-    reason="not caught when the slip comes near the hole (late approach, contact G): the part "
-    "drops the few mm of the approach's clearance onto the hole's floor and stands there "
-    "between the frictionless pads (shown in the world alone: both pads on it, the opening "
-    "unchanged), so the 2F reports its object held and only the wrench shows it (its weight, "
-    "~0.2-0.27 N, leaves the wrist); the watcher has no wrench check yet. A slip in the air is "
-    "caught (fingers closed to 0 mm, in approach). Runs also fault on a loaded host first "
-    "('RTDE stream lost' 596 ms, '2F not answering' 650-2370 ms with five simulated cells "
-    "on 2 cores)",
-    strict=False,
-)
-async def test_part_slipping_after_the_grasp_faults_part_lost_where_it_happens(
-    tmp_path: Path,
-) -> None:
-    out = await run_with(tmp_path, "gripper", "slip_part", 12.0)
+async def _part_lost_where_it_happens(tmp_path: Path, when: str) -> None:
+    out = await run_with(tmp_path, "gripper", "slip_part", when)
     s = out.summary
     assert s.state == "fault", s
     assert s.fault is not None and s.fault["kind"] == "PartLost", s.fault
@@ -114,3 +102,21 @@ async def test_part_slipping_after_the_grasp_faults_part_lost_where_it_happens(
     at_slip = [st for t, st in tl if t <= t_slip][-1]
     assert at_slip == s.stopped_in, (at_slip, s.stopped_in, tl)
     assert tl[-1][1] == "fault" and tl[-2][1] == s.stopped_in, tl
+
+
+async def test_part_slipping_on_the_way_to_the_hole_faults_part_lost_there(tmp_path: Path) -> None:
+    await _part_lost_where_it_happens(tmp_path, 'on_state = "approach"\ndelay_s = 0.3')
+
+
+@pytest.mark.xfail(
+    reason="not caught when the slip comes near the hole (contact G): the part drops the few "
+    "mm of the approach's clearance onto the hole's floor and stands there between the "
+    "frictionless pads (shown in the world alone: both pads on it, the opening unchanged), so "
+    "the 2F reports its object held and only the wrench shows it (its weight, ~0.2-0.27 N, "
+    "leaves the wrist); the watcher has no wrench check yet. Runs also fault on a loaded host "
+    "first ('RTDE stream lost' 596 ms, '2F not answering' 650-2370 ms with five simulated "
+    "cells on 2 cores)",
+    strict=False,
+)
+async def test_part_slipping_at_contact_g_faults_part_lost_there(tmp_path: Path) -> None:
+    await _part_lost_where_it_happens(tmp_path, 'on_state = "contact_g"\ndelay_s = 0.2')

@@ -54,12 +54,15 @@ class ExecutiveTable(_Table, frozen=True, kw_only=True):
     grasp_force_n: Pos | None = None
     grasp_settle_s: NonNeg | None = None
     grip_speed_mm_s: Pos | None = None
+    open_speed_mm_s: Pos | None = None
     lift_mm: NonNeg | None = None
     # the approach and contact G
     transit_mm: NonNeg | None = None
     clearance_mm: Pos | None = None
     approach_offset_mm: NonNeg | None = None
     contact_extra_mm: NonNeg | None = None
+    search_fast_mm_s: NonNeg | None = None
+    search_margin_mm: NonNeg | None = None
     relieve_mm_s: Pos | None = None
     relieve_max_mm: NonNeg | None = None
     # regrasp, tuck, release

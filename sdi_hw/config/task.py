@@ -110,8 +110,8 @@ class Thresholds(_Strict, frozen=True, kw_only=True):
 class Speeds(_Strict, frozen=True, kw_only=True):
     """Motion speeds and limits for each phase."""
 
-    travel_mm_s: Annotated[float, msgspec.Meta(gt=0, le=500)] = 150.0
-    approach_mm_s: Annotated[float, msgspec.Meta(gt=0, le=250)] = 50.0
+    travel_mm_s: Annotated[float, msgspec.Meta(gt=0, le=500)] = 250.0
+    approach_mm_s: Annotated[float, msgspec.Meta(gt=0, le=250)] = 100.0
     search_mm_s: Annotated[float, msgspec.Meta(gt=0, le=50)] = 5.0
     #: The primitives' rates: at most the UR10's wrist joints' 180 deg/s (the simulated cell's
     #: ``MOCAP_MAX_RATE_RAD_S``), so a speed sweep can go past the expedited profile.

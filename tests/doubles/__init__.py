@@ -464,11 +464,29 @@ def default_cell(sc: Scenario) -> DoubleCell:
     prof = opt.profile(sc)
     clearance, offset = prof.clearance_mm, prof.approach_offset_mm
     cell.contacts_mm = {
-        ("grasp", 0): opt.edge_clearance_mm,
-        ("contact_g", 0): sc.hole.depth_mm + clearance,
-        ("contact_g", 1): min(offset, sc.hole.floor_mm / 2),
+        **search_contacts(prof, "grasp", [opt.edge_clearance_mm]),
+        **search_contacts(
+            prof, "contact_g", [sc.hole.depth_mm + clearance, min(offset, sc.hole.floor_mm / 2)]
+        ),
     }
     return cell
+
+
+def search_contacts(prof: Any, state: str, expected_mm: Sequence[float]) -> dict[Any, Any]:
+    """The double's contacts for a state's guarded searches, each meeting its contact where
+    the executive expects it: a search with a fast free stretch (``prof.search_fast_mm_s``) is
+    two guarded moves for the double, nothing in the first, the contact ``search_margin_mm``
+    into the second (a double's contact is counted from its move's start)."""
+    out: dict[tuple[str, int], float | None] = {}
+    i = 0
+    for e in expected_mm:
+        free = max(0.0, e - prof.search_margin_mm) if prof.search_fast_mm_s > 0 else 0.0
+        if free > 0:
+            out[(state, i)] = None
+            i += 1
+        out[(state, i)] = e - free
+        i += 1
+    return out
 
 
 def devices_for(cell: DoubleCell) -> Devices:
