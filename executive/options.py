@@ -84,7 +84,7 @@ class CellOptions:
     #: Lift out of the holder after grasping.
     lift_mm: float = 60.0
     #: Extra height (base +z) of the transit pose above the approach pose: the part's tip
-    #: then passes 40 mm over the hole's rim (the approach's clearance below it).
+    #: passes this much higher over the hole's rim than the approach's clearance.
     transit_mm: float = 30.0
     #: The normal profile's approach (``Profile.clearance_mm``, ``approach_offset_mm``); the
     #: clearance is also how far above the rim the approach first lifts the part out of the

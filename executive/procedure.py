@@ -44,9 +44,12 @@ from sdi_hw.run_states import PHASES as PHASES  # the phases are this procedure'
 
 #: Before the retreat's last force samples: the tool's own swing after the stop (s).
 RETREAT_SETTLE_S = 0.1
-#: Beyond the push-slide's press, the open fingers are lifted this much more (mm) before the
-#: retreat's first force sample: the arm's positioning error (± 0.1 mm) and the pad's give.
-PRESS_CLEAR_MM = 0.5
+#: The open fingers are lifted this much (mm; beyond a push-slide's press) before the
+#: retreat's first force sample. An opening finger may press on the floor or a lip: the lid's,
+#: 17-34 N along the tool in 2 of 20 Table I trials (session 15), gone within the
+#: retreat's first millimetre, which read as the part coming up with the fingers (and the
+#: arm's positioning error, ± 0.1 mm, and the pad's give).
+OPEN_CLEAR_MM = 1.0
 #: For the retreat's force samples (s): ten at 100 Hz, with room for a busy host.
 FORCE_SAMPLES_TIMEOUT_S = 2.0
 
@@ -442,13 +445,12 @@ class Procedure(Motion):
         self.learned.holding = False
         self.learned.released_at = time.monotonic()
         up = np.asarray(self._frame().wall_dir)
+        # A finger left pressing on the floor (the push-slide's end, 1-19 N on the lego; the
+        # opening itself, on the lid) would read on the retreat as a load leaving the fingers,
+        # the part coming up with them. The fingers are open: lift them off it first.
         lift = self._press_left_mm()
-        if lift > 0:
-            # The push-slide ended with a fingertip pressed into the floor: left there, that
-            # press (1-19 N on the lego) would read on the retreat as a load leaving the
-            # fingers, the part coming up with them. The fingers are open: relieve it first.
-            await self._move_l(self._shifted_here(up * lift), self.sc.speeds.search_mm_s)
-            await asyncio.sleep(RETREAT_SETTLE_S)
+        await self._move_l(self._shifted_here(up * lift), self.sc.speeds.search_mm_s)
+        await asyncio.sleep(RETREAT_SETTLE_S)
         before = await self._forces(RETREAT_SAMPLES)
         rest = up * (self.opt.retreat_mm - lift)
         await self._move_l(self._shifted_here(rest), self.sc.speeds.approach_mm_s)
@@ -458,10 +460,9 @@ class Procedure(Motion):
 
     def _press_left_mm(self) -> float:
         """How far (mm) to lift the open fingers before the retreat's first force sample:
-        the push-slide's press and a margin for the arm's positioning error; 0 without one."""
-        if self.sc.variants.push_slide_mm <= 0 or self.opt.push_press_mm <= 0:
-            return 0.0
-        return min(self.opt.push_press_mm + PRESS_CLEAR_MM, self.opt.retreat_mm)
+        ``OPEN_CLEAR_MM``, and the push-slide's press where there was one."""
+        press = self.opt.push_press_mm if self.sc.variants.push_slide_mm > 0 else 0.0
+        return min(max(press, 0.0) + OPEN_CLEAR_MM, self.opt.retreat_mm)
 
     async def _forces(self, n: int) -> list[tuple[float, float, float]]:
         """The next ``n`` wrist force samples (N, sensor frame)."""

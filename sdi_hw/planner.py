@@ -15,7 +15,7 @@ import numpy as np
 from sdi_hw.config.task import Scenario
 from sdi_hw.geometry import TaskFrame, se3
 from sdi_hw.mechanics import primitives as prim
-from sdi_hw.mechanics.bounds import Bounds, bounds_at, delta_range
+from sdi_hw.mechanics.bounds import Bounds, bounds_at, delta_range, theta_palm
 from sdi_hw.mechanics.closure import force_closure
 from sdi_hw.mechanics.contacts import ContactModel, contact_wrenches, pad_wrenches
 from sdi_hw.mechanics.equilibrium import in_equilibrium
@@ -98,13 +98,22 @@ def _gravity(s: Scenario) -> tuple[float, float]:
 
 
 def _window(s: Scenario, delta: float) -> Bounds:
-    f = s.friction
+    f, g, part = s.friction, s.gripper, s.part
+    palm = theta_palm(
+        part.length_mm,
+        delta,
+        part.thickness_mm,
+        g.palm_above_tips_mm,
+        g.max_opening_mm / 2 + g.finger_thickness_mm,
+        s.hole.depth_mm,
+    )
     return bounds_at(
         delta,
-        s.part.length_mm,
-        s.part.thickness_mm,
-        s.gripper.rho_mm,
+        part.length_mm,
+        part.thickness_mm,
+        g.rho_mm,
         ContactModel(f.mu_a, f.mu_b, f.mu_g),
+        palm_floor_deg=palm,
     )
 
 
@@ -244,7 +253,7 @@ def plan(s: Scenario, resolution_deg: float = 1.0, *, beyond_window: bool = Fals
         reasons.append(
             f"θ_u = {b.theta_u_deg:.1f}° ≤ θ_ℓ = {b.theta_l_deg:.1f}° at δ0 = {chosen:.1f} mm "
             f"(γ = {b.gamma:.3f}): no θ0 both keeps force closure through regrasp and lets "
-            f"finger #2 clear the floor"
+            f"finger #2 clear the floor and the palm the surface round the hole"
         )
     elif theta0 is None:
         theta0 = b.theta_l_deg + p.margin_deg

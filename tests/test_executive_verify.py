@@ -181,7 +181,7 @@ async def test_the_lego_release_lifts_off_the_push_slides_press_before_its_first
     # The lego's push-slide ends 1 mm into the floor: sampled there, that press (1-19 N in
     # the Table I trials of session 11) read as the part coming up with the fingers. After the
     # release the open fingers are lifted off it, then sampled, then the rest of the retreat.
-    from sdi_hw.executive.procedure import PRESS_CLEAR_MM
+    from sdi_hw.executive.procedure import OPEN_CLEAR_MM
 
     summary, sink, ex = await run_doubles("lego")
     cell = sink.cell
@@ -193,17 +193,27 @@ async def test_the_lego_release_lifts_off_the_push_slides_press_before_its_first
     lift, rest = (np.asarray(a["pose"][:3]) for _, _, a in calls[opened + 1 : opened + 3])
     before = np.asarray(calls[opened - 1][2]["pose"][:3])  # the push-slide's end
     press = ex.options.push_press_mm
-    assert np.linalg.norm(lift - before) * 1e3 == pytest.approx(press + PRESS_CLEAR_MM, abs=1e-6)
+    assert np.linalg.norm(lift - before) * 1e3 == pytest.approx(press + OPEN_CLEAR_MM, abs=1e-6)
     total = np.linalg.norm(rest - before) * 1e3
     assert total == pytest.approx(ex.options.retreat_mm, abs=1e-6)  # the retreat as before
 
 
-async def test_without_a_push_slide_the_release_retreats_in_one_move() -> None:
-    _, sink, _ = await run_doubles("card")
+async def test_without_a_push_slide_the_release_lifts_the_open_fingers_first() -> None:
+    # An opening finger may press on the floor or a lip (the lid, session 15: 17-34 N in 2 of
+    # 20 trials, read as the part coming up): the open fingers go up OPEN_CLEAR_MM, are
+    # sampled, then the rest of the retreat.
+    from sdi_hw.executive.procedure import OPEN_CLEAR_MM
+
+    _, sink, ex = await run_doubles("card")
     cell = sink.cell
-    calls = [(d, c) for d, c, _ in cell.calls if (d, c) in (("arm", "move_l"), ("gripper", "move"))]
-    opened = max(i for i, (d, _) in enumerate(calls) if d == "gripper")
-    assert calls[opened + 1 :] == [("arm", "move_l")]
+    calls = [
+        (d, c, a) for d, c, a in cell.calls if (d, c) in (("arm", "move_l"), ("gripper", "move"))
+    ]
+    opened = max(i for i, (d, _, _) in enumerate(calls) if d == "gripper")
+    assert [(d, c) for d, c, _ in calls[opened + 1 :]] == [("arm", "move_l")] * 2
+    lift, rest = (np.asarray(a["pose"][:3]) for _, _, a in calls[opened + 1 :])
+    left = ex.options.retreat_mm - OPEN_CLEAR_MM
+    assert np.linalg.norm(rest - lift) * 1e3 == pytest.approx(left, abs=1e-6)
 
 
 def knocked(sc: Any, hole: np.ndarray) -> np.ndarray:

@@ -40,7 +40,7 @@ def test_planner_chooses_delta0_and_theta0_inside_the_window() -> None:
 def test_theta0_outside_the_window_is_refused_with_the_bounds() -> None:
     p = plan(load_scenario("card", {"plan": {"theta0_deg": 80}}))
     assert not p.feasible and not p.path
-    assert "θ0 = 80.0° is outside (θ_ℓ, θ_u) = (13.6°, 50.2°)" in p.reason
+    assert "θ0 = 80.0° is outside (θ_ℓ, θ_u) = (27.0°, 50.2°)" in p.reason
 
 
 def test_no_window_says_why_and_which_delta0_would_work() -> None:
@@ -48,7 +48,7 @@ def test_no_window_says_why_and_which_delta0_would_work() -> None:
         load_scenario("card", {"friction": {"mu_a": 0.05, "mu_b": 0.05}, "plan": {"delta0_mm": 80}})
     )
     assert not p.feasible
-    assert "θ_u = 3.2° ≤ θ_ℓ = 13.6°" in p.reason
+    assert "θ_u = 3.2° ≤ θ_ℓ = 40.0°" in p.reason
     assert p.suggested_delta0_mm is not None and p.suggested_delta0_mm < 80
     assert f"δ0 = {p.suggested_delta0_mm:.1f} mm would give a window" in p.reason
     # and the suggestion really does give a window
@@ -114,3 +114,29 @@ def test_lego_tuck_keeps_finger1_on_the_part_and_opens_the_card_tuck_does_not() 
     card = plan(load_scenario("card"))
     openings = {w.opening_mm for w in card.path if w.primitive == "tuck"}
     assert len(openings) == 1
+
+
+def test_the_palm_raises_the_lower_bound_where_it_reaches_the_rim_first() -> None:
+    """θ_ℓ is where the palm's edge on finger #2's side, the face nearest the tips, is at the
+    surface round the hole (the hole's depth above the floor at G): checked against its height
+    computed point by point. The expedited card (δ0 = 20 mm): 23.1°, where finger #2's fan
+    alone gives asin(20/85) = 13.6° (issue 18's θ0 sweep: 0/5 at 20°, the tilt driving the
+    palm into the rim)."""
+    from sdi_hw.mechanics.bounds import theta_palm
+
+    sc = load_scenario("expedited")
+    g, part = sc.gripper, sc.part
+    w = g.max_opening_mm / 2 + g.finger_thickness_mm
+    th = theta_palm(
+        part.length_mm, 20.0, part.thickness_mm, g.palm_above_tips_mm, w, sc.hole.depth_mm
+    )
+    t = np.radians(th)
+    along = part.length_mm - 20.0 + g.palm_above_tips_mm
+    height = along * np.sin(t) - (w - part.thickness_mm / 2) * np.cos(t)
+    assert height == pytest.approx(sc.hole.depth_mm, abs=1e-9)
+    p = plan(sc)
+    assert p.delta0_mm == 20.0 and p.theta_l_deg == pytest.approx(th, abs=1e-3)
+    assert 23.0 < p.theta_l_deg < 23.3 and np.degrees(np.arcsin(20 / 85)) < 13.7
+    # Below it the planner refuses θ0 = 20° (the sweep runs it only past the window).
+    q = plan(load_scenario("expedited", {"plan": {"theta0_deg": 20}}))
+    assert not q.feasible and "θ0 = 20.0° is outside (θ_ℓ, θ_u) = (23.1°," in q.reason

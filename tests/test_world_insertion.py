@@ -78,3 +78,24 @@ def test_theta0_far_too_large_for_the_friction_does_not_end_inserted(
     # The world's cause (fakes/world/causes.py): none at 30°; at 80°, what lost the card.
     cause = world.cause_report(result.inserted, result.dropped)["cause"]
     assert cause == (None if inserted else THETA0_80_CAUSE), world.cause_report(False)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("theta0_deg", "palm_hits"), [(26.0, False), (20.0, True)])
+def test_a_tilt_below_the_palms_bound_drives_the_palm_into_the_rim(
+    theta0_deg: float, palm_hits: bool
+) -> None:
+    """The expedited card (held 20 mm from its end): the planner's θ_ℓ is where the palm's
+    edge meets the surface round the hole (23.1°, ``mechanics.bounds.theta_palm``). Tilted to
+    26° the palm stays clear; to 20° (past the window, run anyway) it is pressed into the rim
+    (issue 18's θ0 sweep: 0/5 at 20°, the controller's 150 N force limit at the tilt's end)."""
+    sc = load_scenario("expedited", {"plan": {"theta0_deg": theta0_deg}})
+    p = plan(sc, beyond_window=True)
+    assert (p.theta_l_deg < theta0_deg) != palm_hits, p.theta_l_deg
+    world = MujocoWorld(sc)
+    drive.pick(world, p.delta0_mm / 1000)
+    frame = drive.contact_corner(world, p.delta0_mm / 1000)
+    peak = drive.drive_waypoints(world, frame, [w for w in p.path if w.primitive == "tilt"])
+    contacts = world.snapshot().contacts
+    assert any("palm" in c for c in contacts) == palm_hits, contacts
+    assert (peak > MAX_FORCE_N) == palm_hits, peak

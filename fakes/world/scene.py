@@ -59,9 +59,8 @@ HOLDER_JAW_THICKNESS_M = 0.01
 #: Rim / wall width around the hole (m) and the floor plate's thickness.
 HOLE_RIM_M = 0.06
 HOLE_PLATE_M = 0.01
-#: The palm's underside sits this far above the fingertips (2F-85: fingers hang from linkages,
-#: the palm is well behind the pads).
-PALM_ABOVE_TIPS_M = 0.06
+#: The palm's half depth across the fingers (m); how far behind the fingertips it sits, and its
+#: width, are the scenario's gripper's (``palm_above_tips_mm``, ``max_opening_mm``).
 PALM_HALF_Y_M = 0.03
 #: Where the tool's mass sits along the tool axis (m from the flange): the 2F-85's centre of
 #: mass is about a third of the way from its base to its fingertips.
@@ -361,7 +360,7 @@ def build_scene(
     ]
 
     pad_z = tip_z - f_len / 2
-    palm_lo, palm_hi = 0.04, tip_z - PALM_ABOVE_TIPS_M
+    palm_lo, palm_hi = 0.04, tip_z - grip.palm_above_tips_mm / 1000
     palm_half_x = max_open / 2 + f_th
     tool_mass = grip.mass_kg if lay.payload_kg is None else lay.payload_kg
     m_palm = tool_mass - 2 * fg.pad_mass_kg

@@ -36,6 +36,12 @@ class Gripper(_Strict, frozen=True, kw_only=True):
     finger_width_mm: Pos = 22.0
     #: Radius of the fan swept by finger #2 about the part's upper tip during regrasp.
     rho_mm: Pos = 20.0
+    #: How far the palm's face nearest the fingertips sits behind them along the tool axis
+    #: (2F-85: the fingers hang from linkages, the palm well behind the pads). The palm is
+    #: ``max_opening_mm`` wide plus a finger's thickness each side; the planner keeps it off
+    #: the surface round the hole (``sdi_hw.mechanics.bounds.theta_palm``), the simulated cell
+    #: builds it so.
+    palm_above_tips_mm: Pos = 60.0
     mass_kg: Pos = 0.925
 
 

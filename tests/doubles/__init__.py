@@ -464,23 +464,27 @@ def default_cell(sc: Scenario) -> DoubleCell:
     prof = opt.profile(sc)
     clearance, offset = prof.clearance_mm, prof.approach_offset_mm
     cell.contacts_mm = {
-        **search_contacts(prof, "grasp", [opt.edge_clearance_mm]),
+        **search_contacts(sc, prof, "grasp", [opt.edge_clearance_mm]),
         **search_contacts(
-            prof, "contact_g", [sc.hole.depth_mm + clearance, min(offset, sc.hole.floor_mm / 2)]
+            sc, prof, "contact_g", [sc.hole.depth_mm + clearance, min(offset, sc.hole.floor_mm / 2)]
         ),
     }
     return cell
 
 
-def search_contacts(prof: Any, state: str, expected_mm: Sequence[float]) -> dict[Any, Any]:
+def search_contacts(
+    sc: Scenario, prof: Any, state: str, expected_mm: Sequence[float]
+) -> dict[Any, Any]:
     """The double's contacts for a state's guarded searches, each meeting its contact where
-    the executive expects it: a search with a fast free stretch (``prof.search_fast_mm_s``) is
-    two guarded moves for the double, nothing in the first, the contact ``search_margin_mm``
-    into the second (a double's contact is counted from its move's start)."""
+    the executive expects it: a search with a fast free stretch (``prof.search_fast_mm_s``,
+    above the scenario's search speed) is two guarded moves for the double, nothing in the
+    first, the contact ``search_margin_mm`` into the second (a double's contact is counted
+    from its move's start)."""
+    fast = prof.search_fast_mm_s > sc.speeds.search_mm_s
     out: dict[tuple[str, int], float | None] = {}
     i = 0
     for e in expected_mm:
-        free = max(0.0, e - prof.search_margin_mm) if prof.search_fast_mm_s > 0 else 0.0
+        free = max(0.0, e - prof.search_margin_mm) if fast else 0.0
         if free > 0:
             out[(state, i)] = None
             i += 1
