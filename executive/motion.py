@@ -306,11 +306,13 @@ class Motion:
         frame: TaskFrame | None,
         tare: bool = True,
         relieve_press: bool = False,
-        fast_mm: float = 0.0,
+        expected_mm: float | None = None,
     ) -> GuardTrip:
         """A guarded move along a task-plane direction (or a base one when frame is None);
         ``relieve_press``: then back off until the reading is down to the threshold;
-        ``fast_mm``: the first stretch at the profile's ``search_fast_mm_s`` (``guarded_move``)."""
+        ``expected_mm``: where the camera's sighting puts the contact; the stretch up to the
+        profile's ``search_margin_mm`` short of it goes at its ``search_fast_mm_s``
+        (``guarded_move``)."""
         self._check_safety()
         if frame is not None:
             move = plane_vector(frame, move_plane)
@@ -330,7 +332,7 @@ class Motion:
             accel_m_s2=self.accel_m_s2,
             r_tool_sensor=self.r_tool_sensor,
             tare=tare,
-            fast_mm=fast_mm,
+            fast_mm=0.0 if expected_mm is None else expected_mm - self.prof.search_margin_mm,
             fast_speed_mm_s=self.prof.search_fast_mm_s,
         )
         if relieve_press and self.opt.relieve_max_mm > 0:

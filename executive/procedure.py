@@ -168,7 +168,7 @@ class Procedure(Motion):
             sp.search_mm_s,
             frame=None,
             relieve_press=True,
-            fast_mm=self._free_mm(opt.edge_clearance_mm),
+            expected_mm=opt.edge_clearance_mm,
         )
         # The part's real top edge: where the fingertips stopped, along the part's axis
         # (nominally clearance below the start).
@@ -221,13 +221,6 @@ class Procedure(Motion):
         h, prof = self.sc.hole, self.prof
         return (min(prof.approach_offset_mm, h.floor_mm / 2), h.depth_mm + prof.clearance_mm)
 
-    def _free_mm(self, expected_mm: float) -> float:
-        """The stretch of a search crossed at the profile's fast speed: short of the contact
-        expected (from the camera's sighting) by the profile's margin; 0 without a fast speed."""
-        if self.prof.search_fast_mm_s <= 0:
-            return 0.0
-        return max(0.0, expected_mm - self.prof.search_margin_mm)
-
     async def approach(self) -> None:
         """Step 4: above the hole, the part perpendicular to it, not touching (pre-tilt: tilted)."""
         if not self.learned.holding:
@@ -276,7 +269,7 @@ class Procedure(Motion):
             sp.search_mm_s,
             frame,
             relieve_press=True,
-            fast_mm=self._free_mm(off_y),
+            expected_mm=off_y,
         )
         trip = await self._guarded(
             "contact_side",
@@ -289,7 +282,7 @@ class Procedure(Motion):
             # zero the floor's reaction away and cost another half second.
             tare=False,
             relieve_press=True,
-            fast_mm=self._free_mm(off_x),
+            expected_mm=off_x,
         )
         # Where G really is: the planned contact pose put where the arm now is, in the plane.
         w = self._nearest("tilt", self.contact_theta_deg)

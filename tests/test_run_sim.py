@@ -100,14 +100,15 @@ async def _abort_when_moving_in(ex: Executive, state: str, aborts: list[tuple[st
 
 
 def _faults_file(tmp_path: Path) -> Path:
-    # The hole's tag is covered from the start and uncovered 12 s after the grasp, so the
+    # The hole's tag is covered from the start and uncovered 6 s after the grasp, so the
     # first sighting of the hole fails however slowly the host gets there (locate_hole begins
-    # 3-8 s after the grasp) and a retry, or a few, succeeds.
+    # 1-3 s after the grasp since session 15, when a look began to stay at its view: a retried
+    # look takes ~1 s, and 12 s outlasted ten of them) and a retry, or a few, succeeds.
     p = tmp_path / "faults.toml"
     p.write_text(
         '[[fault]]\nat_s = 0.0\ndevice = "webcam"\nhook = "occlude"\n'
         "args = { tag_id = 2 }\n\n"
-        '[[fault]]\non = "part_grasped"\ndelay_s = 12.0\ndevice = "webcam"\n'
+        '[[fault]]\non = "part_grasped"\ndelay_s = 6.0\ndevice = "webcam"\n'
         'hook = "occlude"\nargs = { tag_id = 2, on = false }\n'
     )
     return p
@@ -122,7 +123,7 @@ async def test_aborts_decelerate_the_arm_and_retries_resume(tmp_path: Path) -> N
         await _abort_when_moving_in(ex, "grasp", aborts)
         retry = asyncio.create_task(ex.request_retry())
         # 2. the hole's tag is covered: locate_hole faults; retry until it is uncovered.
-        for _ in range(10):
+        for _ in range(20):
             await _until(ex, lambda: ex.state == "fault" or ex.state == "contact_g")
             if ex.state != "fault":
                 break
