@@ -19,7 +19,8 @@ sweeps, ``sweep-mu-b.json``; the world's ``jammed`` in 7). At the world's level:
 window (``test_world_insertion.py``) and each of the world's causes (``test_causes.py``).
 
 A trial whose simulated cell fell behind real time is the host's result, not the stack's
-(``trials.void_reason``): it is run once more, and skipped, named, if it is void again.
+(``trials.void_reason``): it is run again, up to three runs, and fails, named, if every run
+is void.
 """
 
 from __future__ import annotations
@@ -39,17 +40,21 @@ INSIDE = {"speed": 2.0, "delta0_mm": 30.0}  # the expedited card at twice its ra
 _runs: dict[str, dict[str, Any]] = {}
 
 
+#: A void trial (the host fell behind real time) is run again, up to this many runs in all.
+RUNS = 3
+
+
 def _trial(scenario: str, cell: dict[str, Any], out: Path, key: str = "") -> dict[str, Any]:
     key = key or f"{scenario} {cell}"
     if key not in _runs:
-        _runs[key] = run_cell_trial(scenario, cell, False, SEED, 0, str(out))
-        if _runs[key].get("void"):  # the host fell behind once: one more try
+        for _ in range(RUNS):
             _runs[key] = run_cell_trial(scenario, cell, False, SEED, 0, str(out))
+            if not _runs[key].get("void"):
+                break
     t = _runs[key]
-    if t.get("void"):
-        # Twice behind real time: the host's result, which says nothing of the stack either
-        # way (trials.void_reason). A skip, named, rather than a verdict the host made.
-        pytest.skip(f"{key}: void trial twice ({t['void']})")
+    # Void every time: no verdict on the stack, but a host that cannot keep a simulated cell
+    # in real time three runs running is a failure of this test's premise, not a pass.
+    assert not t.get("void"), f"{key}: void in {RUNS} runs ({t['void']})"
     return t
 
 
