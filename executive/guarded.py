@@ -34,6 +34,7 @@ from sdi_hw.executive.ports import (
 )
 from sdi_hw.executive.slider_time import slider_timeout
 from sdi_hw.executive.trajectory import to_matrix
+from sdi_hw.executive.weight import WeightWatch
 
 #: Extra time a guarded move may run beyond distance/speed plus its ramp before the executive
 #: stops it itself (a backstop behind the arm's own distance limit): controller start latency
@@ -111,6 +112,7 @@ async def guarded_move(
     tare: bool = True,
     fast_mm: float = 0.0,
     fast_speed_mm_s: float | None = None,
+    part_weight_n: float | None = None,
 ) -> GuardTrip:
     """Move along ``move_dir_base`` until ``guard`` trips; return the trip.
 
@@ -121,6 +123,8 @@ async def guarded_move(
     tare, one count): a contact in the fast stage ends the move there, with the larger press
     of the higher speed. The press after a trip grows with the speed at contact (the guard
     reacts a few samples late), so only the stretch where no contact is expected goes fast.
+    ``part_weight_n``: the part hangs in the fingers at the tare; its weight gone from the
+    wrist at an untripped end (``WeightWatch``) names the miss ``PartLost``.
     """
     move = unit(move_dir_base)
     measure = -move if measure_dir_base is None else unit(measure_dir_base)
@@ -131,15 +135,23 @@ async def guarded_move(
     fast_mm = min(max(fast_mm, 0.0), max_travel_mm)
     if fast_speed_mm_s is None or fast_speed_mm_s <= speed_mm_s:
         fast_mm = 0.0
+    weight = None
+    if part_weight_n is not None and tare:
+        down = sensor_direction(start_pose, (0.0, 0.0, -1.0), r_tool_sensor)
+        weight = WeightWatch(part_weight_n, down)
 
     def condition(s: WrenchLike) -> bool:
         if on_sample is not None:
             on_sample(s)
+        if weight is not None:
+            weight.update(s)
         return fg.update(s)
 
     t0 = time.monotonic()
 
-    def not_tripped() -> GuardNotTripped:
+    def not_tripped() -> Exception:
+        if weight is not None and weight.gone():
+            return weight.error(name)
         return guard_not_tripped(
             name, guard.threshold_n, max(fg.max_seen_n, 0.0), time.monotonic() - t0
         )

@@ -32,6 +32,7 @@ from sdi_hw.executive.errors import (
 )
 from sdi_hw.executive.guarded import GuardTrip, guarded_move, relieve, subscription
 from sdi_hw.executive.options import CellOptions
+from sdi_hw.executive.placed import GRAVITY_M_S2
 from sdi_hw.executive.ports import Devices, PlanLike, WaypointLike, force_norm_n, slowed_by
 from sdi_hw.executive.slider_time import slider_timeout
 from sdi_hw.executive.telemetry import NullSink, RecordSink
@@ -307,11 +308,13 @@ class Motion:
         tare: bool = True,
         relieve_press: bool = False,
         expected_mm: float | None = None,
+        part_hangs: bool = False,
     ) -> GuardTrip:
         """A guarded move along a task-plane direction (or a base one when frame is None);
         ``relieve_press``: then back off until the reading is down to the threshold;
         ``expected_mm``: where the camera's sighting puts the contact; the stretch up to the
-        profile's ``search_margin_mm`` short of it goes at its ``search_fast_mm_s``
+        profile's ``search_margin_mm`` short of it goes at its ``search_fast_mm_s``;
+        ``part_hangs``: the part hangs free at the tare, its weight is watched
         (``guarded_move``)."""
         self._check_safety()
         if frame is not None:
@@ -334,6 +337,7 @@ class Motion:
             tare=tare,
             fast_mm=0.0 if expected_mm is None else expected_mm - self.prof.search_margin_mm,
             fast_speed_mm_s=self.prof.search_fast_mm_s,
+            part_weight_n=self.sc.part.mass_kg * GRAVITY_M_S2 if part_hangs else None,
         )
         if relieve_press and self.opt.relieve_max_mm > 0:
             trip = await relieve(

@@ -40,11 +40,15 @@ class Profile:
     release_mm_s: float
     #: Every arm move accelerates at the scenario's ``speeds.accel_mm_s2`` times this.
     accel_factor: float
+    #: The regrasp (and a fixed-grasp tuck) as one stream (``CellOptions.regrasp_continuous``),
+    #: else in chunks of ``regrasp_chunk_s``.
+    regrasp_continuous: bool = False
 
 
 #: The expedited profile: a shorter approach (less search before contact G), half as many
 #: sync points in its regrasp, the searches' free stretch at 30 mm/s, the release at the 2F-85's
-#: top speed, twice the acceleration.
+#: top speed, twice the acceleration. Its regrasp stays in chunks: the 50/50 at 32 deg/s was
+#: measured so (the continuous stream was not tried at that rate).
 EXPEDITED = Profile(
     clearance_mm=3.0,
     approach_offset_mm=4.0,
@@ -140,7 +144,9 @@ class CellOptions:
     #: no further along the path than where the planned opening is the reported one plus
     #: ``follow_tol_mm``. 0: the arm steps with the fingers' 0.37 mm position counts; on the
     #: simulated card the wrist force's ripple was 3.2 N at 0, 7.6 N at 0.3 mm (the arm on
-    #: the clock between counts, the fingers stepping: bench/regrasp_ab.py).
+    #: the clock between counts, the fingers stepping: bench/regrasp_ab.py). The normal
+    #: profile's; the expedited one has its own (``Profile.regrasp_continuous``). ``sdi run``
+    #: streams (``CONTINUOUS_REGRASP``).
     regrasp_continuous: bool = False
     follow_tol_mm: float = 0.0
     #: Deadline for one camera result (the locator averages several frames at ~30 fps).
@@ -165,6 +171,7 @@ class CellOptions:
             search_margin_mm=self.search_margin_mm,
             release_mm_s=self.grip_speed_mm_s,
             accel_factor=1.0,
+            regrasp_continuous=self.regrasp_continuous,
         )
 
 
@@ -199,11 +206,17 @@ HAND_CAMERA = ExecutiveTable(vision_max_age_s=6.0, vision_timeout_s=20.0)
 SETTLE_AND_RELIEVE = ExecutiveTable(grasp_settle_s=0.3, relieve_max_mm=2.0, relieve_mm_s=2.0)
 
 
+#: The regrasp as one stream, the arm slaved to the reported opening (session 16; the chunks
+#: before): on the simulated card at 6 deg/s 11.6 s against the chunks' 18.7 s at 4 deg/s, the
+#: wrist force's ripple 3.96 N against 5.16 N (``bench/regrasp_ab.py``).
+CONTINUOUS_REGRASP = ExecutiveTable(regrasp_continuous=True)
+
+
 def run_options(table: ExecutiveTable | None = None) -> CellOptions:
-    """The options of ``sdi run``: the defaults, ``HAND_CAMERA`` and ``SETTLE_AND_RELIEVE``,
-    then the keys the cell file's ``[executive]`` table sets."""
+    """The options of ``sdi run``: the defaults, ``HAND_CAMERA``, ``SETTLE_AND_RELIEVE`` and
+    ``CONTINUOUS_REGRASP``, then the keys the cell file's ``[executive]`` table sets."""
     opt = CellOptions()
-    for t in (HAND_CAMERA, SETTLE_AND_RELIEVE, table or ExecutiveTable()):
+    for t in (HAND_CAMERA, SETTLE_AND_RELIEVE, CONTINUOUS_REGRASP, table or ExecutiveTable()):
         opt = with_table(opt, t)
     return opt
 

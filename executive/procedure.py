@@ -270,6 +270,7 @@ class Procedure(Motion):
             frame,
             relieve_press=True,
             expected_mm=off_y,
+            part_hangs=True,
         )
         trip = await self._guarded(
             "contact_side",
@@ -423,7 +424,7 @@ class Procedure(Motion):
         self, primitive: str, ws: Sequence[WaypointLike], rate: float, chunk_s: float, f: TaskFrame
     ) -> None:
         """Arm and fingers along ``ws``: one stream (``streamed``) or chunks (``_coordinated``)."""
-        if self.opt.regrasp_continuous and monotone([w.opening_mm for w in ws]):
+        if self.prof.regrasp_continuous and monotone([w.opening_mm for w in ws]):
             await follow_openings(self, primitive, ws, rate, f)
         else:
             await self._coordinated(primitive, ws, rate, chunk_s, f)

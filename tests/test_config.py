@@ -130,7 +130,13 @@ def test_sdi_run_options_without_a_table_are_the_presets() -> None:
         grasp_settle_s=0.3,
         relieve_max_mm=2.0,
         relieve_mm_s=2.0,
+        regrasp_continuous=True,
     )
+    # The expedited profile keeps its chunks; the normal one streams.
+    from sdi_hw.config import load_scenario
+
+    assert run_options().profile(load_scenario("card")).regrasp_continuous
+    assert not run_options().profile(load_scenario("expedited")).regrasp_continuous
 
 
 @pytest.mark.parametrize(

@@ -14,11 +14,12 @@ from hypothesis import strategies as st
 from sdi_hw.config.task import Guard
 from sdi_hw.drivers.robotiq.errors import FTStaleData
 from sdi_hw.errors import GuardNotTripped
-from sdi_hw.executive.errors import NoObjectInGripper, NotSeen
+from sdi_hw.executive.errors import NoObjectInGripper, NotSeen, PartLost
 from sdi_hw.executive.guarded import guarded_move, sensor_direction
 from sdi_hw.executive.guards import ForceGuard, require_object, require_sighting
 from sdi_hw.executive.ports import GripOutcome, Sighting, WrenchSample
 from sdi_hw.executive.trajectory import to_ur
+from sdi_hw.executive.weight import WINDOW, WeightWatch
 from sdi_hw.geometry import se3
 
 
@@ -187,3 +188,77 @@ async def test_a_silent_sensor_during_a_guarded_move_is_the_sensors_fault_not_a_
     with pytest.raises(FTStaleData, match="no valid FT 300 frame"):
         await move
     assert cell.commands("arm") == ["move_until", "stop"]
+
+
+# The part's weight on the wrist (``executive.weight``): a part that slipped near the hole and
+# stands on the floor between the pads leaves the 2F reporting its object held (issue 16).
+
+WEIGHT_N = 0.02 * 9.81  # the card's
+
+
+def _weight_left(static_n: float = WEIGHT_N, **kw):
+    """A downward search, the part hanging at the tare; ``static_n`` up on the tool from then on
+    (its weight gone: the reaction of nothing but the floor under a part no longer held)."""
+    args = dict(name="contact_down", speed_mm_s=5.0, max_travel_mm=24.0, fast_speed_mm_s=30.0)
+    # 20 mm fast: 33 of the doubles' samples (a window is 20)
+    cell, move = _down_untripped(**{**args, "fast_mm": 20.0, **kw}, part_weight_n=WEIGHT_N)
+    cell.static_force_n = (0.0, 0.0, static_n)
+    return cell, move
+
+
+async def test_the_weight_gone_at_an_untripped_end_names_the_part_not_the_guard():
+    cell, move = _weight_left()
+    with pytest.raises(
+        PartLost,
+        match=r"guard 'contact_down' never tripped and the part's weight \(0.20 N\) has left",
+    ):
+        await move
+    assert cell.commands("arm") == ["move_until", "move_until"]  # the whole search, both stages
+
+
+async def test_the_weight_is_not_watched_without_a_tare_at_the_start():
+    _cell, move = _weight_left(tare=False)
+    with pytest.raises(GuardNotTripped):
+        await move
+
+
+async def test_a_press_or_no_change_is_not_the_weight_leaving():
+    for static in (0.0, 0.4 * WEIGHT_N, -WEIGHT_N, WEIGHT_N + 0.6):  # a light press the last
+        cell, move = _weight_left(static_n=static)
+        with pytest.raises(GuardNotTripped):
+            await move
+        assert cell.commands("arm") == ["move_until", "move_until"]
+
+
+async def test_a_contact_with_the_weight_watched_still_trips():
+    cell = DoubleCell(rate=10.0, contacts_mm={("idle", 0): 3.0})
+    arm = ArmDouble(cell, to_ur(se3(np.diag([1.0, -1.0, -1.0]), (0, 0, 0.5))))
+    trip = await guarded_move(
+        arm,
+        FTDouble(cell, arm),
+        name="contact_down",
+        guard=Guard(threshold_n=2.0, samples=3, hysteresis_n=0.5),
+        move_dir_base=(0, 0, -1),
+        measure_dir_base=None,
+        speed_mm_s=5.0,
+        max_travel_mm=12.0,
+        accel_m_s2=0.5,
+        r_tool_sensor=np.eye(3),
+        fast_mm=10.0,
+        fast_speed_mm_s=30.0,
+        part_weight_n=WEIGHT_N,
+    )
+    assert trip.value_n >= 2.0 and 3.0 < trip.travelled_mm < 10.0  # in the fast stage
+
+
+def test_a_noisy_sensor_claims_no_light_part_gone():
+    rng = np.random.default_rng(3)
+    quiet, noisy = (WeightWatch(WEIGHT_N, (0, 0, 1)) for _ in range(2))
+    for _ in range(WINDOW):
+        quiet.update(ws(-WEIGHT_N + rng.normal(0, 0.1)))
+        noisy.update(ws(-WEIGHT_N + rng.normal(0, 2.0)))
+    assert quiet.gone() and not noisy.gone()
+    short = WeightWatch(WEIGHT_N, (0, 0, 1))
+    for _ in range(WINDOW - 1):
+        short.update(ws(-WEIGHT_N))
+    assert not short.gone()  # not before a whole window

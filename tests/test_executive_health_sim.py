@@ -84,13 +84,13 @@ async def test_ft300_unplugged_after_the_grasp_faults_before_contact_g(tmp_path:
     assert_stopped_after_the_fault(out, rec)
 
 
-async def _part_lost_where_it_happens(tmp_path: Path, when: str) -> None:
+async def _part_lost_where_it_happens(tmp_path: Path, when: str) -> RunOutcome:
     out = await run_with(tmp_path, "gripper", "slip_part", when)
     s = out.summary
     assert s.state == "fault", s
     assert s.fault is not None and s.fault["kind"] == "PartLost", s.fault
     assert s.fault["error"].startswith("part lost"), s.fault
-    assert out.sim is not None and out.sim["world"]["part_grasped"] is False
+    assert out.sim is not None
     rec = read_record(out.record)
     assert rec.complete
     assert_stopped_after_the_fault(out, rec)
@@ -102,21 +102,20 @@ async def _part_lost_where_it_happens(tmp_path: Path, when: str) -> None:
     at_slip = [st for t, st in tl if t <= t_slip][-1]
     assert at_slip == s.stopped_in, (at_slip, s.stopped_in, tl)
     assert tl[-1][1] == "fault" and tl[-2][1] == s.stopped_in, tl
+    return out
 
 
 async def test_part_slipping_on_the_way_to_the_hole_faults_part_lost_there(tmp_path: Path) -> None:
-    await _part_lost_where_it_happens(tmp_path, 'on_state = "approach"\ndelay_s = 0.3')
+    """It falls out of the fingers: the 2F's position and object status show it."""
+    out = await _part_lost_where_it_happens(tmp_path, 'on_state = "approach"\ndelay_s = 0.3')
+    assert out.sim is not None and out.sim["world"]["part_grasped"] is False
 
 
-@pytest.mark.xfail(
-    reason="not caught when the slip comes near the hole (contact G): the part drops the few "
-    "mm of the approach's clearance onto the hole's floor and stands there between the "
-    "frictionless pads (shown in the world alone: both pads on it, the opening unchanged), so "
-    "the 2F reports its object held and only the wrench shows it (its weight, ~0.2-0.27 N, "
-    "leaves the wrist); the watcher has no wrench check yet. Runs also fault on a loaded host "
-    "first ('RTDE stream lost' 596 ms, '2F not answering' 650-2370 ms with five simulated "
-    "cells on 2 cores)",
-    strict=False,
-)
 async def test_part_slipping_at_contact_g_faults_part_lost_there(tmp_path: Path) -> None:
-    await _part_lost_where_it_happens(tmp_path, 'on_state = "contact_g"\ndelay_s = 0.2')
+    """It drops the approach's clearance onto the hole's floor and stands there between the
+    pads, which still touch it (the world's ``part_grasped``), the opening unchanged: the 2F
+    reports its object held, and only its weight gone from the wrist shows it, when the search
+    down to the floor ends untripped (``executive.weight``)."""
+    out = await _part_lost_where_it_happens(tmp_path, 'on_state = "contact_g"\ndelay_s = 0.2')
+    assert out.summary.fault is not None
+    assert "the part's weight (0.20 N) has left the wrist" in out.summary.fault["error"]

@@ -41,6 +41,7 @@ class ProfileTable(_Table, frozen=True, kw_only=True):
     search_margin_mm: NonNeg | None = None
     release_mm_s: Pos | None = None
     accel_factor: Annotated[float, msgspec.Meta(gt=0, le=4)] | None = None
+    regrasp_continuous: bool | None = None
 
 
 class ExecutiveTable(_Table, frozen=True, kw_only=True):

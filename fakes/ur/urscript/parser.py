@@ -1,4 +1,5 @@
-"""Parse URScript text with the lark grammar and check names, as the controller compiles.
+"""Parse URScript text (``syntax.py``, the grammar of ``grammar.lark``) and check names, as the
+controller compiles.
 
 Errors come out as :class:`CompileError` carrying the line, column and the token text the
 controller reports on the primary interface (``syntax_error_on_line:L:TOKEN:`` and
@@ -7,70 +8,19 @@ controller reports on the primary interface (``syntax_error_on_line:L:TOKEN:`` a
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import gc
 from dataclasses import dataclass, field
-from functools import cache
-from importlib import resources
 from typing import cast
 
-from lark import Lark, Token, Tree
-from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken
+from lark import Token, Tree
 
+from sdi_hw.fakes.ur.urscript import syntax
 from sdi_hw.fakes.ur.urscript.errors import CompileError
-
-#: How a token with no visible text is named in a syntax error.
-_TOKEN_WORDS = {"$END": "end_of_file", "_NL": "end_of_line"}
-
-
-#: Tokens that can end a value, and keywords that can only begin a statement: between the two
-#: a statement has ended, even without a line break (``x = 0    global y = 1``).
-_ENDS_VALUE = frozenset({"NAME", "NUMBER", "STRING", "RPAR", "RSQB", "TRUE", "FALSE"})
-_ENDS_VALUE |= {"__ANON_0", "__ANON_1"}  # true, false
-_BEGINS_STATEMENT = frozenset(
-    {"GLOBAL", "LOCAL", "IF", "WHILE", "RETURN", "DEF", "THREAD", "HALT", "BREAK", "PASS"}
-    | {"CONTINUE", "JOIN", "KILL", "ENTER_CRITICAL", "EXIT_CRITICAL"}
-)
-
-
-class _LineBreaks:
-    """Where a line break means nothing, and where a statement ends without one.
-
-    A break right after ``=`` is dropped (the value may start on the next line), and a
-    statement keyword right after a value starts a new statement. ur_rtde's control program
-    needs both: ``global reg_offset_int = # int register offset`` with the ``0`` it injects
-    on the next line, in front of the next ``global``; a controller runs it.
-    """
-
-    #: The contextual lexer must hand these over even where the parser would not take them.
-    always_accept: tuple[str, ...] = ("_NL", *sorted(_BEGINS_STATEMENT))
-
-    def process(self, stream: Iterator[Token]) -> Iterator[Token]:
-        prev = ""
-        for tok in stream:
-            kind = tok.type
-            if kind == "_NL" and prev == "EQUAL":
-                continue
-            if kind in _BEGINS_STATEMENT and prev in _ENDS_VALUE:
-                yield Token.new_borrow_pos("_NL", "", tok)
-            yield tok
-            prev = kind
-
-
-@cache
-def _lark() -> Lark:
-    grammar = resources.files("sdi_hw.fakes.ur.urscript").joinpath("grammar.lark").read_text()
-    return Lark(
-        grammar,
-        parser="lalr",
-        propagate_positions=True,
-        maybe_placeholders=True,
-        postlex=_LineBreaks(),
-    )
 
 
 def warm_up_parser() -> None:
-    """Build the parser now (about 0.1 s), not while the first script waits for it."""
-    _lark()
+    """Get the parser ready now (its regular expressions), not while the first script waits."""
+    parse("x = 0\n")
 
 
 @dataclass
@@ -86,24 +36,9 @@ class Program:
 
 
 def parse(text: str) -> Tree:
-    """Text → parse tree; a syntax error raises :class:`CompileError`."""
-    if not text.endswith("\n"):
-        text += "\n"
-    try:
-        return _lark().parse(text)
-    except UnexpectedToken as exc:
-        tok = exc.token
-        word = _TOKEN_WORDS.get(tok.type) or str(tok).strip() or tok.type
-        line = exc.line if exc.line > 0 else text.count("\n")
-        raise CompileError(f"syntax_error_on_line:{line}:{word}:", line, exc.column) from None
-    except UnexpectedCharacters as exc:
-        pos = exc.pos_in_stream
-        word = text[pos] if pos is not None and pos < len(text) else "?"
-        raise CompileError(
-            f"syntax_error_on_line:{exc.line}:{word}:", exc.line, exc.column
-        ) from None
-    except UnexpectedInput as exc:  # pragma: no cover - other lark input errors
-        raise CompileError(f"syntax_error_on_line:{exc.line}:?:", exc.line, exc.column) from None
+    """Text → parse tree; a syntax error raises :class:`CompileError`. The hand-written
+    ``syntax`` parser: 4–6× lark's speed (``lark_parser``, its tests' oracle), the same trees."""
+    return syntax.parse(text)
 
 
 #: Tree levels a program may nest (blocks, expressions, operator chains). The interpreter
@@ -134,7 +69,13 @@ def compile_program(text: str, known: frozenset[str] | set[str]) -> Program:
     else:
         prog = Program(name="<unnamed>")
         prog.body = stmts
-    calls = _walk(tree, prog, main)
+    collecting = gc.isenabled()
+    gc.disable()  # the walk allocates a stack entry a node, no cycles
+    try:
+        calls = _walk(tree, prog, main)
+    finally:
+        if collecting:
+            gc.enable()
     if main is None:
         for d in defs:
             prog.functions[str(d.children[0])] = d
