@@ -1,4 +1,4 @@
-"""Tokens → the parse tree lark's LALR parser builds, by recursive descent (10–20× faster).
+"""Tokens → the parse tree lark's LALR parser builds, by recursive descent (4–6× faster at 1 MB).
 
 The trees are the ones ``lark_parser.lark_parse`` gives (same ``Tree`` data and children, the
 ``None`` placeholders of ``maybe_placeholders``, ``Token`` types and positions, and the
