@@ -19,7 +19,11 @@ pytestmark = [pytest.mark.slow, pytest.mark.timeout(300)]
 
 
 async def test_the_expedited_card_inserts_with_a_continuous_regrasp(tmp_path: Path) -> None:
-    opt = dataclasses.replace(run_options(), regrasp_continuous=True)
+    # The expedited profile's own switch: its regrasp is in chunks by default.
+    base = run_options()
+    opt = dataclasses.replace(
+        base, expedited=dataclasses.replace(base.expedited, regrasp_continuous=True)
+    )
     out = await insert_once(load_scenario("expedited"), out_dir=tmp_path, options=opt, report=False)
     s = out.summary
     assert s.success, (s.state, s.fault, s.verdict)
